@@ -1,1 +1,58 @@
-"""robot."""
+"""robot: the arm of the grasping demo.
+
+MJCF with Franka Panda kinematics and a parallel-jaw gripper (:mod:`robot.model`), IK with mink
+(:mod:`robot.ik`), jerk-limited joint trajectories with ruckig (:mod:`robot.trajectory`) and the controller
+that executes them in MuJoCo (:mod:`robot.controller`). Knows nothing about networks.
+"""
+
+from robot.controller import ArmController, ExecResult
+from robot.errors import RobotError
+from robot.ik import IKResult, IKSolver, top_down_quat
+from robot.model import (
+    ACCELERATION_LIMITS,
+    ARM_ACTUATORS,
+    ARM_JOINTS,
+    ARM_XML,
+    FINGER_JOINTS,
+    GRIPPER_ACTUATOR,
+    GRIPPER_FORCE_N,
+    GRIPPER_MAX_WIDTH_M,
+    JERK_LIMITS,
+    JOINT_LOWER,
+    JOINT_UPPER,
+    PAD_GEOMS,
+    READY_Q,
+    TCP_SITE,
+    VELOCITY_LIMITS,
+    add_table_plane,
+    load_arm_spec,
+)
+from robot.trajectory import JointTrajectory, plan_joint_trajectory
+
+__all__ = [
+    "ACCELERATION_LIMITS",
+    "ARM_ACTUATORS",
+    "ARM_JOINTS",
+    "ARM_XML",
+    "ArmController",
+    "ExecResult",
+    "FINGER_JOINTS",
+    "GRIPPER_ACTUATOR",
+    "GRIPPER_FORCE_N",
+    "GRIPPER_MAX_WIDTH_M",
+    "IKResult",
+    "IKSolver",
+    "JERK_LIMITS",
+    "JOINT_LOWER",
+    "JOINT_UPPER",
+    "JointTrajectory",
+    "PAD_GEOMS",
+    "READY_Q",
+    "RobotError",
+    "TCP_SITE",
+    "VELOCITY_LIMITS",
+    "add_table_plane",
+    "load_arm_spec",
+    "plan_joint_trajectory",
+    "top_down_quat",
+]

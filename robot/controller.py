@@ -1,0 +1,265 @@
+"""Execute joint trajectories and gripper commands on a (full scene) MuJoCo model.
+
+The arm's position servos get ``ctrl = q_des + (kv / kp) qd_des + (M(q) qdd_des) / kp``, which turns
+MuJoCo's ``kp (ctrl - q) - kv qd`` into a PD law with velocity and inertia feed-forward,
+``kp (q_des - q) + kv (qd_des - qd) + M qdd_des``, so the arm tracks a moving setpoint without the usual
+``kv / kp * qd`` lag (gravity is cancelled by the bodies' ``gravcomp``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from robot.errors import RobotError
+from robot.model import (
+    ARM_ACTUATORS,
+    ARM_JOINTS,
+    FINGER_JOINTS,
+    GRIPPER_ACTUATOR,
+    GRIPPER_MAX_WIDTH_M,
+    PAD_GEOMS,
+    READY_Q,
+    TCP_SITE,
+)
+from robot.trajectory import JointTrajectory
+
+StepCallback = Callable[[mujoco.MjData], None]
+
+# Warnings that mean the simulation state can no longer be trusted.
+_BAD_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADCTRL,
+    mujoco.mjtWarning.mjWARN_INERTIA,
+)
+
+
+@dataclass(frozen=True)
+class ExecResult:
+    """Outcome of :meth:`ArmController.execute`.
+
+    Attributes:
+        success: False if the simulation became unstable (non-finite state or a MuJoCo warning).
+        reason: ``''`` on success, otherwise what went wrong.
+        steps: Physics steps taken.
+        sim_time_s: Simulated time consumed [s].
+        max_tracking_err_rad: Largest joint deviation from the setpoint seen during execution [rad].
+        final_q: Arm joints at the end (7,) [rad].
+    """
+
+    success: bool
+    reason: str
+    steps: int
+    sim_time_s: float
+    max_tracking_err_rad: float
+    final_q: np.ndarray
+
+
+def _lookup(model: mujoco.MjModel, obj: mujoco.mjtObj, names, kind: str) -> np.ndarray:
+    ids = []
+    for name in names:
+        idx = mujoco.mj_name2id(model, obj, name)
+        if idx < 0:
+            have = [mujoco.mj_id2name(model, obj, i) for i in range(_count(model, obj))]
+            raise RobotError(f"model has no {kind} named {name!r}; it has {have}")
+        ids.append(idx)
+    return np.array(ids, dtype=int)
+
+
+def _count(model: mujoco.MjModel, obj: mujoco.mjtObj) -> int:
+    return {
+        mujoco.mjtObj.mjOBJ_JOINT: model.njnt,
+        mujoco.mjtObj.mjOBJ_ACTUATOR: model.nu,
+        mujoco.mjtObj.mjOBJ_GEOM: model.ngeom,
+        mujoco.mjtObj.mjOBJ_SITE: model.nsite,
+    }[obj]
+
+
+class ArmController:
+    """Drive the arm and gripper of a compiled scene model (objects with free joints are fine).
+
+    ``sim_time_s`` accumulates the simulated time consumed by every method that steps physics.
+    """
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        self.model = model
+        self.data = data
+        J, A = mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_ACTUATOR
+        joints = _lookup(model, J, ARM_JOINTS, "joint")
+        fingers = _lookup(model, J, FINGER_JOINTS, "joint")
+        self._qadr = model.jnt_qposadr[joints]
+        self._vadr = model.jnt_dofadr[joints]
+        self._finger_qadr = model.jnt_qposadr[fingers]
+        self._finger_vadr = model.jnt_dofadr[fingers]
+        self._act = _lookup(model, A, ARM_ACTUATORS, "actuator")
+        self._grip = int(_lookup(model, A, (GRIPPER_ACTUATOR,), "actuator")[0])
+        self._pads = _lookup(model, mujoco.mjtObj.mjOBJ_GEOM, PAD_GEOMS, "geom")
+        self._tcp = int(_lookup(model, mujoco.mjtObj.mjOBJ_SITE, (TCP_SITE,), "site")[0])
+        kp = model.actuator_gainprm[self._act, 0]
+        kv = -model.actuator_biasprm[self._act, 2]
+        self._kp = kp
+        self._vel_ff = kv / kp  # [s]
+        self._acc_full = np.zeros(model.nv)
+        self._tau_full = np.zeros(model.nv)
+        self._home_key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
+        self.sim_time_s = 0.0
+
+    # ------------------------------------------------------------------ state
+    def reset_home(self) -> None:
+        """Put arm and gripper at the ``home`` keyframe (ready pose, gripper open); objects keep their state."""
+        d, m = self.data, self.model
+        if self._home_key >= 0:
+            key_q = m.key_qpos[self._home_key]
+            key_ctrl = m.key_ctrl[self._home_key]
+            d.qpos[self._qadr] = key_q[self._qadr]
+            d.qpos[self._finger_qadr] = key_q[self._finger_qadr]
+            d.ctrl[self._act] = key_ctrl[self._act]
+            d.ctrl[self._grip] = key_ctrl[self._grip]
+        else:
+            d.qpos[self._qadr] = READY_Q
+            d.qpos[self._finger_qadr] = GRIPPER_MAX_WIDTH_M / 2
+            d.ctrl[self._act] = READY_Q
+            d.ctrl[self._grip] = GRIPPER_MAX_WIDTH_M
+        d.qvel[self._vadr] = 0.0
+        d.qvel[self._finger_vadr] = 0.0
+        d.qacc_warmstart[:] = 0.0
+        mujoco.mj_forward(m, d)
+
+    def q(self) -> np.ndarray:
+        """Arm joint angles (7,) [rad]."""
+        return self.data.qpos[self._qadr].copy()
+
+    def qd(self) -> np.ndarray:
+        """Arm joint velocities (7,) [rad/s]."""
+        return self.data.qvel[self._vadr].copy()
+
+    def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """tcp position (3,) [m] and rotation matrix (3, 3) for the current qpos."""
+        mujoco.mj_kinematics(self.model, self.data)
+        return self.data.site_xpos[self._tcp].copy(), self.data.site_xmat[self._tcp].reshape(3, 3).copy()
+
+    # ------------------------------------------------------------------ stepping
+    def _warning_counts(self) -> np.ndarray:
+        return np.array([self.data.warning[int(w)].number for w in _BAD_WARNINGS])
+
+    def _step(self, on_step: StepCallback | None, warn0: np.ndarray) -> str:
+        """One physics step; returns '' or why the state became unusable."""
+        mujoco.mj_step(self.model, self.data)
+        self.sim_time_s += self.model.opt.timestep
+        if on_step is not None:
+            on_step(self.data)
+        if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))):
+            return "unstable: non-finite state"
+        warn = self._warning_counts()
+        if np.any(warn > warn0):
+            names = [w.name for w, a, b in zip(_BAD_WARNINGS, warn, warn0, strict=True) if a > b]
+            return f"unstable: MuJoCo warning {', '.join(names)}"
+        return ""
+
+    def _inertia_ff(self, qdd: np.ndarray) -> np.ndarray:
+        """Position offset [rad] that makes each servo add the torque ``M(q) qdd`` [N m]."""
+        self._acc_full[self._vadr] = qdd
+        mujoco.mj_mulM(self.model, self.data, self._tau_full, self._acc_full)
+        return self._tau_full[self._vadr] / self._kp
+
+    def execute(self, traj: JointTrajectory, on_step: StepCallback | None = None) -> ExecResult:
+        """Stream ``traj`` into the arm actuators, one physics step per ``model.opt.timestep``.
+
+        Setpoints are held between samples when ``traj.dt`` differs from the timestep. ``on_step(data)`` is
+        called after every step. Stops early (``success=False``) if the state becomes non-finite or MuJoCo
+        raises a bad-state warning.
+        """
+        ts = float(self.model.opt.timestep)
+        n_steps = max(1, int(np.ceil(traj.duration_s / ts - 1e-9)))
+        warn0 = self._warning_counts()
+        max_err = 0.0
+        reason = ""
+        steps = 0
+        last = len(traj) - 1
+        for k in range(n_steps):
+            i = min(int(np.floor(k * ts / traj.dt + 1e-9)), last)
+            self.data.ctrl[self._act] = traj.q[i] + self._vel_ff * traj.qd[i] + self._inertia_ff(traj.qdd[i])
+            reason = self._step(on_step, warn0)
+            steps = k + 1
+            if reason:
+                break
+            j = min(int(np.floor((k + 1) * ts / traj.dt + 1e-9)), last)
+            max_err = max(max_err, float(np.max(np.abs(self.data.qpos[self._qadr] - traj.q[j]))))
+        if not reason:
+            self.data.ctrl[self._act] = traj.q[last]
+        return ExecResult(
+            success=reason == "",
+            reason=reason,
+            steps=steps,
+            sim_time_s=steps * ts,
+            max_tracking_err_rad=max_err,
+            final_q=self.q(),
+        )
+
+    def settle(self, seconds: float, on_step: StepCallback | None = None) -> bool:
+        """Step physics for ``seconds`` [s] holding the current commands; False if it became unstable."""
+        warn0 = self._warning_counts()
+        for _ in range(int(round(seconds / self.model.opt.timestep))):
+            if self._step(on_step, warn0):
+                return False
+        return True
+
+    # ------------------------------------------------------------------ gripper
+    def set_gripper(self, width_m: float) -> None:
+        """Command an opening width [m], clipped to [0, GRIPPER_MAX_WIDTH_M]."""
+        if not np.isfinite(width_m):
+            raise RobotError(f"gripper width must be finite, got {width_m!r}")
+        self.data.ctrl[self._grip] = float(np.clip(width_m, 0.0, GRIPPER_MAX_WIDTH_M))
+
+    def gripper_width(self) -> float:
+        """Current opening between the pads [m]."""
+        return float(np.sum(self.data.qpos[self._finger_qadr]))
+
+    def _move_gripper(self, width_m: float, max_s: float, on_step: StepCallback | None) -> float:
+        self.set_gripper(width_m)
+        ts = self.model.opt.timestep
+        warn0 = self._warning_counts()
+        still = 0
+        min_steps = int(round(0.05 / ts))
+        for k in range(int(round(max_s / ts))):
+            if self._step(on_step, warn0):
+                break
+            if float(np.max(np.abs(self.data.qvel[self._finger_vadr]))) < 2e-3:
+                still += 1
+            else:
+                still = 0
+            if k >= min_steps and still >= 10:
+                break
+        return self.gripper_width()
+
+    def close_gripper(self, max_s: float = 1.0, on_step: StepCallback | None = None) -> float:
+        """Command width 0 and step until the fingers stop (or ``max_s`` [s]); returns the width [m]."""
+        return self._move_gripper(0.0, max_s, on_step)
+
+    def open_gripper(self, max_s: float = 1.0, on_step: StepCallback | None = None) -> float:
+        """Command the full opening and step until the fingers stop; returns the width [m]."""
+        return self._move_gripper(GRIPPER_MAX_WIDTH_M, max_s, on_step)
+
+    def pad_contacts(self) -> set[int]:
+        """Ids of the bodies touched by both finger pads (e.g. a grasped object)."""
+        d = self.data
+        left_pad, right_pad = int(self._pads[0]), int(self._pads[1])
+        touched: tuple[set[int], set[int]] = (set(), set())
+        geom_body = self.model.geom_bodyid
+        for c in d.contact[: d.ncon]:
+            g1, g2 = int(c.geom1), int(c.geom2)
+            for side, pad in enumerate((left_pad, right_pad)):
+                if g1 == pad:
+                    touched[side].add(int(geom_body[g2]))
+                elif g2 == pad:
+                    touched[side].add(int(geom_body[g1]))
+        return touched[0] & touched[1]
+
+    def is_holding(self, body_id: int) -> bool:
+        """True when both pads touch ``body_id`` and the gripper is not fully closed."""
+        return int(body_id) in self.pad_contacts() and self.gripper_width() > 1e-3
