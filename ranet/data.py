@@ -1,0 +1,365 @@
+"""Cornell and Jacquard readers, splits, network-input geometry, normalisation and augmentation.
+
+Layouts read (the public ones):
+
+- Cornell: ``NN/pcdXXXXr.png`` (RGB), ``NN/pcdXXXXd.tiff`` (depth), ``NN/pcdXXXXcpos.txt`` (positive
+  grasps: four ``x y`` lines per rectangle, the first edge spanning the opening; rectangles with NaNs skipped).
+  Object ids come from an optional ``index.json`` (``{"scenes": {"pcd0100": {"object_ids": [...]}}}``).
+- Jacquard: ``<scene>_<id>_RGB.png`` (or the original ``<id>_<scene>_RGB.png`` inside a ``<scene>/``
+  folder), ``_perfect_depth.tiff`` / ``_stereo_depth.tiff`` (metres), ``_mask.png``, ``_grasps.txt`` with
+  ``x;y;θ;opening;jaw`` lines (θ in degrees, measured from +x towards +y of the image, i.e. clockwise on the
+  screen because y points down). The object id of a scene is its name unless the folder root has an
+  ``index.json`` ``{"scenes": {"<scene>": {"object_ids": [...]}}}``.
+
+Image angle convention: see :mod:`ranet.grasp` (counter-clockwise on screen, (-π/2, π/2]); Jacquard's θ is
+converted by :func:`jacquard_angle_to_image`.
+
+Network input (shared by training, evaluation and :class:`ranet.detector.GraspDetector`): the centred square
+of side min(H, W) (a fixed crop, never centred on the labels), resized to ``size`` (224). Depth holes (NaN,
+≤ 0) are filled with the nearest valid value; depth becomes ``clip((d - mean(d)) / depth_scale_m, ±1)``; RGB
+becomes ``rgb / 255 - per-image channel mean``. Channels: ``d`` → [depth], ``rgb`` → [r, g, b],
+``rgbd`` → [depth, r, g, b]. Augmentation (training only): random rotation, zoom and shift of that crop.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+from scipy import ndimage
+
+from ranet.errors import RanetError
+from ranet.grasp import Grasp2D, wrap_angle
+
+FORMATS = ("jacquard", "cornell")
+SPLITS = ("image", "object", "all")
+INPUTS = {"d": 1, "rgb": 3, "rgbd": 4}
+DEPTH_FILES = ("perfect_depth", "stereo_depth")
+
+
+def jacquard_angle_to_image(theta_deg: float) -> float:
+    """Jacquard file angle [deg] (clockwise on screen) → image angle [rad] in (-π/2, π/2]."""
+    return wrap_angle(-math.radians(theta_deg))
+
+
+def image_angle_to_jacquard(angle: float) -> float:
+    """Image angle [rad] → Jacquard file angle [deg] (inverse of :func:`jacquard_angle_to_image`)."""
+    return -math.degrees(wrap_angle(angle))
+
+
+@dataclass(frozen=True)
+class Normalization:
+    """How images become network input (stored in every checkpoint)."""
+
+    depth_scale_m: float = 0.1  # depth offsets from the image mean are divided by this [m]
+    depth_clip: float = 1.0  # then clipped to ±depth_clip
+    input: str = "rgbd"  # "d", "rgb" or "rgbd"
+    size: int = 224  # network input side [px]
+
+    def __post_init__(self) -> None:
+        if self.input not in INPUTS:
+            raise RanetError(f"unknown input {self.input!r}; choose one of {', '.join(INPUTS)}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Normalization:
+        try:
+            return cls(**data)
+        except TypeError as exc:
+            raise RanetError(f"bad normalization in config: {exc}") from None
+
+
+@dataclass
+class Sample:
+    """One labelled image in its original pixel coordinates."""
+
+    name: str
+    rgb: np.ndarray  # (H, W, 3) uint8
+    depth: np.ndarray  # (H, W) float32 metres, holes filled
+    grasps: list[Grasp2D]
+    object_ids: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Entry:
+    name: str
+    rgb_path: str
+    depth_path: str
+    grasp_path: str
+    object_ids: tuple[str, ...] = ()
+
+
+def fill_depth(depth: np.ndarray) -> np.ndarray:
+    """Replace NaN / inf / ≤ 0 depth with the nearest valid value (all invalid → zeros)."""
+    d = np.asarray(depth, dtype=np.float32)
+    bad = ~np.isfinite(d) | (d <= 0)
+    if not bad.any():
+        return d
+    if bad.all():
+        return np.zeros_like(d)
+    idx = ndimage.distance_transform_edt(bad, return_distances=False, return_indices=True)
+    return d[tuple(idx)]
+
+
+def _read_image(path: str, flags: int) -> np.ndarray:
+    img = cv2.imread(path, flags)
+    if img is None:
+        raise RanetError(f"cannot read image {path!r}")
+    return img
+
+
+def read_rgb(path: str) -> np.ndarray:
+    return cv2.cvtColor(_read_image(path, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+
+
+def read_depth(path: str) -> np.ndarray:
+    d = _read_image(path, cv2.IMREAD_UNCHANGED)
+    if d.ndim != 2:
+        raise RanetError(f"depth image {path!r} has shape {d.shape}, expected (H, W)")
+    return fill_depth(d.astype(np.float32))
+
+
+def read_cornell_grasps(path: str) -> list[Grasp2D]:
+    vals = []
+    with open(path) as f:
+        for line in f:
+            parts = line.split()
+            if len(parts) == 2:
+                vals.append([float(parts[0]), float(parts[1])])
+    out = []
+    for i in range(0, len(vals) - len(vals) % 4, 4):
+        rect = np.array(vals[i:i + 4])
+        if np.isfinite(rect).all():
+            out.append(Grasp2D.from_rectangle(rect))
+    return out
+
+
+def read_jacquard_grasps(path: str) -> list[Grasp2D]:
+    out = []
+    with open(path) as f:
+        for n, line in enumerate(f, 1):
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                x, y, theta, opening, jaw = (float(v) for v in line.split(";")[:5])
+            except ValueError:
+                raise RanetError(f"{path}:{n}: expected 'x;y;theta;opening;jaw', got {line!r}") from None
+            out.append(Grasp2D((x, y), jacquard_angle_to_image(theta), opening, jaw))
+    return out
+
+
+def _read_index(root: Path) -> dict[str, tuple[str, ...]]:
+    path = root / "index.json"
+    if not path.is_file():
+        return {}
+    try:
+        scenes = json.loads(path.read_text())["scenes"]
+        return {str(k): tuple(str(o) for o in v.get("object_ids", [])) for k, v in scenes.items()}
+    except (ValueError, KeyError, AttributeError, TypeError) as exc:
+        raise RanetError(f"bad {path}: expected {{'scenes': {{name: {{'object_ids': [...]}}}}}} ({exc})") from None
+
+
+class GraspDataset:
+    """A list of :class:`Entry` plus a reader for them (see :func:`open_dataset`)."""
+
+    format = ""
+
+    def __init__(self, root: str | os.PathLike, entries: list[Entry]) -> None:
+        self.root = str(root)
+        self.entries = entries
+        if not entries:
+            raise RanetError(f"no {self.format} images found under {self.root!r}")
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+    def read_grasps(self, path: str) -> list[Grasp2D]:
+        raise NotImplementedError
+
+    def load(self, entry: Entry) -> Sample:
+        return Sample(entry.name, read_rgb(entry.rgb_path), read_depth(entry.depth_path),
+                      self.read_grasps(entry.grasp_path), entry.object_ids)
+
+
+class CornellDataset(GraspDataset):
+    format = "cornell"
+
+    def __init__(self, root: str | os.PathLike) -> None:
+        root = Path(root)
+        index = _read_index(root)
+        entries = []
+        for cpos in sorted(root.glob("*/pcd*cpos.txt")):
+            stem = cpos.name[: -len("cpos.txt")]
+            rgb, depth = cpos.with_name(stem + "r.png"), cpos.with_name(stem + "d.tiff")
+            if rgb.is_file() and depth.is_file():
+                entries.append(Entry(stem, str(rgb), str(depth), str(cpos), index.get(stem, ())))
+        super().__init__(root, entries)
+
+    def read_grasps(self, path: str) -> list[Grasp2D]:
+        return read_cornell_grasps(path)
+
+
+def _jacquard_scene(path: Path) -> tuple[str, str]:
+    """(scene, image id) of a ``..._RGB.png`` file in either naming order."""
+    parts = path.name[: -len("_RGB.png")].split("_")
+    if len(parts) > 1 and parts[0].isdigit() and "_".join(parts[1:]) == path.parent.name:
+        return "_".join(parts[1:]), parts[0]  # original Jacquard: <scene>/<id>_<scene>_RGB.png
+    if len(parts) > 1 and parts[-1].isdigit():
+        return "_".join(parts[:-1]), parts[-1]
+    if len(parts) > 1 and parts[0].isdigit():
+        return "_".join(parts[1:]), parts[0]
+    return "_".join(parts), ""
+
+
+class JacquardDataset(GraspDataset):
+    format = "jacquard"
+
+    def __init__(self, root: str | os.PathLike, depth: str = "perfect_depth") -> None:
+        if depth not in DEPTH_FILES:
+            raise RanetError(f"unknown depth file {depth!r}; choose one of {', '.join(DEPTH_FILES)}")
+        root = Path(root)
+        index = _read_index(root)
+        entries = []
+        for rgb in sorted(root.rglob("*_RGB.png")):
+            stem = str(rgb)[: -len("_RGB.png")]
+            dpath, gpath = Path(f"{stem}_{depth}.tiff"), Path(f"{stem}_grasps.txt")
+            if not (dpath.is_file() and gpath.is_file()):
+                continue
+            scene, _ = _jacquard_scene(rgb)
+            entries.append(Entry(Path(stem).name, str(rgb), str(dpath), str(gpath), index.get(scene, (scene,))))
+        super().__init__(root, entries)
+
+    def read_grasps(self, path: str) -> list[Grasp2D]:
+        return read_jacquard_grasps(path)
+
+
+def open_dataset(root: str | os.PathLike, format: str, depth: str = "perfect_depth") -> GraspDataset:
+    """Open a dataset folder; ``format`` is "jacquard" or "cornell"."""
+    if format not in FORMATS:
+        raise RanetError(f"unknown dataset format {format!r}; choose one of {', '.join(FORMATS)}")
+    if not os.path.isdir(root):
+        raise RanetError(f"dataset folder {os.fspath(root)!r} does not exist")
+    return CornellDataset(root) if format == "cornell" else JacquardDataset(root, depth)
+
+
+def split_entries(entries: list[Entry], split: str, seed: int = 0,
+                  test_fraction: float = 0.2) -> tuple[list[Entry], list[Entry]]:
+    """(train, test). ``image``: seeded shuffle of images; ``object``: seeded shuffle of object ids, images
+    whose objects are all on one side go there (mixed images are dropped), so no object is on both sides;
+    ``all``: every image in test (and train)."""
+    if split not in SPLITS:
+        raise RanetError(f"unknown split {split!r}; choose one of {', '.join(SPLITS)}")
+    if split == "all":
+        return list(entries), list(entries)
+    rng = np.random.default_rng(seed)
+    if split == "image":
+        order = rng.permutation(len(entries))
+        n_test = max(1, int(round(test_fraction * len(entries))))
+        test = sorted(order[:n_test].tolist())
+        train = sorted(order[n_test:].tolist())
+        return [entries[i] for i in train], [entries[i] for i in test]
+    if any(not e.object_ids for e in entries):
+        raise RanetError("the object-wise split needs object ids: add an index.json "
+                         "{'scenes': {name: {'object_ids': [...]}}} at the dataset root")
+    objects = sorted({o for e in entries for o in e.object_ids})
+    if len(objects) < 2:
+        raise RanetError(f"the object-wise split needs at least 2 objects, found {len(objects)}")
+    order = rng.permutation(len(objects))
+    n_test = max(1, int(round(test_fraction * len(objects))))
+    test_objects = {objects[i] for i in order[:n_test]}
+    train = [e for e in entries if not test_objects.intersection(e.object_ids)]
+    test = [e for e in entries if test_objects.issuperset(e.object_ids)]
+    return train, test
+
+
+# ---------------------------------------------------------------- geometry, normalisation, augmentation
+
+def base_transform(height: int, width: int, size: int) -> np.ndarray:
+    """3×3 affine: original pixels → network input (centred square crop of side min(H, W), resized)."""
+    side = min(height, width)
+    s = size / side
+    ox, oy = (width - side) / 2, (height - side) / 2
+    return np.array([[s, 0, -s * ox], [0, s, -s * oy], [0, 0, 1]], dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class Augmentation:
+    """Random similarity transforms applied around the base crop (training only)."""
+
+    max_rotation: float = math.pi  # [rad], uniform in ±max_rotation
+    zoom: tuple[float, float] = (0.85, 1.15)  # scale factor range
+    max_shift: float = 0.1  # fraction of the input size
+    enabled: bool = True
+
+
+def augmentation_transform(size: int, rng: np.random.Generator, aug: Augmentation) -> np.ndarray:
+    """3×3 affine in network-input pixels: rotate / zoom about the centre, then shift."""
+    a = rng.uniform(-aug.max_rotation, aug.max_rotation)
+    z = rng.uniform(*aug.zoom)
+    t = rng.uniform(-aug.max_shift, aug.max_shift, size=2) * size
+    c = (size - 1) / 2
+    cos, sin = math.cos(a) * z, math.sin(a) * z
+    # rotation counter-clockwise on screen by a (v down): u' = cos·du + sin·dv, v' = -sin·du + cos·dv
+    return np.array([[cos, sin, c - cos * c - sin * c + t[0]],
+                     [-sin, cos, c + sin * c - cos * c + t[1]], [0, 0, 1]])
+
+
+def transform_grasp(g: Grasp2D, m: np.ndarray) -> Grasp2D:
+    """A grasp mapped through a 3×3 similarity transform (angle, sizes and centre)."""
+    scale = math.sqrt(abs(np.linalg.det(m[:2, :2])))
+    u, v = (m @ np.array([g.center[0], g.center[1], 1.0]))[:2]
+    du, dv = m[:2, :2] @ np.array([math.cos(g.angle), -math.sin(g.angle)])
+    return Grasp2D((float(u), float(v)), wrap_angle(math.atan2(-dv, du)), g.width_px * scale, g.jaw_px * scale,
+                   g.quality)
+
+
+def warp(rgb: np.ndarray, depth: np.ndarray, m: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
+    mat = m[:2].astype(np.float64)
+    rgb_w = cv2.warpAffine(rgb, mat, (size, size), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    d_w = cv2.warpAffine(depth, mat, (size, size), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return rgb_w, d_w
+
+
+def normalize(rgb: np.ndarray, depth: np.ndarray, norm: Normalization) -> np.ndarray:
+    """(C, S, S) float32 network input from an (S, S) crop (depth holes must already be filled)."""
+    chans = []
+    if norm.input in ("d", "rgbd"):
+        d = depth.astype(np.float32)
+        d = np.clip((d - d.mean()) / norm.depth_scale_m, -norm.depth_clip, norm.depth_clip)
+        chans.append(d[None])
+    if norm.input in ("rgb", "rgbd"):
+        c = rgb.astype(np.float32) / 255.0
+        c -= c.reshape(-1, 3).mean(axis=0)
+        chans.append(c.transpose(2, 0, 1))
+    return np.ascontiguousarray(np.concatenate(chans, axis=0))
+
+
+@dataclass
+class Prepared:
+    x: np.ndarray  # (C, S, S) float32
+    grasps: list[Grasp2D]  # in network-input pixels
+    transform: np.ndarray  # 3×3, original pixels → network input
+    name: str = ""
+    extra: dict = field(default_factory=dict)
+
+
+def prepare(sample: Sample, norm: Normalization, rng: np.random.Generator | None = None,
+            aug: Augmentation | None = None) -> Prepared:
+    """Network input and grasps for one sample; augmented only if both ``rng`` and ``aug`` are given."""
+    h, w = sample.depth.shape
+    m = base_transform(h, w, norm.size)
+    if rng is not None and aug is not None and aug.enabled:
+        m = augmentation_transform(norm.size, rng, aug) @ m
+    rgb, depth = warp(sample.rgb, sample.depth, m, norm.size)
+    grasps = [transform_grasp(g, m) for g in sample.grasps]
+    grasps = [g for g in grasps if 0 <= g.center[0] < norm.size and 0 <= g.center[1] < norm.size]
+    return Prepared(normalize(rgb, depth, norm), grasps, m, sample.name)
+

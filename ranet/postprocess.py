@@ -1,0 +1,81 @@
+"""From network maps to grasps: Gaussian filtering and peak detection.
+
+The angle is never filtered directly (it wraps at ±π/2): the cos 2θ and sin 2θ maps are filtered and the angle
+is recovered with ``atan2``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from ranet.grasp import Grasp2D
+from ranet.targets import angle_from_maps, decode_width
+
+
+@dataclass(frozen=True)
+class PostprocessConfig:
+    sigma_quality: float = 8.0  # Gaussian σ [px] on the quality map
+    sigma_angle: float = 2.0  # on the cos 2θ / sin 2θ maps
+    sigma_width: float = 1.0  # on the width map
+    min_distance: int = 10  # minimum distance between two peaks [px]
+    threshold: float = 0.3  # minimum (filtered) quality of a peak
+    jaw_ratio: float = 0.5  # jaw size of a detected grasp = jaw_ratio × opening width
+
+
+@dataclass
+class FilteredMaps:
+    """Filtered maps at the network resolution (H, W): quality, angle [rad], opening width [px]."""
+
+    quality: np.ndarray
+    angle: np.ndarray
+    width_px: np.ndarray
+
+
+def _smooth(a: np.ndarray, sigma: float) -> np.ndarray:
+    a = np.asarray(a, dtype=np.float32)
+    return ndimage.gaussian_filter(a, sigma, mode="nearest") if sigma > 0 else a
+
+
+def filter_maps(quality: np.ndarray, cos2: np.ndarray, sin2: np.ndarray, width: np.ndarray,
+                config: PostprocessConfig = PostprocessConfig()) -> FilteredMaps:
+    """Filter (H, W) network maps (width still encoded) and decode angle and width."""
+    q = _smooth(quality, config.sigma_quality)
+    ang = angle_from_maps(_smooth(cos2, config.sigma_angle), _smooth(sin2, config.sigma_angle))
+    return FilteredMaps(q, ang.astype(np.float32), decode_width(_smooth(width, config.sigma_width)))
+
+
+def find_peaks(quality: np.ndarray, min_distance: int = 10, threshold: float = 0.3,
+               max_peaks: int | None = None) -> list[tuple[int, int]]:
+    """Local maxima ``(v, u)`` of ``quality`` ≥ ``threshold``, best first, at least ``min_distance`` apart."""
+    size = 2 * min_distance + 1
+    local_max = quality == ndimage.maximum_filter(quality, size=size, mode="constant", cval=-np.inf)
+    vs, us = np.nonzero(local_max & (quality >= threshold))
+    order = np.argsort(-quality[vs, us], kind="stable")
+    peaks: list[tuple[int, int]] = []
+    for i in order:
+        v, u = int(vs[i]), int(us[i])
+        if all((v - pv) ** 2 + (u - pu) ** 2 >= min_distance ** 2 for pv, pu in peaks):
+            peaks.append((v, u))
+            if max_peaks is not None and len(peaks) >= max_peaks:
+                break
+    return peaks
+
+
+def grasps_from_maps(maps: FilteredMaps, config: PostprocessConfig = PostprocessConfig(),
+                     max_grasps: int | None = 5) -> list[Grasp2D]:
+    """Grasps at the peaks of the filtered quality map, best first, in map pixel coordinates."""
+    out = []
+    for v, u in find_peaks(maps.quality, config.min_distance, config.threshold, max_grasps):
+        width = float(maps.width_px[v, u])
+        out.append(Grasp2D((float(u), float(v)), float(maps.angle[v, u]), width, width * config.jaw_ratio,
+                           float(maps.quality[v, u])))
+    return out
+
+
+def detect_grasps(quality: np.ndarray, cos2: np.ndarray, sin2: np.ndarray, width: np.ndarray,
+                  config: PostprocessConfig = PostprocessConfig(), max_grasps: int | None = 5) -> list[Grasp2D]:
+    """Filter + peaks in one call."""
+    return grasps_from_maps(filter_maps(quality, cos2, sin2, width, config), config, max_grasps)
