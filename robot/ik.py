@@ -131,9 +131,7 @@ class IKSolver:
         self.configuration = mink.Configuration(self.model)
         self._q_full = self.model.qpos0.copy()
         self._q_full[self._finger_qadr] = 0.04  # open fingers: the widest footprint
-        self.frame_task = mink.FrameTask(
-            TCP_SITE, "site", position_cost=1.0, orientation_cost=1.0, lm_damping=1e-3
-        )
+        self.frame_task = mink.FrameTask(TCP_SITE, "site", position_cost=1.0, orientation_cost=1.0, lm_damping=1e-3)
         self.posture_task = mink.PostureTask(self.model, cost=posture_cost)
         self.limits = [
             mink.ConfigurationLimit(self.model, min_distance_from_limits=0.01),
@@ -160,9 +158,7 @@ class IKSolver:
         """Smallest signed distance [m] from a guarded geom to the table at the current configuration."""
         data = self.configuration.data
         fromto = np.empty(6)
-        return min(
-            mujoco.mj_geomDistance(self.model, data, g, self._table_id, 1.0, fromto) for g in self._guarded
-        )
+        return min(mujoco.mj_geomDistance(self.model, data, g, self._table_id, 1.0, fromto) for g in self._guarded)
 
     def best_yaw(self, yaw_rad: float, target_pos: np.ndarray, q_ref: np.ndarray | None = None) -> float:
         """Of ``yaw_rad`` and ``yaw_rad + pi`` (the same parallel-jaw grasp), the one needing the least
@@ -170,9 +166,7 @@ class IKSolver:
         q_ref = READY_Q if q_ref is None else np.asarray(q_ref, dtype=float)
         return self._yaw_candidates(yaw_rad, np.asarray(target_pos, dtype=float), q_ref)[0][0]
 
-    def _yaw_candidates(
-        self, yaw_rad: float, target_pos: np.ndarray, q_ref: np.ndarray
-    ) -> list[tuple[float, float]]:
+    def _yaw_candidates(self, yaw_rad: float, target_pos: np.ndarray, q_ref: np.ndarray) -> list[tuple[float, float]]:
         """[(yaw, predicted q7)] best first. Joint 7 turns the tcp about its z axis (world -z for a
         top-down pose), so yaw changes by -dq7; turning the base to the target's azimuth adds to it."""
         pos, rot = self.fk(q_ref)
@@ -204,8 +198,7 @@ class IKSolver:
         quat = np.asarray(target_quat_wxyz, dtype=float).reshape(-1)
         if target_pos.shape != (3,) or quat.shape != (4,):
             raise RobotError(
-                f"target_pos must have shape (3,) and target_quat_wxyz (4,), got {target_pos.shape} "
-                f"and {quat.shape}"
+                f"target_pos must have shape (3,) and target_quat_wxyz (4,), got {target_pos.shape} and {quat.shape}"
             )
         norm = np.linalg.norm(quat)
         if not np.all(np.isfinite(quat)) or norm < 1e-9 or not np.all(np.isfinite(target_pos)):
@@ -239,9 +232,7 @@ class IKSolver:
             if len(tasks) == 2 and pos_err < 0.01 and rot_err < math.radians(3.0):
                 tasks = [self.frame_task]  # close: refine without the posture bias
             try:
-                vel = mink.solve_ik(
-                    self.configuration, tasks, 1.0, self.solver, damping=1e-9, limits=self.limits
-                )
+                vel = mink.solve_ik(self.configuration, tasks, 1.0, self.solver, damping=1e-9, limits=self.limits)
             except mink.NoSolutionFound:
                 try:  # e.g. already in contact with the table: drop the collision limit once
                     vel = mink.solve_ik(

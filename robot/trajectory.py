@@ -85,9 +85,7 @@ def plan_joint_trajectory(
     bad = np.flatnonzero((q1 < JOINT_LOWER - 1e-9) | (q1 > JOINT_UPPER + 1e-9))
     if bad.size:
         j = int(bad[0])
-        raise RobotError(
-            f"goal joint{j + 1} = {q1[j]:.4f} rad is outside [{JOINT_LOWER[j]}, {JOINT_UPPER[j]}]"
-        )
+        raise RobotError(f"goal joint{j + 1} = {q1[j]:.4f} rad is outside [{JOINT_LOWER[j]}, {JOINT_UPPER[j]}]")
 
     frac = float(speed_fraction)
     inp = InputParameter(_DOF)

@@ -116,8 +116,9 @@ def test_unstable_state_is_reported():
 
 
 def test_missing_names_are_listed():
-    model = mujoco.MjModel.from_xml_string("<mujoco><worldbody><body><joint name='j'/>"
-                                           "<geom size='0.1'/></body></worldbody></mujoco>")
+    model = mujoco.MjModel.from_xml_string(
+        "<mujoco><worldbody><body><joint name='j'/><geom size='0.1'/></body></worldbody></mujoco>"
+    )
     with pytest.raises(RobotError, match="joint1.*'j'"):
         ArmController(model, mujoco.MjData(model))
 
