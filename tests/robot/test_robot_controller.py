@@ -103,7 +103,8 @@ def test_home_is_stable_and_objects_are_kept():
     assert ctrl.sim_time_s == pytest.approx(1.0)
 
 
-def test_unstable_state_is_reported():
+def test_unstable_state_is_reported(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo appends the warning to ./MUJOCO_LOG.TXT
     model, data = make_scene()
     ctrl = ArmController(model, data)
     ctrl.reset_home()
