@@ -1,0 +1,75 @@
+"""Train RANET (or a baseline) on a Cornell or Jacquard-layout dataset.
+
+Examples::
+
+    python -m pipelines.train --dataset data/sim --format jacquard --split image --input rgbd \
+        --epochs 30 --batch-size 8 --out runs/ranet_rgbd
+    python -m pipelines.train --dataset data/cornell --format cornell --split image --no-mac --out runs/no_mac
+    python -m pipelines.train --dataset data/sim --arch grconvnet --epochs 5 --out runs/grconvnet
+    python -m pipelines.train --dataset data/sim --out runs/ranet_rgbd --epochs 40 --resume
+
+Writes ``model.safetensors`` + ``config.json`` (best validation epoch), ``metrics.json``,
+``training_curve.png`` and resume state into ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from collections.abc import Sequence
+
+from pipelines._cli import PipelineError, ensure_writable_dir, run_cli
+from ranet.data import DEPTH_FILES, FORMATS, INPUTS, SPLITS
+from ranet.model import ARCHS
+from ranet.train import TrainConfig, train
+
+__all__ = ["TrainConfig", "train", "main"]
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that raises a one-line :class:`PipelineError` instead of printing usage and exiting."""
+
+    def error(self, message: str):
+        raise PipelineError(f"{message} (see --help)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="python -m pipelines.train", description=__doc__.split("\n")[0])
+    p.add_argument("--dataset", required=True, help="dataset folder")
+    p.add_argument("--format", default="jacquard", help=f"one of {', '.join(FORMATS)}")
+    p.add_argument("--split", default="image", help=f"one of {', '.join(SPLITS)}")
+    p.add_argument("--input", default="rgbd", help=f"one of {', '.join(INPUTS)}")
+    p.add_argument("--epochs", type=int, default=10)
+    p.add_argument("--batch-size", type=int, default=8)
+    p.add_argument("--lr", type=float, default=1e-4)
+    p.add_argument("--out", required=True, help="run folder")
+    p.add_argument("--arch", default="ranet", help=f"one of {', '.join(ARCHS)}")
+    p.add_argument("--base-width", type=int, default=32)
+    for name in ("hc", "mac", "ca"):
+        p.add_argument(f"--{name}", action=argparse.BooleanOptionalAction, default=True,
+                       help=f"{name.upper()} module on/off")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--precision", default="bf16", help="bf16 (autocast) or fp32")
+    p.add_argument("--depth", default="perfect_depth", help=f"Jacquard depth file: {', '.join(DEPTH_FILES)}")
+    p.add_argument("--no-augment", dest="augment", action="store_false", help="no training augmentation")
+    p.add_argument("--size", type=int, default=224, help="network input side [px]")
+    p.add_argument("--max-train-images", type=int, default=None)
+    p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument("--no-progress", dest="progress", action="store_false")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    cfg = TrainConfig(**vars(args))  # validates names before anything is written
+    if not os.path.isdir(args.dataset):
+        raise PipelineError(f"dataset folder {args.dataset!r} does not exist")
+    ensure_writable_dir(args.out)
+    metrics = train(cfg)
+    print(f"best val accuracy {metrics['best_val_accuracy']:.3f} at epoch {metrics['best_epoch']}; "
+          f"run in {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(run_cli(main))

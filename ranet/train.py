@@ -1,0 +1,224 @@
+"""Training loop: Huber loss summed over the four maps, Adam, per-epoch rectangle-metric validation.
+
+A run folder holds ``model.safetensors`` + ``config.json`` (best validation epoch so far), ``last.safetensors``
++ ``last.json`` + ``optimizer.safetensors`` (for ``resume``), ``metrics.json`` and ``training_curve.png``.
+Same seed → same run (augmentation and shuffling use ``numpy.random.default_rng([seed, epoch])``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from tqdm import tqdm
+
+from ranet.checkpoint import (
+    load_optimizer,
+    load_state,
+    load_weights_into,
+    read_config,
+    save_checkpoint,
+    save_optimizer,
+)
+from ranet.data import (
+    DEPTH_FILES,
+    FORMATS,
+    INPUTS,
+    SPLITS,
+    Augmentation,
+    Normalization,
+    Sample,
+    open_dataset,
+    prepare,
+    split_entries,
+)
+from ranet.errors import RanetError
+from ranet.grasp import grasp_match
+from ranet.model import ARCHS, RanetConfig, build_model
+from ranet.postprocess import PostprocessConfig, detect_grasps
+from ranet.targets import make_targets
+
+PRECISIONS = ("bf16", "fp32")
+
+
+@dataclass
+class TrainConfig:
+    dataset: str  # dataset folder
+    out: str  # run folder (created)
+    format: str = "jacquard"  # "jacquard" or "cornell"
+    split: str = "image"  # "image", "object" or "all" (train and validate on everything)
+    input: str = "rgbd"  # "d", "rgb" or "rgbd"
+    epochs: int = 10
+    batch_size: int = 8
+    lr: float = 1e-4  # Adam learning rate
+    arch: str = "ranet"  # "ranet", "ggcnn2" or "grconvnet"
+    base_width: int = 32
+    hc: bool = True
+    mac: bool = True
+    ca: bool = True
+    seed: int = 0
+    precision: str = "bf16"  # autocast dtype of forward/backward on the CPU ("fp32" to disable)
+    resume: bool = False  # continue from out/last.safetensors
+    depth: str = "perfect_depth"  # Jacquard depth file: "perfect_depth" or "stereo_depth"
+    test_fraction: float = 0.2
+    augment: bool = True  # random rotation / zoom / shift of training images
+    size: int = 224  # network input side [px]
+    max_train_images: int | None = None  # use only the first N training images (quick runs)
+    num_threads: int | None = None  # torch threads (default: all cores)
+    progress: bool = True  # tqdm progress bar
+
+    def __post_init__(self) -> None:
+        for name, value, valid in (("format", self.format, FORMATS), ("split", self.split, SPLITS),
+                                   ("input", self.input, tuple(INPUTS)), ("arch", self.arch, ARCHS),
+                                   ("precision", self.precision, PRECISIONS), ("depth", self.depth, DEPTH_FILES)):
+            if value not in valid:
+                raise RanetError(f"unknown {name} {value!r}; choose one of {', '.join(valid)}")
+        if self.epochs < 1 or self.batch_size < 1:
+            raise RanetError(f"epochs and batch size must be >= 1, got {self.epochs} and {self.batch_size}")
+        if not self.lr > 0:
+            raise RanetError(f"learning rate must be > 0, got {self.lr}")
+        if self.size % 8:
+            raise RanetError(f"input size must be a multiple of 8, got {self.size}")
+
+
+def _batch(samples: list[Sample], norm: Normalization, rng: np.random.Generator | None,
+           aug: Augmentation | None) -> tuple[torch.Tensor, torch.Tensor, list]:
+    xs, ys, gts = [], [], []
+    for s in samples:
+        p = prepare(s, norm, rng, aug)
+        xs.append(p.x)
+        ys.append(make_targets(p.grasps, (norm.size, norm.size)))
+        gts.append(p.grasps)
+    return torch.from_numpy(np.stack(xs)), torch.from_numpy(np.stack(ys)), gts
+
+
+def grasp_loss(pred, target: torch.Tensor) -> torch.Tensor:
+    """Sum over the four maps of the mean smooth-L1 (Huber) loss."""
+    return sum(F.smooth_l1_loss(p.float(), target[:, i:i + 1]) for i, p in enumerate(pred))
+
+
+@torch.no_grad()
+def evaluate(model: torch.nn.Module, samples: list[Sample], norm: Normalization, precision: str = "bf16",
+             batch_size: int = 8, postprocess: PostprocessConfig = PostprocessConfig()) -> float:
+    """Rectangle-metric accuracy of the best grasp per image (never augmented)."""
+    if not samples:
+        return float("nan")
+    model.eval()
+    correct = 0
+    for i in range(0, len(samples), batch_size):
+        x, _, gts = _batch(samples[i:i + batch_size], norm, None, None)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
+            out = model(x.contiguous(memory_format=torch.channels_last) if precision == "bf16" else x)
+        maps = torch.cat([t.float() for t in out], dim=1).numpy()
+        for m, gt in zip(maps, gts):
+            found = detect_grasps(m[0], m[1], m[2], m[3], postprocess, max_grasps=1)
+            correct += bool(found) and grasp_match(found[0], gt)
+    return correct / len(samples)
+
+
+def _plot(history: list[dict], path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ep = [h["epoch"] for h in history]
+    fig, ax1 = plt.subplots(figsize=(6, 3.5))
+    ax1.plot(ep, [h["train_loss"] for h in history], "b-o", label="train loss")
+    ax1.set_xlabel("epoch")
+    ax1.set_ylabel("train loss", color="b")
+    ax2 = ax1.twinx()
+    ax2.plot(ep, [h["val_accuracy"] for h in history], "r-s", label="val accuracy")
+    ax2.set_ylabel("validation accuracy", color="r")
+    ax2.set_ylim(0, 1)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def train(cfg: TrainConfig) -> dict:
+    """Train (or resume) a run; returns the metrics written to ``out/metrics.json``."""
+    if cfg.num_threads:
+        torch.set_num_threads(cfg.num_threads)
+    torch.manual_seed(cfg.seed)
+    dataset = open_dataset(cfg.dataset, cfg.format, cfg.depth)
+    train_entries, val_entries = split_entries(dataset.entries, cfg.split, cfg.seed, cfg.test_fraction)
+    if cfg.max_train_images:
+        train_entries = train_entries[: cfg.max_train_images]
+    if not train_entries:
+        raise RanetError(f"the {cfg.split!r} split of {cfg.dataset!r} left no training images")
+    train_samples = [dataset.load(e) for e in train_entries]
+    val_samples = [dataset.load(e) for e in val_entries]
+    norm = Normalization(input=cfg.input, size=cfg.size)
+    model_cfg = RanetConfig(in_channels=INPUTS[cfg.input], base_width=cfg.base_width, hc=cfg.hc, mac=cfg.mac,
+                            ca=cfg.ca, arch=cfg.arch)
+    model = build_model(model_cfg)
+    optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    os.makedirs(cfg.out, exist_ok=True)
+    metrics_path = os.path.join(cfg.out, "metrics.json")
+    history: list[dict] = []
+    if cfg.resume:
+        last = os.path.join(cfg.out, "last.safetensors")
+        if not (os.path.isfile(last) and os.path.isfile(metrics_path)):
+            raise RanetError(f"cannot resume: {cfg.out!r} has no last.safetensors / metrics.json")
+        saved_cfg, _, _ = read_config(os.path.join(cfg.out, "last.json"))
+        if saved_cfg != model_cfg:
+            raise RanetError(f"cannot resume: run {cfg.out!r} was trained with {saved_cfg}, not {model_cfg}")
+        load_weights_into(model, load_state(last), last)
+        load_optimizer(os.path.join(cfg.out, "optimizer.safetensors"), optimizer)
+        with open(metrics_path) as f:
+            history = json.load(f)["epochs"]
+    model = model.to(memory_format=torch.channels_last)
+    aug = Augmentation(enabled=cfg.augment)
+    best = max(history, key=lambda h: h["val_accuracy"], default=None)
+    info = {"config": asdict(cfg), "train_images": len(train_samples), "val_images": len(val_samples)}
+    for epoch in range(len(history) + 1, cfg.epochs + 1):
+        t0 = time.perf_counter()
+        rng = np.random.default_rng([cfg.seed, epoch])
+        torch.manual_seed(cfg.seed * 1000 + epoch)
+        order = rng.permutation(len(train_samples))
+        batches = [order[i:i + cfg.batch_size] for i in range(0, len(order), cfg.batch_size)]
+        model.train()
+        total, n = 0.0, 0
+        bar = tqdm(batches, desc=f"epoch {epoch}/{cfg.epochs}", disable=not cfg.progress, leave=False)
+        for idx in bar:
+            x, y, _ = _batch([train_samples[i] for i in idx], norm, rng, aug)
+            x = x.contiguous(memory_format=torch.channels_last)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.precision == "bf16"):
+                pred = model(x)
+            loss = grasp_loss(pred, y)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            total += loss.item() * len(idx)
+            n += len(idx)
+            bar.set_postfix(loss=f"{total / n:.4f}")
+        val_acc = evaluate(model, val_samples, norm, cfg.precision, cfg.batch_size)
+        row = {"epoch": epoch, "train_loss": total / n, "val_accuracy": val_acc,
+               "time_s": round(time.perf_counter() - t0, 2)}
+        history.append(row)
+        if cfg.progress:
+            tqdm.write(f"epoch {epoch}: loss {row['train_loss']:.4f}, val accuracy {val_acc:.3f} "
+                       f"({len(val_samples)} images), {row['time_s']:.1f} s")
+        training = {**info, "epoch": epoch, "val_accuracy": val_acc}
+        save_checkpoint(cfg.out, model, norm, training, "last.safetensors", "last.json")
+        save_optimizer(os.path.join(cfg.out, "optimizer.safetensors"), optimizer)
+        score = -1.0 if math.isnan(val_acc) else val_acc
+        if best is None or score > (-1.0 if math.isnan(best["val_accuracy"]) else best["val_accuracy"]) \
+                or not os.path.isfile(os.path.join(cfg.out, "model.safetensors")):
+            best = row
+            save_checkpoint(cfg.out, model, norm, training)
+        metrics = {"epochs": history, "best_epoch": best["epoch"], "best_val_accuracy": best["val_accuracy"],
+                   "split": cfg.split, "format": cfg.format, **info}
+        with open(metrics_path + ".tmp", "w") as f:
+            json.dump(metrics, f, indent=2)
+        os.replace(metrics_path + ".tmp", metrics_path)
+        _plot(history, os.path.join(cfg.out, "training_curve.png"))
+    with open(metrics_path) as f:
+        return json.load(f)
