@@ -44,6 +44,9 @@ HEIGHT_RANGE = (0.020, 0.100)  # [m] resting height
 MASS_RANGE = (0.03, 0.3)  # [kg]
 CONTACT_SOLREF = (0.01, 1.0)  # (time constant [s], damping ratio): stiff, needs timestep <= 0.005 s
 CONTACT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
+# [N s/m] and [N m s/rad] on the free joint: a faint drag standing in for the rolling resistance that condim 4
+# lacks, so spheres and ellipsoids stop rolling and rocking (decay ~0.2 s) while transport is unaffected.
+FREE_JOINT_DAMPING = 2e-4
 _MARGIN = 0.004  # [m] generated objects keep this much below the width/height limits
 
 
@@ -338,8 +341,9 @@ def _u_shape(rng: np.random.Generator) -> list[GeomPart]:
 
 
 def _mug(rng: np.random.Generator) -> list[GeomPart]:
-    """Solid cylinder body plus a three-bar handle sticking out along +x."""
-    r, h = rng.uniform(0.022, 0.032), rng.uniform(0.025, 0.047)
+    """Solid cylinder body plus a three-bar handle sticking out along +x. At most 66 mm tall, so that lying on
+    its side (handle included) it is still <= 66 mm across along its axis."""
+    r, h = rng.uniform(0.022, 0.032), rng.uniform(0.025, 0.033)
     reach, bar = rng.uniform(0.015, 0.025), rng.uniform(0.004, 0.006)  # handle reach and bar half-thickness
     z = 0.6 * h
     return [GeomPart("cylinder", (r, h)),
@@ -479,7 +483,8 @@ def add_object(spec: mujoco.MjSpec, obj: ObjectSpec, body_name: str, pos: Sequen
     if spec.body(body_name) is not None:
         raise SceneError(f"body {body_name!r} already exists in the spec")
     body = spec.worldbody.add_body(name=body_name, pos=pos.tolist(), quat=(quat / np.linalg.norm(quat)).tolist())
-    body.add_freejoint(name=f"{body_name}_joint")
+    joint = body.add_freejoint(name=f"{body_name}_joint")
+    joint.damping = [FREE_JOINT_DAMPING, 0.0, 0.0]  # linear coefficient, then polynomial terms
     vols = np.array([g.volume() for g in obj.geoms])
     masses = obj.mass_kg * vols / vols.sum()
     for k, (part, mass) in enumerate(zip(obj.geoms, masses, strict=True)):

@@ -28,7 +28,7 @@ def _quat_mat(q: np.ndarray) -> np.ndarray:
     return m.reshape(3, 3)
 
 
-def _drop_and_settle(obj: ObjectSpec, seconds: float = 1.0):
+def _drop_and_settle(obj: ObjectSpec, seconds: float = 1.0, quat=(1.0, 0.0, 0.0, 0.0)):
     """Drop ``obj`` 2 mm above a plane at z = 0, simulate; return (model, data, qpos of the free joint)."""
     spec = mujoco.MjSpec()
     spec.option.timestep = 0.002
@@ -36,7 +36,7 @@ def _drop_and_settle(obj: ObjectSpec, seconds: float = 1.0):
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.impratio = 10
     spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[1, 1, 0.1])
-    add_object(spec, obj, "obj0", pos=(0.5, 0.0, obj.resting_bottom_offset() + 0.002))
+    add_object(spec, obj, "obj0", pos=(0.5, 0.0, obj.resting_bottom_offset(quat) + 0.002), quat_wxyz=quat)
     model = spec.compile()
     data = mujoco.MjData(model)
     mujoco.mj_step(model, data, nstep=int(seconds / model.opt.timestep))
@@ -81,6 +81,20 @@ def test_object_rests_on_table_and_fits_gripper(shape, seed):
     assert min_horizontal_width(world) <= 0.070
     assert np.linalg.norm(qpos[:2] - (0.5, 0.0)) < 0.01  # did not roll away
     assert abs(model.body("obj0").mass[0] - obj.mass_kg) < 1e-9
+
+
+@pytest.mark.parametrize("shape", SHAPES)
+def test_fits_gripper_in_any_resting_pose(shape):
+    """Dropped in a random orientation, the object tumbles to some rest pose that still fits the gripper."""
+    for seed in (10, 11):
+        rng = np.random.default_rng(seed)
+        obj = generate_object(rng, shape)
+        q = rng.normal(size=4)
+        _, data, qpos = _drop_and_settle(obj, seconds=5.0, quat=q / np.linalg.norm(q))
+        assert all(w.number == 0 for w in data.warning)
+        assert np.linalg.norm(data.joint("obj0_joint").qvel) < 0.05  # even ellipsoids stop rocking
+        world = obj.points_local @ _quat_mat(qpos[3:]).T + qpos[:3]
+        assert 0.02 <= world[:, 2].max() <= 0.10 and min_horizontal_width(world) <= 0.070
 
 
 def test_drop_height_touches_without_penetration():
