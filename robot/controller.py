@@ -167,12 +167,18 @@ class ArmController:
         mujoco.mj_mulM(self.model, self.data, self._tau_full, self._acc_full)
         return self._tau_full[self._vadr] / self._kp
 
-    def execute(self, traj: JointTrajectory, on_step: StepCallback | None = None) -> ExecResult:
+    def execute(
+        self,
+        traj: JointTrajectory,
+        on_step: StepCallback | None = None,
+        abort_err_rad: float | None = None,
+    ) -> ExecResult:
         """Stream ``traj`` into the arm actuators, one physics step per ``model.opt.timestep``.
 
         Setpoints are held between samples when ``traj.dt`` differs from the timestep. ``on_step(data)`` is
         called after every step. Stops early (``success=False``) if the state becomes non-finite or MuJoCo
-        raises a bad-state warning.
+        raises a bad-state warning, or, when ``abort_err_rad`` is given, as soon as a joint lags its setpoint
+        by more than that [rad] (e.g. the arm ran into something); the arm then holds where it is.
         """
         ts = float(self.model.opt.timestep)
         n_steps = max(1, int(np.ceil(traj.duration_s / ts - 1e-9)))
@@ -189,7 +195,12 @@ class ArmController:
             if reason:
                 break
             j = min(int(np.floor((k + 1) * ts / traj.dt + 1e-9)), last)
-            max_err = max(max_err, float(np.max(np.abs(self.data.qpos[self._qadr] - traj.q[j]))))
+            err = float(np.max(np.abs(self.data.qpos[self._qadr] - traj.q[j])))
+            max_err = max(max_err, err)
+            if abort_err_rad is not None and err > abort_err_rad:
+                reason = f"tracking error {err:.3f} rad > {abort_err_rad} rad (blocked?)"
+                self.data.ctrl[self._act] = self.data.qpos[self._qadr]
+                break
         if not reason:
             self.data.ctrl[self._act] = traj.q[last]
         return ExecResult(

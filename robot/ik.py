@@ -26,14 +26,10 @@ from robot.model import (
     load_arm_spec,
 )
 
-# Geoms whose distance to the table is limited during IK and checked afterwards.
-_TABLE_GUARDED_GEOMS = (
-    "hand_box",
-    "left_finger_box",
-    "right_finger_box",
-    "left_pad",
-    "right_pad",
-)
+# Bodies whose collision geoms are kept ``table_margin_m`` above the table during IK and checked afterwards
+# (the shoulder links cannot reach the table in the workspace).
+_TABLE_GUARDED_BODIES = ("link5", "link6", "link7", "hand", "left_finger", "right_finger")
+_COLLISION_GROUP = 3
 
 
 @dataclass(frozen=True)
@@ -126,7 +122,12 @@ class IKSolver:
         self._finger_qadr = np.array([self.model.joint(j).qposadr[0] for j in FINGER_JOINTS])
         self._tcp_id = self.model.site(TCP_SITE).id
         self._table_id = self.model.geom("ik_table").id
-        self._guarded = [self.model.geom(g).id for g in _TABLE_GUARDED_GEOMS]
+        guarded_bodies = {self.model.body(b).id for b in _TABLE_GUARDED_BODIES}
+        self._guarded = [
+            g
+            for g in range(self.model.ngeom)
+            if self.model.geom_bodyid[g] in guarded_bodies and self.model.geom_group[g] == _COLLISION_GROUP
+        ]
 
         self.configuration = mink.Configuration(self.model)
         self._q_full = self.model.qpos0.copy()
@@ -138,7 +139,7 @@ class IKSolver:
             mink.VelocityLimit(self.model, {j: max_step_rad for j in ARM_JOINTS}),
             mink.CollisionAvoidanceLimit(
                 self.model,
-                [(list(_TABLE_GUARDED_GEOMS), ["ik_table"])],
+                [(self._guarded, [self._table_id])],
                 minimum_distance_from_collisions=self.table_margin_m,
                 collision_detection_distance=0.05,
             ),

@@ -131,3 +131,29 @@ def test_set_gripper_clips_and_rejects_nan():
     assert data.ctrl[model.actuator("gripper").id] == pytest.approx(GRIPPER_MAX_WIDTH_M)
     with pytest.raises(RobotError):
         ctrl.set_gripper(float("nan"))
+
+
+def test_coarse_setpoints_are_held():
+    model, data = make_scene()
+    ctrl = ArmController(model, data)
+    ctrl.reset_home()
+    goal = READY_Q + np.array([0.2, 0.1, 0.0, 0.2, 0.0, -0.1, 0.3])
+    traj = plan_joint_trajectory(ctrl.q(), goal, speed_fraction=0.3, dt=0.01)
+    out = ctrl.execute(traj)
+    assert out.success
+    assert out.steps == pytest.approx(traj.duration_s / model.opt.timestep, abs=1)
+    assert ctrl.settle(0.2)
+    np.testing.assert_allclose(ctrl.q(), goal, atol=1e-3)
+
+
+def test_blocked_motion_aborts():
+    model, data = make_scene()
+    ctrl = ArmController(model, data)
+    ctrl.reset_home()
+    result, _ = IKSolver(table_z=-1.0).solve_top_down(np.array([0.5, 0.0, -0.05]), 0.0)
+    assert result.success  # reachable for a lower table, but our floor is at z = 0
+    traj = plan_joint_trajectory(ctrl.q(), result.q)
+    out = ctrl.execute(traj, abort_err_rad=0.05)
+    assert not out.success and out.reason.startswith("tracking error")
+    assert out.sim_time_s < traj.duration_s
+    assert all(w.number == 0 for w in data.warning)
