@@ -36,6 +36,9 @@ def read_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         raise SceneError(f"unsupported mesh file {path}: expected one of {', '.join(MESH_EXTENSIONS)}")
     if not np.all(np.isfinite(vertices)):
         raise SceneError(f"mesh file {path} has non-finite vertex coordinates")
+    faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])]
+    if len(faces) == 0:
+        raise SceneError(f"mesh file {path} has only degenerate triangles")
     return vertices, faces
 
 

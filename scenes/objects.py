@@ -140,10 +140,13 @@ class GeomPart:
         return base + float((self.vertices @ d).max())
 
     def sample_surface(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        """About ``n`` points on the part's surface (object frame); boxes and meshes add their corners."""
+        """About ``n`` points on the part's surface (object frame); boxes and meshes add corners."""
         s = self.size
-        if self.type == "mesh":
-            p = np.vstack([self.vertices, sample_triangles(self.vertices, self.faces, n, rng)])
+        if self.type == "mesh":  # hull corners (at most n/2 of them) plus points spread over the triangles
+            corners = convex_hull(self.vertices, "mesh part")[0]
+            if len(corners) > n // 2:
+                corners = corners[np.sort(rng.choice(len(corners), n // 2, replace=False))]
+            p = np.vstack([corners, sample_triangles(self.vertices, self.faces, n, rng)])
         elif self.type == "box":
             a = np.asarray(s)
             areas = np.array([a[1] * a[2], a[0] * a[2], a[0] * a[1]])

@@ -7,6 +7,7 @@ import struct
 import mujoco
 import numpy as np
 import pytest
+from scipy.spatial import ConvexHull
 
 from scenes.errors import SceneError
 from scenes.meshes import min_horizontal_width
@@ -148,8 +149,6 @@ def test_points_lie_on_outer_surface(shape):
 
 
 def test_convex_points_on_hull_and_stable():
-    from scipy.spatial import ConvexHull
-
     obj = generate_object(np.random.default_rng(4), "convex")
     (part,) = obj.geoms
     eq = ConvexHull(part.vertices).equations
@@ -255,3 +254,12 @@ def test_load_mesh_objects_errors(tmp_path):
     (tmp_path / "bad.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 4 3\n")
     with pytest.raises(SceneError, match="flat or degenerate"):
         load_mesh_objects(tmp_path, scale=0.04)
+
+
+def test_dense_mesh_keeps_a_few_hundred_points(tmp_path):
+    u = np.random.default_rng(0).normal(size=(3000, 3))
+    sphere = u / np.linalg.norm(u, axis=1, keepdims=True) * 0.03
+    _write_stl_binary(tmp_path / "ball.stl", sphere[ConvexHull(sphere).simplices])
+    (obj,) = load_mesh_objects(tmp_path)
+    assert 100 <= len(obj.points_local) <= 1000
+    np.testing.assert_allclose(np.linalg.norm(obj.points_local, axis=1), 0.03, atol=1e-3)
