@@ -1,0 +1,718 @@
+"""MCAP episode logs: one file per round, in Foxglove schemas, with enough in them for exact replay.
+
+Topics (see ``docs/logs.md``)::
+
+    /camera/rgb, /camera/depth          foxglove.RawImage (rgb8, 32FC1 metres)
+    /camera/calibration                 foxglove.CameraCalibration
+    /ranet/quality|angle|width          foxglove.RawImage (32FC1)
+    /grasps/candidates                  foxglove.ImageAnnotations (rotated rectangles + labels)
+    /grasp/chosen                       foxglove.PoseInFrame
+    /tf                                 foxglove.FrameTransforms (every body, every camera's optical frame)
+    /joint_states                       JSON: names, positions, velocities of the 1-DoF joints
+    /events                             JSON: one per attempt (result, reason, timings, ...)
+    /sim/step                           binary (see STEP_LAYOUT): controls of every mj_step (+ state)
+    /sim/reset                          JSON: a full state wherever something other than mj_step changed it
+
+plus the attachments ``model.mjb`` (the compiled model) and ``initial_state.f64`` and the metadata
+records ``episode`` (seed, scene, planner, checkpoint hash, versions) and ``replay`` (state layout).
+
+Log times are simulation time on top of the wall-clock start of the recording, so the Foxglove timeline
+is the simulated one. The only wxyz -> xyzw quaternion conversion of the project is :func:`mj_quat_to_xyzw`.
+"""
+
+from __future__ import annotations
+
+import atexit
+import base64
+import dataclasses
+import hashlib
+import importlib.metadata
+import io
+import json
+import math
+import os
+import signal
+import struct
+import threading
+import time
+import weakref
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipelines._cli import PipelineError
+
+FORMAT = "ranet-grasp-episode"
+FORMAT_VERSION = 1
+MODEL_ATTACHMENT = "model.mjb"
+INITIAL_STATE_ATTACHMENT = "initial_state.f64"
+STEP_TOPIC = "/sim/step"
+RESET_TOPIC = "/sim/reset"
+STEP_ENCODING = "x-ranet-sim-step"
+STEP_SCHEMA = "ranet.SimStep"
+# One /sim/step message, little-endian: header (step index uint64, sim time f64 [s], flags uint16), then
+# ctrl f64[nu]; if flags & 1: state f64[mj_stateSize(STEP_STATE_SIG)]; if flags & 2: the other user
+# inputs f64[mj_stateSize(INPUT_SIG)] (only logged when they change).
+STEP_HEADER = struct.Struct("<QdH")
+STEP_LAYOUT = "<QdH step,time,flags | f64[nu] ctrl | flags&1: f64[n_state] state | flags&2: f64[n_input] inputs"
+FLAG_STATE = 1
+FLAG_INPUTS = 2
+TF_RATE_HZ = 50.0
+CHUNK_SIZE = 256 * 1024  # [bytes] smaller chunks: a truncated file loses less
+
+_JSON_OBJECT = {"type": "object"}
+
+
+def _mj():
+    import mujoco
+
+    return mujoco
+
+
+def _sigs():
+    s = _mj().mjtState
+    step_sig = int(s.mjSTATE_PHYSICS)  # qpos, qvel, act, history, plastic (time is in the header)
+    input_sig = int(s.mjSTATE_USER) & ~int(s.mjSTATE_CTRL)  # applied forces, eq_active, mocap, userdata
+    full_sig = int(s.mjSTATE_INTEGRATION)  # everything, warm start included: exact restarts
+    cont_sig = int(s.mjSTATE_FULLPHYSICS) | int(s.mjSTATE_WARMSTART)  # what only mj_step may change
+    return step_sig, input_sig, full_sig, cont_sig
+
+
+def mj_quat_to_xyzw(q_wxyz) -> tuple[float, float, float, float]:
+    """MuJoCo quaternion (w, x, y, z) -> Foxglove (x, y, z, w). The one place this conversion happens."""
+    w, x, y, z = (float(v) for v in q_wxyz)
+    return x, y, z, w
+
+
+def _sub_slices(model, full_sig: int) -> dict[int, slice]:
+    """Offsets of each single-component signature inside a state vector of signature ``full_sig``."""
+    mj = _mj()
+    out, off = {}, 0
+    for i in range(int(mj.mjtState.mjNSTATE)):
+        bit = 1 << i
+        if full_sig & bit:
+            n = mj.mj_stateSize(model, bit)
+            out[bit] = slice(off, off + n)
+            off += n
+    return out
+
+
+def _gather(vec: np.ndarray, slices: dict[int, slice], sig: int) -> np.ndarray:
+    parts = [vec[s] for bit, s in slices.items() if sig & bit]
+    return np.concatenate(parts) if parts else np.zeros(0)
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of the packages that decide what a round does."""
+    out = {}
+    for name, dist in (("mujoco", "mujoco"), ("numpy", "numpy"), ("torch", "torch"), ("foxglove-sdk", "foxglove-sdk"),
+                       ("mcap", "mcap"), ("ranet-grasp", "ranet-grasp")):
+        try:
+            out[name] = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            continue
+    if "ranet-grasp" not in out:
+        out["ranet-grasp"] = _pyproject_version() or "unknown"
+    return out
+
+
+def _pyproject_version() -> str | None:
+    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "pyproject.toml")
+    try:
+        import tomllib
+
+        with open(path, "rb") as f:
+            return str(tomllib.load(f)["project"]["version"])
+    except (OSError, KeyError, ImportError, ValueError):
+        return None
+
+
+def file_sha256(path: str) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def round_metadata(cfg) -> dict:
+    """Metadata of a round from its ``RoundConfig`` (seed, scene, planner, checkpoint and its sha256)."""
+    d = dataclasses.asdict(cfg) if dataclasses.is_dataclass(cfg) else dict(cfg)
+    ckpt = d.get("checkpoint")
+    if ckpt and os.path.isfile(ckpt):
+        d["checkpoint_sha256"] = file_sha256(ckpt)
+    return d
+
+
+def _grasp_rectangle(u: float, v: float, angle: float, width_px: float, height_px: float) -> list[tuple[float, float]]:
+    """Corners of a grasp rectangle in the image: width along the closing direction (cos a, -sin a)."""
+    cu, cv = math.cos(angle), -math.sin(angle)  # closing direction in (u, v)
+    pu, pv = -cv, cu  # jaw direction
+    hw, hh = width_px / 2.0, height_px / 2.0
+    return [(u + sw * hw * cu + sh * hh * pu, v + sw * hw * cv + sh * hh * pv)
+            for sw, sh in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+
+
+def _topdown_quat_wxyz(yaw: float) -> np.ndarray:
+    """tcp orientation (w, x, y, z) of a top-down grasp: z down, closing direction y at ``yaw``."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    mat = np.array([[-s, c, 0.0], [c, s, 0.0], [0.0, 0.0, -1.0]])
+    q = np.empty(4)
+    _mj().mju_mat2Quat(q, mat.ravel())
+    return q
+
+
+_OPEN: weakref.WeakSet = weakref.WeakSet()
+
+
+def _close_all_open() -> None:
+    for rec in list(_OPEN):
+        rec.close(reason="closed at interpreter exit")
+
+
+atexit.register(_close_all_open)
+
+
+class EpisodeRecorder:
+    """Writes one round to one MCAP file (a context manager).
+
+    ``EpisodeRecorder(path, model, data, metadata)`` stores the compiled model and the current full state of
+    ``data`` as the initial state. Then call ``frame``, ``candidates``, ``maps``, ``step`` (after every
+    ``mj_step``), ``attempt`` and ``state_reset`` (after any direct write to the state) as the round goes.
+
+    ``state_every``: log the state with every n-th step (1: every step; the controls are always logged).
+    ``handle_sigterm``: turn SIGTERM into ``SystemExit`` while the file is open (main thread only) so the
+    file is closed properly when the process is terminated.
+    """
+
+    def __init__(self, path, model, data, metadata: dict | None = None, *, camera: str = "overhead",
+                 state_every: int = 1, tf_rate_hz: float = TF_RATE_HZ, allow_overwrite: bool = True,
+                 handle_sigterm: bool = True):
+        import foxglove
+        from foxglove import channels as fc
+
+        mj = _mj()
+        if int(state_every) < 1:
+            raise PipelineError(f"state_every must be a positive integer, got {state_every}")
+        self.path = os.fspath(path)
+        self.model, self.data = model, data
+        self.camera = camera
+        self.state_every = int(state_every)
+        self._dt = float(model.opt.timestep)
+        self._tf_every = max(1, int(round(1.0 / (tf_rate_hz * self._dt))))
+        self._check_continuity = int(model.opt.integrator) != int(mj.mjtIntegrator.mjINT_RK4)
+        self._step_sig, self._input_sig, self._full_sig, self._cont_sig = _sigs()
+        self._slices = _sub_slices(model, self._full_sig)
+        self._n_full = mj.mj_stateSize(model, self._full_sig)
+        self._cur = np.zeros(self._n_full)
+        self._prev = np.zeros(self._n_full)
+        self._vtmp = np.zeros(model.nv)
+        self._tmp_cont = np.zeros(mj.mj_stateSize(model, self._cont_sig))
+        s = self._slices
+        S = mj.mjtState
+        self._sl_time = s[int(S.mjSTATE_TIME)]
+        self._sl_qpos = s[int(S.mjSTATE_QPOS)]
+        self._sl_qvel = s[int(S.mjSTATE_QVEL)]
+        self._sl_ctrl = s[int(S.mjSTATE_CTRL)]
+        self._step_idx = [sl for bit, sl in s.items() if self._step_sig & bit]
+        self._input_idx = [sl for bit, sl in s.items() if self._input_sig & bit]
+        self._cont_idx = [sl for bit, sl in s.items() if self._cont_sig & bit]
+        self.n_steps = 0
+        self.n_frames = 0
+        self.n_attempts = 0
+        self.n_resets = 0
+        self.n_auto_resets = 0
+        self._last_frame = None
+        self._last_frame_ts = None
+        self._closed = False
+        self._old_sigterm = None
+
+        mj.mj_getState(model, data, self._cur, self._full_sig)
+        self._prev[:] = self._cur
+        self._inputs_prev = self._gather(self._cur, self._input_idx)
+        self._t0_ns = time.time_ns() - int(round(float(data.time) * 1e9))
+
+        self._ctx = foxglove.Context()
+        opts = foxglove.mcap.MCAPWriteOptions(chunk_size=CHUNK_SIZE)
+        try:
+            self._writer = foxglove.open_mcap(self.path, allow_overwrite=allow_overwrite, context=self._ctx,
+                                              writer_options=opts)
+        except Exception as exc:  # the SDK raises its own error types for I/O problems
+            raise PipelineError(f"cannot write log {self.path!r}: {exc}") from None
+        _OPEN.add(self)
+        now = time.time_ns()
+
+        meta = dict(metadata or {})
+        meta.setdefault("versions", package_versions())
+        meta["format"], meta["format_version"] = FORMAT, FORMAT_VERSION
+        meta["recorded_at_ns"] = now
+        self._writer.write_metadata("episode", {k: v if isinstance(v, str) else json.dumps(v, default=str)
+                                                for k, v in meta.items()})
+        self._writer.write_metadata("replay", {
+            "format": FORMAT, "format_version": str(FORMAT_VERSION),
+            "timestep": repr(self._dt), "nq": str(model.nq), "nv": str(model.nv), "nu": str(model.nu),
+            "na": str(model.na), "step_state_sig": str(self._step_sig), "input_sig": str(self._input_sig),
+            "full_state_sig": str(self._full_sig), "state_every": str(self.state_every),
+            "step_layout": STEP_LAYOUT, "t0_ns": str(self._t0_ns),
+        })
+        mjb = np.zeros(mj.mj_sizeModel(model), dtype=np.uint8)
+        mj.mj_saveModel(model, None, mjb)
+        self._writer.attach(log_time=now, create_time=now, name=MODEL_ATTACHMENT, media_type="application/x-mujoco-mjb",
+                            data=mjb.tobytes())
+        self._writer.attach(log_time=now, create_time=now, name=INITIAL_STATE_ATTACHMENT,
+                            media_type="application/octet-stream", data=self._cur.astype("<f8").tobytes())
+
+        c = self._ctx
+        self._ch_rgb = fc.RawImageChannel("/camera/rgb", context=c)
+        self._ch_depth = fc.RawImageChannel("/camera/depth", context=c)
+        self._ch_calib = fc.CameraCalibrationChannel("/camera/calibration", context=c)
+        self._ch_maps = {k: fc.RawImageChannel(f"/ranet/{k}", context=c) for k in ("quality", "angle", "width")}
+        self._ch_cands = fc.ImageAnnotationsChannel("/grasps/candidates", context=c)
+        self._ch_chosen = fc.PoseInFrameChannel("/grasp/chosen", context=c)
+        self._ch_tf = fc.FrameTransformsChannel("/tf", context=c)
+        self._ch_joints = foxglove.Channel("/joint_states", schema=_JSON_OBJECT | {"title": "ranet.JointStates"},
+                                           context=c)
+        self._ch_events = foxglove.Channel("/events", schema=_JSON_OBJECT | {"title": "ranet.Attempt"}, context=c)
+        self._ch_reset = foxglove.Channel(RESET_TOPIC, schema=_JSON_OBJECT | {"title": "ranet.StateReset"},
+                                          context=c)
+        self._ch_step = foxglove.Channel(
+            STEP_TOPIC, message_encoding=STEP_ENCODING,
+            schema=foxglove.Schema(name=STEP_SCHEMA, encoding="", data=STEP_LAYOUT.encode()),
+            metadata={"nu": str(model.nu), "n_state": str(mj.mj_stateSize(model, self._step_sig)),
+                      "n_input": str(mj.mj_stateSize(model, self._input_sig)), "layout": STEP_LAYOUT},
+            context=c)
+        self._names()
+        self._log_reset("initial")
+        self._log_tf(data)
+        self._log_joints(data)
+        if handle_sigterm and threading.current_thread() is threading.main_thread():
+            try:
+                self._old_sigterm = signal.signal(signal.SIGTERM, _sigterm_to_exit)
+            except (ValueError, OSError):
+                self._old_sigterm = None
+
+    # -- names ------------------------------------------------------------------------------------------
+    def _names(self) -> None:
+        mj, m = _mj(), self.model
+        OBJ = mj.mjtObj
+
+        def name(obj, i, prefix):
+            return mj.mj_id2name(m, obj, i) or f"{prefix}{i}"
+
+        self._body_names = [name(OBJ.mjOBJ_BODY, i, "body") for i in range(m.nbody)]
+        self._body_names[0] = "world"
+        self._cam_frames = [name(OBJ.mjOBJ_CAMERA, i, "camera") + "_optical" for i in range(m.ncam)]
+        scalar = (int(mj.mjtJoint.mjJNT_HINGE), int(mj.mjtJoint.mjJNT_SLIDE))
+        self._joints = [j for j in range(m.njnt) if int(m.jnt_type[j]) in scalar]
+        self._joint_names = [name(OBJ.mjOBJ_JOINT, j, "joint") for j in self._joints]
+        self._joint_qadr = np.array([m.jnt_qposadr[j] for j in self._joints], dtype=int)
+        self._joint_vadr = np.array([m.jnt_dofadr[j] for j in self._joints], dtype=int)
+
+    # -- helpers ----------------------------------------------------------------------------------------
+    @staticmethod
+    def _gather(vec: np.ndarray, idx: list[slice]) -> np.ndarray:
+        return np.concatenate([vec[s] for s in idx]) if idx else np.zeros(0)
+
+    def _t_ns(self, data) -> int:
+        return self._t0_ns + int(round(float(data.time) * 1e9))
+
+    def _stamp(self, t_ns: int):
+        from foxglove.messages import Timestamp
+
+        return Timestamp(t_ns // 1_000_000_000, t_ns % 1_000_000_000)
+
+    def _alive(self) -> bool:
+        return not self._closed
+
+    def _log_reset(self, reason: str) -> None:
+        """Log the state in ``self._cur`` (full signature) as the state after ``self.n_steps`` steps."""
+        t = float(self._cur[self._sl_time][0])
+        self._ch_reset.log({
+            "step": self.n_steps, "time": t, "reason": reason, "sig": self._full_sig,
+            "state_b64": base64.b64encode(self._cur.astype("<f8").tobytes()).decode("ascii"),
+        }, log_time=self._t0_ns + int(round(t * 1e9)))
+        self.n_resets += 1
+
+    def _log_tf(self, data, extra=None) -> None:
+        from foxglove.messages import FrameTransform, FrameTransforms, Quaternion, Vector3
+
+        ts_ns = self._t_ns(data)
+        stamp = self._stamp(ts_ns)
+        tfs = []
+        xpos, xquat = data.xpos, data.xquat
+        for i in range(1, self.model.nbody):
+            x, y, z, w = mj_quat_to_xyzw(xquat[i])
+            p = xpos[i]
+            tfs.append(FrameTransform(timestamp=stamp, parent_frame_id="world", child_frame_id=self._body_names[i],
+                                      translation=Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
+                                      rotation=Quaternion(x=x, y=y, z=z, w=w)))
+        q = np.empty(4)
+        for i, frame_name in enumerate(self._cam_frames):
+            R = data.cam_xmat[i].reshape(3, 3) @ np.diag([1.0, -1.0, -1.0])
+            tfs.append(self._tf_from_matrix(stamp, frame_name, R, data.cam_xpos[i], q))
+        if extra is not None:
+            tfs.append(self._tf_from_matrix(stamp, extra[0], extra[1][:3, :3], extra[1][:3, 3], q))
+        self._ch_tf.log(FrameTransforms(transforms=tfs), log_time=ts_ns)
+
+    def _tf_from_matrix(self, stamp, child: str, R, p, q):
+        from foxglove.messages import FrameTransform, Quaternion, Vector3
+
+        _mj().mju_mat2Quat(q, np.ascontiguousarray(R, dtype=float).ravel())
+        x, y, z, w = mj_quat_to_xyzw(q)
+        return FrameTransform(timestamp=stamp, parent_frame_id="world", child_frame_id=child,
+                              translation=Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
+                              rotation=Quaternion(x=x, y=y, z=z, w=w))
+
+    def _log_joints(self, data) -> None:
+        self._ch_joints.log({
+            "time": float(data.time), "names": self._joint_names,
+            "positions": [float(v) for v in data.qpos[self._joint_qadr]],
+            "velocities": [float(v) for v in data.qvel[self._joint_vadr]],
+        }, log_time=self._t_ns(data))
+
+    def _sync_state(self, data, reason: str) -> None:
+        """Log a reset if the state of ``data`` differs from the last one logged (exact comparison)."""
+        mj = _mj()
+        mj.mj_getState(self.model, data, self._tmp_cont, self._cont_sig)
+        if not np.array_equal(self._tmp_cont, self._gather(self._prev, self._cont_idx)):
+            mj.mj_getState(self.model, data, self._cur, self._full_sig)
+            self._prev[:] = self._cur
+            self._inputs_prev = self._gather(self._cur, self._input_idx)
+            self._log_reset(reason)
+
+    # -- the recorder API -------------------------------------------------------------------------------
+    def step(self, data) -> None:
+        """Call after every ``mj_step``: logs the controls used (and the state, every ``state_every`` steps)."""
+        if self._closed:
+            return
+        mj = _mj()
+        cur, prev = self._cur, self._prev
+        mj.mj_getState(self.model, data, cur, self._full_sig)
+        self.n_steps += 1
+        flags = 0
+        parts = [cur[self._sl_ctrl]]
+        if self.n_steps % self.state_every == 0:
+            flags |= FLAG_STATE
+            parts.append(self._gather(cur, self._step_idx))
+        inputs = self._gather(cur, self._input_idx)
+        if inputs.size and not np.array_equal(inputs, self._inputs_prev):
+            flags |= FLAG_INPUTS
+            parts.append(inputs)
+            self._inputs_prev = inputs
+        t = float(cur[self._sl_time][0])
+        payload = STEP_HEADER.pack(self.n_steps, t, flags) + np.concatenate(parts).astype("<f8", copy=False).tobytes()
+        t_ns = self._t0_ns + int(round(t * 1e9))
+        self._ch_step.log(payload, log_time=t_ns)
+        # Something other than mj_step changed the state before this step (e.g. a teleport without
+        # state_reset): keep the log replayable by storing the state after this step.
+        jump = t != float(prev[self._sl_time][0]) + self._dt
+        if not jump and self._check_continuity:
+            mj.mj_differentiatePos(self.model, self._vtmp, self._dt, prev[self._sl_qpos], cur[self._sl_qpos])
+            qvel = cur[self._sl_qvel]
+            if qvel.size:
+                jump = float(np.max(np.abs(self._vtmp - qvel))) > 1e-6 * (1.0 + float(np.max(np.abs(qvel))))
+        if jump:
+            self.n_auto_resets += 1
+            self._log_reset("auto: untracked state change before this step")
+        prev[:] = cur
+        if self.n_steps % self._tf_every == 0:
+            self._log_tf(data)
+            self._log_joints(data)
+
+    def state_reset(self, data) -> None:
+        """Call after writing the state directly (teleport, park, reset): logs the full state for replay."""
+        if self._closed:
+            return
+        mj = _mj()
+        mj.mj_getState(self.model, data, self._cur, self._full_sig)
+        self._prev[:] = self._cur
+        self._inputs_prev = self._gather(self._cur, self._input_idx)
+        self._log_reset("state_reset")
+        self._log_tf(data)
+        self._log_joints(data)
+
+    def frame(self, frame, data) -> None:
+        """Log an observation (``scenes.camera.RgbdFrame``) rendered from ``data``."""
+        from foxglove.messages import CameraCalibration, RawImage
+
+        if self._closed:
+            return
+        self._sync_state(data, "sync: state changed outside mj_step (found at a frame)")
+        t_ns = self._t_ns(data)
+        stamp = self._stamp(t_ns)
+        fid = f"{self.camera}_optical"
+        rgb = np.ascontiguousarray(frame.rgb, dtype=np.uint8)
+        depth = np.ascontiguousarray(frame.depth, dtype="<f4")
+        h, w = depth.shape
+        self._ch_rgb.log(RawImage(timestamp=stamp, frame_id=fid, width=w, height=h, encoding="rgb8", step=3 * w,
+                                  data=rgb.tobytes()), log_time=t_ns)
+        self._ch_depth.log(RawImage(timestamp=stamp, frame_id=fid, width=w, height=h, encoding="32FC1", step=4 * w,
+                                    data=depth.tobytes()), log_time=t_ns)
+        K = np.asarray(frame.K, dtype=float)
+        P = np.hstack([K, np.zeros((3, 1))])
+        self._ch_calib.log(CameraCalibration(timestamp=stamp, frame_id=fid, width=w, height=h,
+                                             distortion_model="plumb_bob", D=[0.0] * 5,
+                                             K=[float(v) for v in K.ravel()], R=[1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0],
+                                             P=[float(v) for v in P.ravel()]), log_time=t_ns)
+        self._log_tf(data, extra=(fid, np.asarray(frame.T_world_cam, dtype=float)))
+        self._last_frame, self._last_frame_ts = frame, t_ns
+        self.n_frames += 1
+
+    def maps(self, quality, angle, width) -> None:
+        """Log the network's quality / angle [rad] / width [px] maps (float32 HxW) of the last frame."""
+        from foxglove.messages import RawImage
+
+        if self._closed:
+            return
+        t_ns = self._last_frame_ts if self._last_frame_ts is not None else self._t_ns(self.data)
+        stamp = self._stamp(t_ns)
+        for key, arr in (("quality", quality), ("angle", angle), ("width", width)):
+            a = np.ascontiguousarray(arr, dtype="<f4")
+            if a.ndim != 2:
+                raise PipelineError(f"map {key!r} must be 2-D (H x W), got shape {a.shape}")
+            h, w = a.shape
+            self._ch_maps[key].log(RawImage(timestamp=stamp, frame_id=f"{self.camera}_optical", width=w, height=h,
+                                            encoding="32FC1", step=4 * w, data=a.tobytes()), log_time=t_ns)
+
+    def candidates(self, grasps) -> None:
+        """Log grasp candidates (``GraspPose``, best first) as rotated rectangles + labels on the image."""
+        from foxglove.messages import (Color, ImageAnnotations, Point2, PointsAnnotation, PointsAnnotationType,
+                                       TextAnnotation)
+
+        if self._closed:
+            return
+        t_ns = self._last_frame_ts if self._last_frame_ts is not None else self._t_ns(self.data)
+        stamp = self._stamp(t_ns)
+        points, texts = [], []
+        for rank, g in enumerate(grasps):
+            box = self._image_box(g)
+            if box is None:
+                continue
+            u, v, angle, width_px = box
+            corners = _grasp_rectangle(u, v, angle, width_px, max(width_px / 2.0, 6.0))
+            best = rank == 0
+            color = Color(r=0.1, g=0.9, b=0.2, a=1.0) if best else Color(r=1.0, g=0.8, b=0.1, a=0.8)
+            points.append(PointsAnnotation(timestamp=stamp, type=PointsAnnotationType.LineLoop,
+                                           points=[Point2(x=float(a), y=float(b)) for a, b in corners],
+                                           outline_color=color, thickness=2.0 if best else 1.0))
+            texts.append(TextAnnotation(timestamp=stamp, position=Point2(x=float(u) + 4, y=float(v) - 4),
+                                        text=f"#{rank} q={float(g.quality):.2f}", font_size=10.0, text_color=color,
+                                        background_color=Color(r=0, g=0, b=0, a=0.5)))
+        self._ch_cands.log(ImageAnnotations(points=points, texts=texts), log_time=t_ns)
+
+    def _image_box(self, g):
+        img = getattr(g, "image", None) or {}
+        if all(k in img for k in ("u", "v", "angle", "width_px")):
+            return float(img["u"]), float(img["v"]), float(img["angle"]), float(img["width_px"])
+        f = self._last_frame
+        if f is None:
+            return None
+        from scenes.camera import project, world_yaw_to_image_angle
+
+        T = np.asarray(f.T_world_cam, dtype=float)
+        p = np.asarray(g.position, dtype=float)
+        (u, v), = project(p[None], f.K, T)
+        depth = float((np.linalg.inv(T) @ np.append(p, 1.0))[2])
+        if not (np.isfinite(u) and np.isfinite(v)) or depth <= 0:
+            return None
+        width_px = float(g.width_m) * float(f.K[0, 0]) / depth
+        return float(u), float(v), world_yaw_to_image_angle(float(g.yaw), T), width_px
+
+    def attempt(self, attempt) -> None:
+        """Log one attempt's result on ``/events`` and its chosen grasp on ``/grasp/chosen``."""
+        from foxglove.messages import Pose, PoseInFrame, Quaternion, Vector3
+
+        if self._closed:
+            return
+        ev = dataclasses.asdict(attempt) if dataclasses.is_dataclass(attempt) else dict(attempt)
+        ev["result"] = "success" if ev.get("success") else "failure"
+        ev["time"] = float(self.data.time)
+        ev["step"] = self.n_steps
+        t_ns = self._t_ns(self.data)
+        self._ch_events.log(json.loads(json.dumps(ev, default=_json_default)), log_time=t_ns)
+        self.n_attempts += 1
+        grasp = ev.get("grasp")
+        if grasp and "position" in grasp:
+            p = [float(x) for x in grasp["position"]]
+            x, y, z, w = mj_quat_to_xyzw(_topdown_quat_wxyz(float(grasp.get("yaw", 0.0))))
+            self._ch_chosen.log(PoseInFrame(timestamp=self._stamp(t_ns), frame_id="world",
+                                            pose=Pose(position=Vector3(x=p[0], y=p[1], z=p[2]),
+                                                      orientation=Quaternion(x=x, y=y, z=z, w=w))), log_time=t_ns)
+
+    # -- closing ----------------------------------------------------------------------------------------
+    def close(self, reason: str = "closed") -> None:
+        """Finish the file (idempotent). Safe to call from ``atexit`` or after an exception."""
+        if self._closed:
+            return
+        self._closed = True
+        _OPEN.discard(self)
+        try:
+            self._writer.write_metadata("episode_end", {
+                "status": reason, "steps": str(self.n_steps), "frames": str(self.n_frames),
+                "attempts": str(self.n_attempts), "resets": str(self.n_resets),
+                "auto_resets": str(self.n_auto_resets), "sim_time": repr(float(self.data.time)),
+            })
+        finally:
+            self._writer.close()
+            if self._old_sigterm is not None:
+                try:
+                    signal.signal(signal.SIGTERM, self._old_sigterm)
+                except (ValueError, OSError):
+                    pass
+                self._old_sigterm = None
+
+    def __enter__(self) -> EpisodeRecorder:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close("closed" if exc_type is None else f"interrupted: {exc_type.__name__}")
+
+
+def _sigterm_to_exit(signum, frame):  # pragma: no cover - exercised by process termination
+    raise SystemExit(128 + signum)
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    return str(o)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Reading
+
+
+@dataclass
+class StepRecord:
+    step: int
+    time: float
+    ctrl: np.ndarray
+    state: np.ndarray | None = None
+    inputs: np.ndarray | None = None
+
+
+@dataclass
+class ResetRecord:
+    step: int
+    time: float
+    reason: str
+    state: np.ndarray  # full (mjSTATE_INTEGRATION) state
+
+    @property
+    def auto(self) -> bool:
+        return self.reason.startswith("auto")
+
+
+@dataclass
+class EpisodeLog:
+    """What :func:`read_log` recovers from one file."""
+
+    path: str
+    metadata: dict
+    replay: dict
+    model_mjb: bytes | None
+    initial_state: np.ndarray | None
+    steps: list[StepRecord] = field(default_factory=list)
+    resets: list[ResetRecord] = field(default_factory=list)
+    events: list[dict] = field(default_factory=list)
+    end: dict | None = None
+    topics: dict = field(default_factory=dict)  # topic -> message count
+    truncated: str | None = None  # why reading stopped early, None for a complete file
+
+    def load_model(self):
+        mj = _mj()
+        if self.model_mjb is None:
+            raise PipelineError(f"{self.path}: the log holds no {MODEL_ATTACHMENT} attachment (cannot rebuild)")
+        return mj.MjModel.from_binary_path(MODEL_ATTACHMENT, {MODEL_ATTACHMENT: self.model_mjb})
+
+
+def read_log(path) -> EpisodeLog:
+    """Read an episode log, tolerating a truncated tail (``EpisodeLog.truncated`` says why it stopped)."""
+    from mcap.exceptions import McapError
+    from mcap.records import Attachment, Channel, Footer, Message, Metadata
+    from mcap.stream_reader import StreamReader
+
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise PipelineError(f"log {path!r} does not exist")
+    with open(path, "rb") as f:
+        raw = f.read()
+    if not raw:
+        raise PipelineError(f"{path}: empty file, not an MCAP log")
+    if not raw.startswith(b"\x89MCAP"):
+        raise PipelineError(f"{path}: not an MCAP file")
+    meta, replay, end = {}, {}, None
+    mjb = init = None
+    channels: dict[int, str] = {}
+    topics: dict[str, int] = {}
+    steps: list[StepRecord] = []
+    resets: list[ResetRecord] = []
+    events: list[dict] = []
+    truncated = None
+    footer = False
+    n_in = n_state = nu = None
+    try:
+        for rec in StreamReader(io.BytesIO(raw), skip_magic=False).records:
+            if isinstance(rec, Message):
+                topic = channels.get(rec.channel_id)
+                topics[topic] = topics.get(topic, 0) + 1
+                if topic == STEP_TOPIC:
+                    steps.append(_decode_step(rec.data, nu, n_state, n_in))
+                elif topic == RESET_TOPIC:
+                    d = json.loads(rec.data)
+                    resets.append(ResetRecord(int(d["step"]), float(d["time"]), str(d["reason"]),
+                                              np.frombuffer(base64.b64decode(d["state_b64"]), dtype="<f8").copy()))
+                elif topic == "/events":
+                    events.append(json.loads(rec.data))
+            elif isinstance(rec, Channel):
+                channels[rec.id] = rec.topic
+                if rec.topic == STEP_TOPIC:
+                    nu, n_state = int(rec.metadata["nu"]), int(rec.metadata["n_state"])
+                    n_in = int(rec.metadata["n_input"])
+            elif isinstance(rec, Metadata):
+                if rec.name == "episode":
+                    meta = dict(rec.metadata)
+                elif rec.name == "replay":
+                    replay = dict(rec.metadata)
+                elif rec.name == "episode_end":
+                    end = dict(rec.metadata)
+            elif isinstance(rec, Attachment):
+                if rec.name == MODEL_ATTACHMENT:
+                    mjb = bytes(rec.data)
+                elif rec.name == INITIAL_STATE_ATTACHMENT:
+                    init = np.frombuffer(rec.data, dtype="<f8").copy()
+            elif isinstance(rec, Footer):
+                footer = True
+    except (McapError, struct.error, ValueError, KeyError, EOFError, json.JSONDecodeError) as exc:
+        truncated = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+    except Exception as exc:  # zstd errors of a cut chunk have library-specific types
+        truncated = f"{type(exc).__name__}: {exc}"
+    if truncated is None and not footer:
+        truncated = "no footer"
+    if not replay or replay.get("format") != FORMAT:
+        raise PipelineError(f"{path}: an MCAP file, but not a {FORMAT} episode log (no 'replay' metadata)")
+    meta = {k: _maybe_json(v) for k, v in meta.items()}
+    return EpisodeLog(path, meta, replay, mjb, init, steps, resets, events, end, topics, truncated)
+
+
+def _maybe_json(v: str):
+    try:
+        return json.loads(v)
+    except (json.JSONDecodeError, TypeError):
+        return v
+
+
+def _decode_step(buf: bytes, nu: int, n_state: int, n_in: int) -> StepRecord:
+    k, t, flags = STEP_HEADER.unpack_from(buf, 0)
+    arr = np.frombuffer(buf, dtype="<f8", offset=STEP_HEADER.size)
+    ctrl, off = arr[:nu], nu
+    state = inputs = None
+    if flags & FLAG_STATE:
+        state, off = arr[off:off + n_state], off + n_state
+    if flags & FLAG_INPUTS:
+        inputs, off = arr[off:off + n_in], off + n_in
+    if off != arr.size:
+        raise ValueError(f"/sim/step message {k} has {arr.size} values, expected {off}")
+    return StepRecord(int(k), float(t), ctrl, state, inputs)
