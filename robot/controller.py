@@ -25,6 +25,9 @@ from robot.model import (
     READY_Q,
     TCP_SITE,
 )
+
+GRIPPER_SPEED_M_S = 0.2
+"""Rate at which the commanded opening width moves towards its target [m/s]."""
 from robot.trajectory import JointTrajectory
 
 StepCallback = Callable[[mujoco.MjData], None]
@@ -107,6 +110,9 @@ class ArmController:
         self._acc_full = np.zeros(model.nv)
         self._tau_full = np.zeros(model.nv)
         self._home_key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
+        self._grip_target = float(data.ctrl[self._grip])
+        limited = bool(model.actuator_forcelimited[self._grip])
+        self._grip_force_max = float(model.actuator_forcerange[self._grip, 1]) if limited else np.inf
         self.sim_time_s = 0.0
 
     # ------------------------------------------------------------------ state
@@ -125,6 +131,7 @@ class ArmController:
             d.qpos[self._finger_qadr] = GRIPPER_MAX_WIDTH_M / 2
             d.ctrl[self._act] = READY_Q
             d.ctrl[self._grip] = GRIPPER_MAX_WIDTH_M
+        self._grip_target = float(d.ctrl[self._grip])
         d.qvel[self._vadr] = 0.0
         d.qvel[self._finger_vadr] = 0.0
         d.qacc_warmstart[:] = 0.0
@@ -149,6 +156,9 @@ class ArmController:
 
     def _step(self, on_step: StepCallback | None, warn0: np.ndarray) -> str:
         """One physics step; returns '' or why the state became unusable."""
+        ctrl = self.data.ctrl[self._grip]
+        max_change = GRIPPER_SPEED_M_S * self.model.opt.timestep
+        self.data.ctrl[self._grip] = ctrl + np.clip(self._grip_target - ctrl, -max_change, max_change)
         mujoco.mj_step(self.model, self.data)
         self.sim_time_s += self.model.opt.timestep
         if on_step is not None:
@@ -222,10 +232,14 @@ class ArmController:
 
     # ------------------------------------------------------------------ gripper
     def set_gripper(self, width_m: float) -> None:
-        """Command an opening width [m], clipped to [0, GRIPPER_MAX_WIDTH_M]."""
+        """Set the target opening width [m], clipped to [0, GRIPPER_MAX_WIDTH_M]; the command then moves
+        there at ``GRIPPER_SPEED_M_S`` while physics is stepped through this controller."""
         if not np.isfinite(width_m):
             raise RobotError(f"gripper width must be finite, got {width_m!r}")
-        self.data.ctrl[self._grip] = float(np.clip(width_m, 0.0, GRIPPER_MAX_WIDTH_M))
+        self._grip_target = float(np.clip(width_m, 0.0, GRIPPER_MAX_WIDTH_M))
+        ctrl, width = float(self.data.ctrl[self._grip]), self.gripper_width()
+        if (self._grip_target - ctrl) * (width - ctrl) > 0:  # the fingers are already past the command
+            self.data.ctrl[self._grip] = width  # ramp from where they are (e.g. release a grasp at once)
 
     def gripper_width(self) -> float:
         """Current opening between the pads [m]."""
@@ -236,15 +250,17 @@ class ArmController:
         ts = self.model.opt.timestep
         warn0 = self._warning_counts()
         still = 0
-        min_steps = int(round(0.05 / ts))
-        for k in range(int(round(max_s / ts))):
+        for _ in range(int(round(max_s / ts))):
             if self._step(on_step, warn0):
                 break
-            if float(np.max(np.abs(self.data.qvel[self._finger_vadr]))) < 2e-3:
-                still += 1
-            else:
-                still = 0
-            if k >= min_steps and still >= 10:
+            moving = float(np.max(np.abs(self.data.qvel[self._finger_vadr]))) >= 2e-3
+            still = 0 if moving else still + 1
+            if still >= 10 and abs(self.data.ctrl[self._grip] - self._grip_target) < 1e-9:
+                break  # command arrived and the fingers stopped (on an object or at the target)
+            closing = self._grip_target < self.gripper_width()
+            force = -float(self.data.actuator_force[self._grip])
+            if closing and still >= 10 and force >= 0.98 * self._grip_force_max:
+                self.data.ctrl[self._grip] = self._grip_target  # squeezing with full force: skip the ramp
                 break
         return self.gripper_width()
 

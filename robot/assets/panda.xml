@@ -34,7 +34,7 @@
         </default>
       </default>
       <default class="finger">
-        <joint type="slide" range="0 0.04" armature="0.01" damping="2"/>
+        <joint type="slide" range="0 0.04" armature="0.01" damping="20"/>
       </default>
       <site group="4"/>
     </default>
@@ -154,8 +154,11 @@
               forcerange="-12 12"/>
     <position class="panda" name="actuator7" joint="joint7" kp="2000" kv="200" ctrlrange="-3.0973 3.0973"
               forcerange="-12 12"/>
-    <!-- ctrl = commanded opening width [m]; the tendon force is the force each pad presses with -->
-    <position name="gripper" tendon="finger_width" kp="2000" kv="100" ctrlrange="0 0.08"
+    <!-- ctrl = commanded opening width [m]; the tendon force is the force each pad presses with. Stiff
+         (kp 1e4 N/m, saturating at 70 N for objects wider than 7 mm) and without kv: actuator damping
+         under a clamped force makes the light fingers chatter with implicitfast. Finger speed comes from
+         the controller slewing ctrl (robot.controller.GRIPPER_SPEED_M_S). -->
+    <position name="gripper" tendon="finger_width" kp="10000" ctrlrange="0 0.08"
               forcerange="-70 70"/>
   </actuator>
 

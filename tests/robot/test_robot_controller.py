@@ -9,6 +9,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from robot import (  # noqa: E402
+    GRIPPER_FORCE_N,
     GRIPPER_MAX_WIDTH_M,
     READY_Q,
     ArmController,
@@ -71,6 +72,8 @@ def test_pick_and_lift_box(ik):
     width = ctrl.close_gripper()
     assert width == pytest.approx(2 * BOX_HALF, abs=2e-3)
     assert box in ctrl.pad_contacts()
+    grip_force = -data.actuator_force[model.actuator("gripper").id]
+    assert grip_force == pytest.approx(GRIPPER_FORCE_N, rel=0.02)  # full force on the box
     _move(ctrl, ik, [0.5, 0.0, BOX_HALF + 0.15], yaw)
     assert ctrl.settle(0.5)
     assert data.xpos[box][2] - BOX_HALF >= 0.10
@@ -157,3 +160,17 @@ def test_blocked_motion_aborts():
     assert not out.success and out.reason.startswith("tracking error")
     assert out.sim_time_s < traj.duration_s
     assert all(w.number == 0 for w in data.warning)
+
+
+def test_gripper_closes_and_opens_on_nothing():
+    model, data = make_scene()
+    ctrl = ArmController(model, data)
+    ctrl.reset_home()
+    t0 = ctrl.sim_time_s
+    assert ctrl.close_gripper() < 1e-3
+    assert ctrl.sim_time_s - t0 < 0.8  # ~0.4 s at GRIPPER_SPEED_M_S
+    assert ctrl.pad_contacts() == set()
+    assert ctrl.open_gripper() == pytest.approx(GRIPPER_MAX_WIDTH_M, abs=1e-3)
+    # the two fingers stay coupled
+    qf = data.qpos[[model.joint(j).qposadr[0] for j in ("finger_joint1", "finger_joint2")]]
+    assert qf[0] == pytest.approx(qf[1], abs=1e-4)
