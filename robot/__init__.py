@@ -5,7 +5,7 @@ MJCF with Franka Panda kinematics and a parallel-jaw gripper (:mod:`robot.model`
 that executes them in MuJoCo (:mod:`robot.controller`). Knows nothing about networks.
 """
 
-from robot.controller import ArmController, ExecResult
+from robot.controller import GRIPPER_SPEED_M_S, ArmController, ExecResult
 from robot.errors import RobotError
 from robot.ik import IKResult, IKSolver, top_down_quat
 from robot.model import (
@@ -40,6 +40,7 @@ __all__ = [
     "GRIPPER_ACTUATOR",
     "GRIPPER_FORCE_N",
     "GRIPPER_MAX_WIDTH_M",
+    "GRIPPER_SPEED_M_S",
     "IKResult",
     "IKSolver",
     "JERK_LIMITS",

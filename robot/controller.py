@@ -25,10 +25,10 @@ from robot.model import (
     READY_Q,
     TCP_SITE,
 )
+from robot.trajectory import JointTrajectory
 
 GRIPPER_SPEED_M_S = 0.2
 """Rate at which the commanded opening width moves towards its target [m/s]."""
-from robot.trajectory import JointTrajectory
 
 StepCallback = Callable[[mujoco.MjData], None]
 
