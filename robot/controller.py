@@ -189,7 +189,13 @@ class ArmController:
         called after every step. Stops early (``success=False``) if the state becomes non-finite or MuJoCo
         raises a bad-state warning, or, when ``abort_err_rad`` is given, as soon as a joint lags its setpoint
         by more than that [rad] (e.g. the arm ran into something); the arm then holds where it is.
+
+        Raises:
+            RobotError: if the trajectory does not start within 0.05 rad of the current joints.
         """
+        gap = float(np.max(np.abs(traj.q[0] - self.q())))
+        if gap > 0.05:
+            raise RobotError(f"trajectory starts {gap:.3f} rad away from the arm's joints; plan it from controller.q()")
         ts = float(self.model.opt.timestep)
         n_steps = max(1, int(np.ceil(traj.duration_s / ts - 1e-9)))
         warn0 = self._warning_counts()

@@ -174,3 +174,12 @@ def test_gripper_closes_and_opens_on_nothing():
     # the two fingers stay coupled
     qf = data.qpos[[model.joint(j).qposadr[0] for j in ("finger_joint1", "finger_joint2")]]
     assert qf[0] == pytest.approx(qf[1], abs=1e-4)
+
+
+def test_trajectory_must_start_at_the_arm():
+    model, data = make_scene()
+    ctrl = ArmController(model, data)
+    ctrl.reset_home()
+    far = READY_Q + 0.3
+    with pytest.raises(RobotError, match="plan it from"):
+        ctrl.execute(plan_joint_trajectory(far, READY_Q))
