@@ -6,6 +6,7 @@ code 2, never a traceback. Programming errors still raise with a full traceback.
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 from collections.abc import Callable, Sequence
@@ -29,6 +30,14 @@ USER_ERRORS: tuple[type[BaseException], ...] = (
     RobotError,
     SceneError,
 )
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """``argparse`` parser whose usage errors are one line on stderr and exit code 2."""
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        print(f"error: {message} (see {self.prog} --help)", file=sys.stderr)
+        sys.exit(2)
 
 
 def run_cli(main: Callable[[Sequence[str] | None], int | None], argv: Sequence[str] | None = None) -> int:

@@ -1,0 +1,213 @@
+"""Grasp labels from simulated grasp trials (how Jacquard was made, with our gripper and our camera).
+
+For one settled scene: render RGB, perfect depth and segmentation with the pick pipeline's camera; sample
+candidate top-down grasps on each object's mask (centres x angles, opening from the mask's extent across the
+centre); drop those whose fingers would land on something; test each remaining one with a free-floating copy
+of the arm's gripper (approach, descend, close, lift, hold) from the same settled state; keep the ones that
+hold. Everything random comes from the Generator passed in.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from robot.floating import FloatingGripper, load_floating_gripper_spec
+from scenes.camera import Camera, RgbdFrame, deproject_image, image_angle_to_world_yaw, wrap_half_pi
+from scenes.scene import CAMERA_NAME, IMAGE_SIZE, TABLE_TOP_Z, Scene, build_scene
+
+PAD_WIDTH_M = 0.02  # [m] jaw size of the finger pads, written as Jacquard's "jaw"
+OPENING_MARGIN_M = 0.024  # [m] opening beyond the object's width (both sides together)
+MAX_OBJECT_WIDTH_M = 0.07  # [m] widest part the gripper (80 mm) can take with margin
+GRASP_DEPTH_M = 0.022  # [m] fingertips below the object's top at the grasp
+MIN_TCP_Z_M = TABLE_TOP_Z + 0.008
+PARK_Z_M = 1.5  # [m] the floating gripper waits here, behind the camera (out of view)
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A candidate grasp, in the image and in the world."""
+
+    u: float
+    v: float
+    angle: float  # image angle [rad], (-pi/2, pi/2]
+    opening_px: float
+    jaw_px: float
+    position: np.ndarray  # TCP at grasp [m]
+    yaw: float  # world yaw of the closing direction [rad]
+    opening_m: float
+    body: int  # target body id
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    success: bool
+    reason: str  # '' | collision | missed | slipped | wrong-object | unstable
+    rise_m: float
+
+
+@dataclass(frozen=True)
+class TrialTiming:
+    descend_s: float = 0.20
+    close_s: float = 0.30
+    lift_s: float = 0.30
+    hold_s: float = 0.20
+    pre_height_m: float = 0.06
+    lift_m: float = 0.15
+    success_rise_m: float = 0.10
+
+
+def build_trial_scene(rng: np.random.Generator, n_objects: int, objects=None, objects_dir=None,
+                      object_scale: float = 1.0, randomize=None) -> Scene:
+    """A scene like the pick pipeline's, with the floating gripper instead of the arm."""
+    scene = build_scene("clutter" if n_objects > 1 else "single", rng, n_objects=n_objects, objects=objects,
+                        objects_dir=objects_dir, object_scale=object_scale,
+                        base_spec=load_floating_gripper_spec, randomize=randomize)
+    return scene
+
+
+class GraspTrials:
+    """Runs candidate grasps in a settled scene, each from the same initial state."""
+
+    def __init__(self, scene: Scene, timing: TrialTiming = TrialTiming()):
+        self.scene = scene
+        self.m, self.d = scene.model, scene.data
+        self.gripper = FloatingGripper(self.m, self.d)
+        self.timing = timing
+        self.gripper.teleport((0.5, 0.0, PARK_Z_M), 0.0, 0.08)
+        self._spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        self._state0 = np.empty(mujoco.mj_stateSize(self.m, self._spec))
+        mujoco.mj_getState(self.m, self.d, self._state0, self._spec)
+        self.trials = 0
+
+    def reset(self) -> None:
+        mujoco.mj_setState(self.m, self.d, self._state0, self._spec)
+        mujoco.mj_forward(self.m, self.d)
+
+    def _steps(self, seconds: float) -> int:
+        return max(1, int(round(seconds / self.m.opt.timestep)))
+
+    def trial(self, position, yaw: float, opening_m: float, target_body: int) -> TrialResult:
+        """Approach from above, descend, close, lift, hold; success if the target rose and is held."""
+        m, d, g, tm = self.m, self.d, self.gripper, self.timing
+        self.trials += 1
+        self.reset()
+        pos = np.asarray(position, dtype=float)
+        z0 = float(d.xpos[target_body][2])
+        top = pos + (0.0, 0.0, tm.pre_height_m)
+        g.teleport(top, yaw, opening_m)
+        n = self._steps(tm.descend_s)
+        for k in range(n):
+            g.command(top + (pos - top) * _smooth((k + 1) / n), yaw)
+            mujoco.mj_step(m, d)
+        for _ in range(self._steps(0.04)):
+            mujoco.mj_step(m, d)
+        if g.collides(exclude_bodies={target_body}):
+            return TrialResult(False, "collision", 0.0)
+        g.set_opening(0.0)
+        for _ in range(self._steps(tm.close_s)):
+            mujoco.mj_step(m, d)
+        n = self._steps(tm.lift_s)
+        for k in range(n):
+            g.command(pos + (0.0, 0.0, tm.lift_m * _smooth((k + 1) / n)), yaw)
+            mujoco.mj_step(m, d)
+        for _ in range(self._steps(tm.hold_s)):
+            mujoco.mj_step(m, d)
+        if not np.all(np.isfinite(d.qpos)):
+            return TrialResult(False, "unstable", 0.0)
+        rise = float(d.xpos[target_body][2]) - z0
+        held = g.touching()
+        if target_body not in held:
+            return TrialResult(False, "wrong-object" if held else ("slipped" if rise > 0.01 else "missed"), rise)
+        if rise < tm.success_rise_m:
+            return TrialResult(False, "slipped", rise)
+        return TrialResult(True, "", rise)
+
+
+def _smooth(s: float) -> float:
+    """Smoothstep: zero velocity at both ends."""
+    return s * s * (3.0 - 2.0 * s)
+
+
+def render_observation(scene: Scene) -> RgbdFrame:
+    cam = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
+    try:
+        return cam.render(scene.data, segmentation=True)
+    finally:
+        cam.close()
+
+
+def _segment_extent(mask: np.ndarray, u: float, v: float, du: float, dv: float, max_px: int) -> tuple[float, float]:
+    """Distances [px] from (u, v) to the mask's boundary along +(du, dv) and -(du, dv)."""
+    H, W = mask.shape
+    out = []
+    for sgn in (1.0, -1.0):
+        t = 0.0
+        while t < max_px:
+            x, y = int(round(u + sgn * (t + 0.5) * du)), int(round(v + sgn * (t + 0.5) * dv))
+            if not (0 <= x < W and 0 <= y < H) or not mask[y, x]:
+                break
+            t += 0.5
+        out.append(t)
+    return out[0], out[1]
+
+
+def sample_candidates(frame: RgbdFrame, scene: Scene, rng: np.random.Generator, n_centres: int = 8,
+                      n_angles: int = 6) -> list[Candidate]:
+    """Candidate grasps on every visible object's mask, with a geometric finger-landing check."""
+    seg = frame.segmentation
+    pts = deproject_image(frame.depth, frame.K, frame.T_world_cam)
+    heights = pts[..., 2]
+    z_cam = float(frame.T_world_cam[2, 3])
+    out = []
+    for obj in scene.remaining():
+        mask = seg == obj.body_id
+        vs, us = np.nonzero(mask)
+        if len(us) < 20:
+            continue
+        centres = [(float(us.mean()), float(vs.mean()))]
+        pick = rng.choice(len(us), size=min(n_centres - 1, len(us)), replace=False)
+        centres += [(float(us[i]), float(vs[i])) for i in pick]
+        offset = rng.uniform(0, math.pi / n_angles)
+        for uc, vc in centres:
+            if not mask[int(round(vc)), int(round(uc))]:
+                continue
+            for k in range(n_angles):
+                ang = wrap_half_pi(-math.pi / 2 + offset + k * math.pi / n_angles)
+                du, dv = math.cos(ang), -math.sin(ang)
+                a, b = _segment_extent(mask, uc, vc, du, dv, 80)
+                width_px = a + b
+                if width_px < 3:
+                    continue
+                um, vm = uc + 0.5 * (a - b) * du, vc + 0.5 * (a - b) * dv
+                ui, vi = int(round(um)), int(round(vm))
+                if not (0 <= ui < seg.shape[1] and 0 <= vi < seg.shape[0]) or not mask[vi, ui]:
+                    continue
+                m_per_px = (z_cam - float(heights[vi, ui])) / frame.K[0, 0]
+                width_m = width_px * m_per_px
+                if width_m > MAX_OBJECT_WIDTH_M:
+                    continue
+                opening_m = min(width_m + OPENING_MARGIN_M, 0.08)
+                # Top of the object along the jaw's line.
+                n_line = max(2, int(width_px))
+                line = [(int(round(um + t * du)), int(round(vm + t * dv)))
+                        for t in np.linspace(-width_px / 2, width_px / 2, n_line)]
+                top_z = max(float(heights[y, x]) for x, y in line if 0 <= x < seg.shape[1] and 0 <= y < seg.shape[0])
+                tcp_z = max(top_z - GRASP_DEPTH_M, MIN_TCP_Z_M)
+                # Fingers land at +-(opening/2 + 5 mm): the surface there must be below the fingertips.
+                blocked = False
+                for sgn in (1.0, -1.0):
+                    r = (opening_m / 2 + 0.006) / m_per_px
+                    x, y = int(round(um + sgn * r * du)), int(round(vm + sgn * r * dv))
+                    if 0 <= x < seg.shape[1] and 0 <= y < seg.shape[0] and heights[y, x] > tcp_z - 0.002:
+                        blocked = True
+                if blocked:
+                    continue
+                world = pts[vi, ui].copy()
+                world[2] = tcp_z
+                out.append(Candidate(um, vm, ang, opening_m / m_per_px, PAD_WIDTH_M / m_per_px, world,
+                                     image_angle_to_world_yaw(ang, frame.T_world_cam), opening_m, obj.body_id))
+    return out

@@ -1,0 +1,213 @@
+"""Grasp planners that share one harness: ``oracle`` (true object poses: the ceiling), ``naive`` (highest point,
+random angle: the floor) and ``ranet`` (the network).
+
+Every planner maps an observation to world-frame top-down grasps, best first.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipelines._cli import PipelineError
+from scenes.camera import RgbdFrame, deproject, image_angle_to_world_yaw, wrap_half_pi
+from scenes.scene import TABLE_TOP_Z, WORKSPACE_CENTER, Scene
+
+GRIPPER_MAX_OPENING_M = 0.08
+FINGER_CLEARANCE_M = 0.012  # [m] extra opening beyond the object on each side... total margin = 2x this
+GRASP_DEPTH_M = 0.022  # [m] how far the fingertips go below the object's top
+MIN_TCP_Z_M = TABLE_TOP_Z + 0.008  # [m] fingertips never lower than this
+
+
+@dataclass(frozen=True)
+class GraspPose:
+    """A top-down grasp in the world frame."""
+
+    position: np.ndarray  # (3,) [m] fingertip centre (TCP) at grasp
+    yaw: float  # [rad] world yaw of the closing direction, in (-pi/2, pi/2]
+    width_m: float  # [m] opening to command before closing
+    quality: float  # planner's score, higher is better
+    image: dict = field(default_factory=dict)  # optional image-space info: u, v, angle, width_px
+
+
+def tcp_height_for(top_z: float) -> float:
+    """Fingertip height [m] for an object whose top at the grasp is at ``top_z`` [m]."""
+    return max(top_z - GRASP_DEPTH_M, MIN_TCP_Z_M)
+
+
+class OraclePlanner:
+    """Grasps from the objects' true poses and surface points (reads the simulator state, not the image)."""
+
+    name = "oracle"
+
+    def __init__(self, n_yaw: int = 18, band_m: float = 0.012, max_opening_m: float = 0.07):
+        self.yaws = np.linspace(-math.pi / 2, math.pi / 2, n_yaw, endpoint=False) + math.pi / n_yaw
+        self.band = band_m
+        self.max_opening = max_opening_m
+
+    def plan(self, frame: RgbdFrame, scene: Scene, rng: np.random.Generator) -> list[GraspPose]:
+        remaining = scene.remaining()
+        clouds = {}
+        for o in scene.objects:
+            if o.removed:
+                continue
+            p, R = scene.object_pose(o)
+            clouds[o.body_name] = np.asarray(o.spec.points_local) @ R.T + p
+        grasps = []
+        for o in remaining:
+            pts = clouds[o.body_name]
+            others = [c for k, c in clouds.items() if k != o.body_name]
+            g = self._best_for_object(pts, others)
+            if g is not None:
+                grasps.append(g)
+        # Top of the pile first: highest objects are the least likely to be pinned by others.
+        grasps.sort(key=lambda g: -g.quality)
+        return grasps
+
+    def _best_for_object(self, pts: np.ndarray, others: list[np.ndarray]) -> GraspPose | None:
+        centroid = pts.mean(axis=0)
+        # Candidate centres: the centroid and a few surface points seen from above.
+        top = pts[np.argsort(-pts[:, 2])[: max(8, len(pts) // 4)]]
+        centres = [centroid[:2]] + [top[i, :2] for i in range(0, len(top), max(1, len(top) // 8))]
+        best = None
+        for c in centres:
+            for yaw in self.yaws:
+                g = self._evaluate(pts, others, np.asarray(c), float(yaw), centroid)
+                if g is not None and (best is None or g.quality > best.quality):
+                    best = g
+        return best
+
+    def _evaluate(self, pts, others, c, yaw, centroid) -> GraspPose | None:
+        d = np.array([math.cos(yaw), math.sin(yaw)])
+        e = np.array([-d[1], d[0]])
+        rel = pts[:, :2] - c
+        along, across = rel @ d, rel @ e
+        band = np.abs(across) < self.band
+        if band.sum() < 3:
+            return None
+        a = np.sort(along[band])
+        # Split the band into contiguous segments; keep the one containing the centre.
+        cuts = np.where(np.diff(a) > 0.01)[0]
+        segs = np.split(a, cuts + 1)
+        seg = min(segs, key=lambda s: 0.0 if s[0] <= 0 <= s[-1] else min(abs(s[0]), abs(s[-1])))
+        lo, hi = float(seg[0]), float(seg[-1])
+        width = hi - lo
+        if width > self.max_opening or width < 0.005:
+            return None
+        mid = 0.5 * (lo + hi)
+        centre_xy = c + mid * d
+        in_seg = band & (along >= lo - 1e-6) & (along <= hi + 1e-6)
+        top_z = float(pts[in_seg, 2].max())
+        z = tcp_height_for(top_z)
+        opening = min(width + 2 * FINGER_CLEARANCE_M, GRIPPER_MAX_OPENING_M)
+        # Fingers sweep |along - mid| in [opening/2 - 0.01, opening/2 + 0.012]: nothing else may be there.
+        finger_lo, finger_hi = opening / 2 - 0.002, opening / 2 + 0.014
+        for cloud in [pts[~in_seg]] + others:
+            rel2 = cloud[:, :2] - centre_xy
+            al, ac = np.abs(rel2 @ d), np.abs(rel2 @ e)
+            hit = (ac < 0.012) & (al > finger_lo) & (al < finger_hi) & (cloud[:, 2] > z - 0.003)
+            if hit.any():
+                return None
+        off_centre = float(np.linalg.norm(centre_xy - centroid[:2]))
+        quality = top_z - 0.5 * width - 1.0 * off_centre
+        return GraspPose(np.array([centre_xy[0], centre_xy[1], z]), wrap_half_pi(yaw), opening, quality)
+
+
+class NaivePlanner:
+    """Lower bound: the highest point inside the workspace, a random angle, full opening."""
+
+    name = "naive"
+
+    def plan(self, frame: RgbdFrame, scene: Scene, rng: np.random.Generator) -> list[GraspPose]:
+        depth = fill_depth(frame.depth)
+        H, W = depth.shape
+        ws = workspace_mask(frame)
+        d = np.where(ws, depth, np.inf)
+        grasps = []
+        for _ in range(5):
+            v, u = np.unravel_index(int(np.argmin(d)), d.shape)
+            if not np.isfinite(d[v, u]):
+                break
+            p = deproject(u, v, float(depth[v, u]), frame.K, frame.T_world_cam)
+            if p[2] < TABLE_TOP_Z + 0.01:
+                break
+            yaw = float(rng.uniform(-math.pi / 2, math.pi / 2))
+            grasps.append(GraspPose(np.array([p[0], p[1], tcp_height_for(p[2])]), yaw, GRIPPER_MAX_OPENING_M,
+                                    float(p[2]), {"u": int(u), "v": int(v)}))
+            d[max(0, v - 15) : v + 16, max(0, u - 15) : u + 16] = np.inf
+        return grasps
+
+
+class RanetPlanner:
+    """RANET grasps (image) deprojected to top-down world grasps."""
+
+    name = "ranet"
+
+    def __init__(self, checkpoint=None, precision: str = "bf16", max_grasps: int = 8):
+        from ranet.detector import GraspDetector
+
+        self.detector = GraspDetector(checkpoint, precision=precision)
+        self.max_grasps = max_grasps
+
+    def plan(self, frame: RgbdFrame, scene: Scene, rng: np.random.Generator) -> list[GraspPose]:
+        depth = fill_depth(frame.depth)
+        grasps2d = self.detector.detect(frame.rgb, depth, max_grasps=self.max_grasps)
+        out = []
+        H, W = depth.shape
+        for g in grasps2d:
+            u, v = float(g.center[0]), float(g.center[1])
+            ui, vi = int(round(min(max(u, 0), W - 1))), int(round(min(max(v, 0), H - 1)))
+            # The grasp's top: the nearest surface in a small window around the centre.
+            win = depth[max(0, vi - 3) : vi + 4, max(0, ui - 3) : ui + 4]
+            z_cam = float(np.min(win))
+            p = deproject(u, v, z_cam, frame.K, frame.T_world_cam)
+            if p[2] < TABLE_TOP_Z + 0.005:
+                continue
+            width_m = float(g.width_px) * z_cam / frame.K[0, 0]
+            yaw = image_angle_to_world_yaw(float(g.angle), frame.T_world_cam)
+            opening = min(width_m + 2 * FINGER_CLEARANCE_M, GRIPPER_MAX_OPENING_M)
+            out.append(GraspPose(np.array([p[0], p[1], tcp_height_for(p[2])]), yaw, opening, float(g.quality),
+                                 {"u": u, "v": v, "angle": float(g.angle), "width_px": float(g.width_px)}))
+        return out
+
+
+def fill_depth(depth: np.ndarray) -> np.ndarray:
+    """Replace NaNs, infinities and zeros (missing depth) by the nearest valid pixel's value."""
+    d = np.asarray(depth, dtype=np.float32).copy()
+    bad = ~np.isfinite(d) | (d <= 0)
+    if not bad.any():
+        return d
+    if bad.all():
+        raise PipelineError("depth image has no valid pixel")
+    from scipy import ndimage
+
+    idx = ndimage.distance_transform_edt(bad, return_distances=False, return_indices=True)
+    return d[tuple(idx)]
+
+
+def workspace_mask(frame: RgbdFrame, margin_m: float = 0.0) -> np.ndarray:
+    """Pixels whose table-height deprojection falls in the 30x30 cm workspace."""
+    H, W = frame.depth.shape
+    uu, vv = np.meshgrid(np.arange(W), np.arange(H))
+    z_cam = frame.T_world_cam[2, 3] - TABLE_TOP_Z
+    x = (uu - frame.K[0, 2]) / frame.K[0, 0] * z_cam
+    y = (vv - frame.K[1, 2]) / frame.K[1, 1] * z_cam
+    R, t = frame.T_world_cam[:3, :3], frame.T_world_cam[:3, 3]
+    pw = np.stack([x, y, np.full_like(x, z_cam)], axis=-1) @ R.T + t
+    half = 0.15 + margin_m
+    return (np.abs(pw[..., 0] - WORKSPACE_CENTER[0]) < half) & (np.abs(pw[..., 1] - WORKSPACE_CENTER[1]) < half)
+
+
+PLANNERS = ("ranet", "oracle", "naive")
+
+
+def make_planner(name: str, checkpoint=None):
+    if name == "oracle":
+        return OraclePlanner()
+    if name == "naive":
+        return NaivePlanner()
+    if name == "ranet":
+        return RanetPlanner(checkpoint)
+    raise PipelineError(f"unknown planner {name!r}; valid planners: {', '.join(PLANNERS)}")

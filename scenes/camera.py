@@ -1,0 +1,176 @@
+"""Camera maths and RGB-D rendering.
+
+Conventions
+-----------
+- ``K`` is the 3x3 pinhole intrinsic matrix in pixels; ``fy = (H/2) / tan(fovy/2)`` (MuJoCo's ``fovy`` is
+  vertical) and square pixels, principal point at the image centre.
+- ``T_world_cam`` is a 4x4 homogeneous transform of the *optical* camera frame (OpenCV convention: x right,
+  y down, z forward) in the world. MuJoCo cameras look along their -z with +y up, so the optical frame is the
+  MuJoCo camera frame rotated by pi about x.
+- Depth is metric z-depth in metres (distance to the image plane, not along the ray), float32, HxW.
+- Images are row-major: ``v`` down, ``u`` right; pixel centres at integer coordinates.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from scenes.errors import SceneError
+
+# MuJoCo camera frame (x right, y up, z backwards) -> optical frame (x right, y down, z forward).
+_MJ_TO_OPTICAL = np.diag([1.0, -1.0, -1.0])
+
+
+@dataclass(frozen=True)
+class RgbdFrame:
+    """One observation: RGB (uint8 HxWx3), depth (float32 HxW, metres), intrinsics and camera pose."""
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    K: np.ndarray
+    T_world_cam: np.ndarray
+    segmentation: np.ndarray | None = None  # int32 HxW body id per pixel (-1: background), if rendered
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.depth.shape  # (H, W)
+
+
+def intrinsics_from_fovy(fovy_deg: float, width: int, height: int) -> np.ndarray:
+    """Pinhole intrinsics of a MuJoCo camera with vertical field of view ``fovy_deg`` [deg]."""
+    if not 0.0 < fovy_deg < 180.0:
+        raise SceneError(f"fovy must be in (0, 180) degrees, got {fovy_deg}")
+    fy = (height / 2.0) / math.tan(math.radians(fovy_deg) / 2.0)
+    return np.array(
+        [[fy, 0.0, (width - 1) / 2.0], [0.0, fy, (height - 1) / 2.0], [0.0, 0.0, 1.0]], dtype=np.float64
+    )
+
+
+def camera_pose(model, data, camera: str | int) -> np.ndarray:
+    """World pose (4x4) of the optical frame of MuJoCo camera ``camera`` (name or id)."""
+    cam_id = camera_id(model, camera)
+    T = np.eye(4)
+    T[:3, :3] = data.cam_xmat[cam_id].reshape(3, 3) @ _MJ_TO_OPTICAL
+    T[:3, 3] = data.cam_xpos[cam_id]
+    return T
+
+
+def camera_id(model, camera: str | int) -> int:
+    """Resolve a camera name or id; unknown names list the cameras that exist."""
+    import mujoco
+
+    if isinstance(camera, int | np.integer):
+        if not 0 <= camera < model.ncam:
+            raise SceneError(f"camera id {camera} out of range (model has {model.ncam} cameras)")
+        return int(camera)
+    cam_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+    if cam_id < 0:
+        names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(model.ncam)]
+        raise SceneError(f"unknown camera {camera!r}; cameras in this model: {', '.join(names) or 'none'}")
+    return cam_id
+
+
+def deproject(u: float, v: float, depth_m: float, K: np.ndarray, T_world_cam: np.ndarray) -> np.ndarray:
+    """World point (3,) [m] of pixel (u, v) with z-depth ``depth_m`` [m]."""
+    x = (u - K[0, 2]) / K[0, 0] * depth_m
+    y = (v - K[1, 2]) / K[1, 1] * depth_m
+    p_cam = np.array([x, y, depth_m, 1.0])
+    return (T_world_cam @ p_cam)[:3]
+
+
+def project(points_world: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray) -> np.ndarray:
+    """Pixel coordinates (N, 2) as (u, v) of world points (N, 3); also returns nothing for points behind."""
+    pts = np.atleast_2d(np.asarray(points_world, dtype=float))
+    T_cam_world = np.linalg.inv(T_world_cam)
+    p = pts @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
+    uv = p[:, :2] / p[:, 2:3]
+    return np.stack([uv[:, 0] * K[0, 0] + K[0, 2], uv[:, 1] * K[1, 1] + K[1, 2]], axis=1)
+
+
+def image_angle_to_world_yaw(angle_rad: float, T_world_cam: np.ndarray) -> float:
+    """World yaw [rad] of the gripper closing direction for an image grasp angle.
+
+    The image angle is measured from the image u axis towards -v (counter-clockwise as seen on screen, the
+    Cornell/Jacquard convention), in (-pi/2, pi/2]. The closing direction in the image is
+    (cos a, -sin a) in (u, v). We map that direction into the world through the camera rotation (valid for a
+    camera looking roughly straight down) and return its yaw wrapped to (-pi/2, pi/2].
+    """
+    d_cam = np.array([math.cos(angle_rad), -math.sin(angle_rad), 0.0])
+    d_world = T_world_cam[:3, :3] @ d_cam
+    return wrap_half_pi(math.atan2(d_world[1], d_world[0]))
+
+
+def world_yaw_to_image_angle(yaw_rad: float, T_world_cam: np.ndarray) -> float:
+    """Inverse of :func:`image_angle_to_world_yaw`."""
+    d_world = np.array([math.cos(yaw_rad), math.sin(yaw_rad), 0.0])
+    d_cam = T_world_cam[:3, :3].T @ d_world
+    return wrap_half_pi(math.atan2(-d_cam[1], d_cam[0]))
+
+
+def wrap_half_pi(angle: float) -> float:
+    """Wrap an angle of a pi-symmetric direction into (-pi/2, pi/2]."""
+    a = (angle + math.pi / 2.0) % math.pi - math.pi / 2.0
+    return math.pi / 2.0 if a == -math.pi / 2.0 else a
+
+
+class Camera:
+    """Offscreen RGB-D renderer for one MuJoCo camera (EGL; set ``MUJOCO_GL=egl`` before importing mujoco)."""
+
+    def __init__(self, model, name: str, width: int, height: int):
+        import mujoco
+
+        self.model = model
+        self.name = name
+        self.cam_id = camera_id(model, name)
+        self.width, self.height = int(width), int(height)
+        if self.width > model.vis.global_.offwidth or self.height > model.vis.global_.offheight:
+            raise SceneError(
+                f"render size {self.width}x{self.height} exceeds the model's offscreen buffer "
+                f"{model.vis.global_.offwidth}x{model.vis.global_.offheight}"
+            )
+        self._renderer = mujoco.Renderer(model, self.height, self.width)
+        self.K = intrinsics_from_fovy(float(model.cam_fovy[self.cam_id]), self.width, self.height)
+
+    def render(self, data, segmentation: bool = False) -> RgbdFrame:
+        r = self._renderer
+        r.update_scene(data, camera=self.cam_id)
+        rgb = r.render().copy()
+        r.enable_depth_rendering()
+        r.update_scene(data, camera=self.cam_id)
+        depth = r.render().astype(np.float32).copy()
+        r.disable_depth_rendering()
+        seg = None
+        if segmentation:
+            seg = self.render_segmentation(data)
+        return RgbdFrame(rgb, depth, self.K.copy(), camera_pose(self.model, data, self.cam_id), seg)
+
+    def render_segmentation(self, data) -> np.ndarray:
+        """Body id per pixel (int32 HxW); -1 where no geom was hit."""
+        import mujoco
+
+        r = self._renderer
+        r.enable_segmentation_rendering()
+        r.update_scene(data, camera=self.cam_id)
+        seg = r.render()
+        r.disable_segmentation_rendering()
+        geom_ids = seg[..., 0].astype(np.int64)
+        obj_types = seg[..., 1]
+        body = np.full(geom_ids.shape, -1, dtype=np.int32)
+        is_geom = (obj_types == int(mujoco.mjtObj.mjOBJ_GEOM)) & (geom_ids >= 0)
+        body[is_geom] = self.model.geom_bodyid[geom_ids[is_geom]]
+        return body
+
+    def close(self) -> None:
+        self._renderer.close()
+
+
+def deproject_image(depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray) -> np.ndarray:
+    """World points (H, W, 3) [m] of every pixel of a z-depth image."""
+    H, W = depth.shape
+    uu, vv = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+    z = depth.astype(np.float64)
+    p = np.stack([(uu - K[0, 2]) / K[0, 0] * z, (vv - K[1, 2]) / K[1, 1] * z, z], axis=-1)
+    return p @ T_world_cam[:3, :3].T + T_world_cam[:3, 3]

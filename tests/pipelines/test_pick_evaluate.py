@@ -1,0 +1,81 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from pipelines import evaluate as evaluate_mod
+from pipelines import pick as pick_mod
+from pipelines.episode import RoundConfig, run_round
+from scenes.objects import generate_object
+from scenes.scene import build_scene
+
+
+def _cli(module: str, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, timeout=120)
+
+
+def test_oracle_pick_of_a_box_succeeds():
+    box = generate_object(np.random.default_rng(5), shape="box")
+    scene = build_scene("single", rng=0, objects=[box])
+    res = run_round(RoundConfig(scene="single", planner="oracle", seed=0), scene=scene)
+    assert res.attempts, "no attempt was made"
+    assert res.attempts[0].success, res.attempts[0]
+    assert res.removed == 1 and res.stop_reason == "table clear"
+
+
+def test_pick_prints_one_line_per_attempt_and_a_summary(capsys):
+    cfg = pick_mod.PickConfig(scene="clutter", objects=2, planner="oracle", seed=1)
+    res = pick_mod.pick(cfg)
+    out = capsys.readouterr().out.strip().splitlines()
+    assert sum(line.startswith("attempt ") for line in out) == len(res.attempts)
+    assert out[-1].startswith("round seed=1")
+
+
+def test_evaluate_two_rounds_writes_valid_json(tmp_path):
+    cfg = evaluate_mod.EvaluateConfig(out=str(tmp_path), round=RoundConfig(scene="single", planner="oracle", seed=10),
+                                      rounds=2, workers=1)
+    s = evaluate_mod.evaluate(cfg)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    for key in ("scene", "planner", "rounds", "objects", "attempts", "successes", "grasp_success_rate",
+                "declutter_rate", "wall_s", "seed"):
+        assert key in summary
+    assert summary == json.loads(json.dumps(s))
+    lines = (tmp_path / "episodes.jsonl").read_text().splitlines()
+    assert len(lines) == 2
+    assert sorted(json.loads(x)["seed"] for x in lines) == [10, 11]
+    assert summary["rounds"] == 2 and summary["objects"] == 2
+    assert 0.0 <= summary["grasp_success_rate"] <= 1.0
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--scene", "kitchen"], "valid scenes: clutter, single"),
+        (["--objects", "0"], "positive"),
+        (["--objects", "-3"], "positive"),
+        (["--planner", "magic"], "valid planners"),
+        (["--objects-dir", "/nonexistent/meshes"], "does not exist"),
+    ],
+)
+def test_pick_bad_input_exits_2_with_one_line(args, needle):
+    r = _cli("pipelines.pick", *args)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_dir_without_meshes_exits_2(tmp_path):
+    (tmp_path / "readme.txt").write_text("no meshes here")
+    r = _cli("pipelines.pick", "--scene", "single", "--objects-dir", str(tmp_path))
+    assert r.returncode == 2
+    assert len(r.stderr.strip().splitlines()) == 1 and ".obj" in r.stderr
+
+
+def test_evaluate_unwritable_out_exits_2(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    r = _cli("pipelines.evaluate", "--planner", "oracle", "--rounds", "1", "--out", str(blocker / "sub"))
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1

@@ -1,0 +1,124 @@
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from scenes.camera import (
+    Camera,
+    deproject,
+    image_angle_to_world_yaw,
+    intrinsics_from_fovy,
+    project,
+    world_yaw_to_image_angle,
+)
+from scenes.errors import SceneError
+from scenes.objects import generate_object
+from scenes.scene import CAMERA_NAME, IMAGE_SIZE, SCENES, TABLE_TOP_Z, build_scene
+
+
+@pytest.mark.parametrize("name", sorted(SCENES))
+def test_every_scene_compiles_and_steps_one_second_without_warnings(name):
+    scene = build_scene(name, rng=np.random.default_rng(0), n_objects=2 if name == "clutter" else None)
+    m, d = scene.model, scene.data
+    for _ in range(int(1.0 / m.opt.timestep)):
+        mujoco.mj_step(m, d)
+    assert all(d.warning[i].number == 0 for i in range(len(d.warning))), [
+        (mujoco.mjtWarning(i).name, d.warning[i].number) for i in range(len(d.warning)) if d.warning[i].number
+    ]
+    assert np.all(np.isfinite(d.qpos))
+    assert all(scene.on_table(o) for o in scene.objects)
+
+
+def test_unknown_scene_lists_valid_names():
+    with pytest.raises(SceneError, match="valid scenes: clutter, single"):
+        build_scene("kitchen")
+
+
+@pytest.mark.parametrize("n", [0, -1])
+def test_non_positive_object_count_is_rejected(n):
+    with pytest.raises(SceneError, match="positive"):
+        build_scene("clutter", n_objects=n)
+
+
+def test_clutter_places_requested_number_of_objects_in_workspace():
+    scene = build_scene("clutter", rng=3, n_objects=3)
+    assert len(scene.objects) == 3
+    for o in scene.objects:
+        p, _ = scene.object_pose(o)
+        assert abs(p[0] - 0.5) < 0.2 and abs(p[1]) < 0.2 and p[2] > TABLE_TOP_Z - 0.01
+
+
+def test_same_seed_gives_identical_scene():
+    a = build_scene("clutter", rng=7, n_objects=3)
+    b = build_scene("clutter", rng=7, n_objects=3)
+    np.testing.assert_array_equal(a.data.qpos, b.data.qpos)
+
+
+def test_intrinsics_from_fovy():
+    K = intrinsics_from_fovy(90.0, 200, 100)
+    assert K[0, 0] == pytest.approx(50.0)
+    assert K[1, 1] == pytest.approx(50.0)
+    assert K[0, 2] == pytest.approx(99.5)
+
+
+def test_deprojecting_object_centre_pixel_lands_near_truth():
+    box = generate_object(np.random.default_rng(1), shape="box")
+    scene = build_scene("single", rng=0, objects=[box])
+    cam = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
+    frame = cam.render(scene.data, segmentation=True)
+    obj = scene.objects[0]
+    p, R = scene.object_pose(obj)
+    pts = np.asarray(box.points_local) @ R.T + p
+    top = pts[:, 2].max()
+    u, v = project(np.array([[p[0], p[1], top]]), frame.K, frame.T_world_cam)[0]
+    ui, vi = int(round(u)), int(round(v))
+    assert frame.segmentation[vi, ui] == obj.body_id
+    q = deproject(u, v, float(frame.depth[vi, ui]), frame.K, frame.T_world_cam)
+    # The box's top face is flat: the deprojected point must be the top centre within a few mm.
+    assert np.linalg.norm(q[:2] - p[:2]) < 0.004
+    assert abs(q[2] - top) < 0.004
+    assert frame.rgb.dtype == np.uint8 and frame.rgb.shape == (IMAGE_SIZE, IMAGE_SIZE, 3)
+    assert frame.depth.dtype == np.float32
+    cam.close()
+
+
+def test_arm_in_observe_pose_is_out_of_view_and_image_axes_match_convention():
+    from robot.controller import ArmController
+
+    from pipelines.episode import OBSERVE_Q
+
+    scene = build_scene("single", rng=0)
+    arm = ArmController(scene.model, scene.data)
+    arm.set_q(np.asarray(OBSERVE_Q))
+    mujoco.mj_forward(scene.model, scene.data)
+    cam = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
+    frame = cam.render(scene.data, segmentation=True)
+    arm_bodies = set(arm.body_ids)
+    assert not np.isin(frame.segmentation, list(arm_bodies)).any()
+    # image u grows towards world -y, v towards world -x
+    a = deproject(100, 100, 0.7, frame.K, frame.T_world_cam)
+    b = deproject(110, 100, 0.7, frame.K, frame.T_world_cam)
+    c = deproject(100, 110, 0.7, frame.K, frame.T_world_cam)
+    assert b[1] < a[1] and abs(b[0] - a[0]) < 1e-9
+    assert c[0] < a[0] and abs(c[1] - a[1]) < 1e-9
+    cam.close()
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.3, -1.2, math.pi / 2])
+def test_image_angle_world_yaw_round_trip(yaw):
+    scene = build_scene("single", rng=0)
+    cam = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
+    frame = cam.render(scene.data)
+    ang = world_yaw_to_image_angle(yaw, frame.T_world_cam)
+    assert -math.pi / 2 < ang <= math.pi / 2
+    back = image_angle_to_world_yaw(ang, frame.T_world_cam)
+    assert math.isclose(math.cos(2 * back), math.cos(2 * yaw), abs_tol=1e-9)
+    assert math.isclose(math.sin(2 * back), math.sin(2 * yaw), abs_tol=1e-9)
+    # a world direction projected into the image agrees with the angle's convention
+    p0 = np.array([0.5, 0.0, 0.0])
+    p1 = p0 + 0.05 * np.array([math.cos(yaw), math.sin(yaw), 0.0])
+    (u0, v0), (u1, v1) = project(np.stack([p0, p1]), frame.K, frame.T_world_cam)
+    img_dir = math.atan2(-(v1 - v0), u1 - u0)
+    assert math.isclose(math.cos(2 * img_dir), math.cos(2 * ang), abs_tol=1e-6)
+    cam.close()
