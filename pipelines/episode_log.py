@@ -59,6 +59,7 @@ FLAG_STATE = 1
 FLAG_INPUTS = 2
 TF_RATE_HZ = 50.0
 CHUNK_SIZE = 256 * 1024  # [bytes] smaller chunks: a truncated file loses less
+FLUSH_EVERY_S = 1.0  # [s of sim time] finish the current chunk at least this often (and at frames, attempts)
 
 _JSON_OBJECT = {"type": "object"}
 
@@ -186,8 +187,8 @@ class EpisodeRecorder:
     """
 
     def __init__(self, path, model, data, metadata: dict | None = None, *, camera: str = "overhead",
-                 state_every: int = 1, tf_rate_hz: float = TF_RATE_HZ, allow_overwrite: bool = True,
-                 handle_sigterm: bool = True):
+                 state_every: int = 1, tf_rate_hz: float = TF_RATE_HZ, flush_every_s: float = FLUSH_EVERY_S,
+                 allow_overwrite: bool = True, handle_sigterm: bool = True):
         import foxglove
         from foxglove import channels as fc
 
@@ -200,6 +201,7 @@ class EpisodeRecorder:
         self.state_every = int(state_every)
         self._dt = float(model.opt.timestep)
         self._tf_every = max(1, int(round(1.0 / (tf_rate_hz * self._dt))))
+        self._flush_every = max(1, int(round(flush_every_s / self._dt)))
         self._check_continuity = int(model.opt.integrator) != int(mj.mjtIntegrator.mjINT_RK4)
         self._step_sig, self._input_sig, self._full_sig, self._cont_sig = _sigs()
         self._slices = _sub_slices(model, self._full_sig)
@@ -418,6 +420,8 @@ class EpisodeRecorder:
         if self.n_steps % self._tf_every == 0:
             self._log_tf(data)
             self._log_joints(data)
+        if self.n_steps % self._flush_every == 0:
+            self._writer.flush()
 
     def state_reset(self, data) -> None:
         """Call after writing the state directly (teleport, park, reset): logs the full state for replay."""
@@ -457,6 +461,7 @@ class EpisodeRecorder:
         self._log_tf(data, extra=(fid, np.asarray(frame.T_world_cam, dtype=float)))
         self._last_frame, self._last_frame_ts = frame, t_ns
         self.n_frames += 1
+        self._writer.flush()  # what came before this observation survives a crash
 
     def maps(self, quality, angle, width) -> None:
         """Log the network's quality / angle [rad] / width [px] maps (float32 HxW) of the last frame."""
@@ -476,8 +481,14 @@ class EpisodeRecorder:
 
     def candidates(self, grasps) -> None:
         """Log grasp candidates (``GraspPose``, best first) as rotated rectangles + labels on the image."""
-        from foxglove.messages import (Color, ImageAnnotations, Point2, PointsAnnotation, PointsAnnotationType,
-                                       TextAnnotation)
+        from foxglove.messages import (
+            Color,
+            ImageAnnotations,
+            Point2,
+            PointsAnnotation,
+            PointsAnnotationType,
+            TextAnnotation,
+        )
 
         if self._closed:
             return
@@ -538,6 +549,7 @@ class EpisodeRecorder:
             self._ch_chosen.log(PoseInFrame(timestamp=self._stamp(t_ns), frame_id="world",
                                             pose=Pose(position=Vector3(x=p[0], y=p[1], z=p[2]),
                                                       orientation=Quaternion(x=x, y=y, z=z, w=w))), log_time=t_ns)
+        self._writer.flush()
 
     # -- closing ----------------------------------------------------------------------------------------
     def close(self, reason: str = "closed") -> None:
@@ -692,7 +704,7 @@ def read_log(path) -> EpisodeLog:
     if truncated is None and not footer:
         truncated = "no footer"
     if not replay or replay.get("format") != FORMAT:
-        raise PipelineError(f"{path}: an MCAP file, but not a {FORMAT} episode log (no 'replay' metadata)")
+        raise PipelineError(f"{path}: an MCAP file, but not a ranet-grasp episode log (no '{FORMAT}' replay metadata)")
     meta = {k: _maybe_json(v) for k, v in meta.items()}
     return EpisodeLog(path, meta, replay, mjb, init, steps, resets, events, end, topics, truncated)
 
