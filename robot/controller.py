@@ -17,6 +17,7 @@ import numpy as np
 from robot.errors import RobotError
 from robot.model import (
     ARM_ACTUATORS,
+    ARM_BODIES,
     ARM_JOINTS,
     FINGER_JOINTS,
     GRIPPER_ACTUATOR,
@@ -61,6 +62,11 @@ class ExecResult:
     sim_time_s: float
     max_tracking_err_rad: float
     final_q: np.ndarray
+
+    @property
+    def ok(self) -> bool:
+        """Alias of ``success``."""
+        return self.success
 
 
 def _lookup(model: mujoco.MjModel, obj: mujoco.mjtObj, names, kind: str) -> np.ndarray:
@@ -113,6 +119,9 @@ class ArmController:
         self._grip_target = float(data.ctrl[self._grip])
         limited = bool(model.actuator_forcelimited[self._grip])
         self._grip_force_max = float(model.actuator_forcerange[self._grip, 1]) if limited else np.inf
+        self._arm_bodies = {
+            b for b in range(model.nbody) if mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) in ARM_BODIES
+        }
         self.sim_time_s = 0.0
 
     # ------------------------------------------------------------------ state
@@ -136,6 +145,41 @@ class ArmController:
         d.qvel[self._finger_vadr] = 0.0
         d.qacc_warmstart[:] = 0.0
         mujoco.mj_forward(m, d)
+
+    def set_q(self, q: np.ndarray) -> None:
+        """Teleport the arm to joints ``q`` (7,) [rad] at rest and hold it there (objects untouched)."""
+        q = np.asarray(q, dtype=float).reshape(-1)
+        if q.shape != (7,) or not np.all(np.isfinite(q)):
+            raise RobotError(f"q must be 7 finite joint angles, got {q}")
+        self.data.qpos[self._qadr] = q
+        self.data.qvel[self._vadr] = 0.0
+        self.data.ctrl[self._act] = q
+        mujoco.mj_forward(self.model, self.data)
+
+    def stable(self) -> bool:
+        """True while the state is finite and MuJoCo has raised no bad-state warning."""
+        finite = np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))
+        return bool(finite and not np.any(self._warning_counts()))
+
+    def in_collision(self, q: np.ndarray, width_m: float = GRIPPER_MAX_WIDTH_M) -> bool:
+        """Would the arm at joints ``q`` with the gripper open to ``width_m`` [m] touch anything
+        (table, objects)? The simulation state is left unchanged."""
+        d, m = self.data, self.model
+        saved = d.qpos.copy()
+        try:
+            d.qpos[self._qadr] = np.asarray(q, dtype=float)
+            d.qpos[self._finger_qadr] = float(np.clip(width_m, 0.0, GRIPPER_MAX_WIDTH_M)) / 2
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_collision(m, d)
+            arm = self._arm_bodies
+            hit = any(
+                (m.geom_bodyid[c.geom1] in arm) != (m.geom_bodyid[c.geom2] in arm) and c.dist < 0
+                for c in d.contact[: d.ncon]
+            )
+        finally:
+            d.qpos[:] = saved
+            mujoco.mj_forward(m, d)
+        return bool(hit)
 
     def q(self) -> np.ndarray:
         """Arm joint angles (7,) [rad]."""
@@ -236,6 +280,10 @@ class ArmController:
                 return False
         return True
 
+    def hold(self, seconds: float, on_step: StepCallback | None = None) -> bool:
+        """Alias of :meth:`settle`."""
+        return self.settle(seconds, on_step)
+
     # ------------------------------------------------------------------ gripper
     def set_gripper(self, width_m: float) -> None:
         """Set the target opening width [m], clipped to [0, GRIPPER_MAX_WIDTH_M]; the command then moves
@@ -251,7 +299,8 @@ class ArmController:
         """Current opening between the pads [m]."""
         return float(np.sum(self.data.qpos[self._finger_qadr]))
 
-    def _move_gripper(self, width_m: float, max_s: float, on_step: StepCallback | None) -> float:
+    def move_gripper(self, width_m: float, max_s: float = 1.0, on_step: StepCallback | None = None) -> float:
+        """Command ``width_m`` [m] and step until the fingers stop (or ``max_s`` [s]); returns the width [m]."""
         self.set_gripper(width_m)
         ts = self.model.opt.timestep
         warn0 = self._warning_counts()
@@ -272,11 +321,11 @@ class ArmController:
 
     def close_gripper(self, max_s: float = 1.0, on_step: StepCallback | None = None) -> float:
         """Command width 0 and step until the fingers stop (or ``max_s`` [s]); returns the width [m]."""
-        return self._move_gripper(0.0, max_s, on_step)
+        return self.move_gripper(0.0, max_s, on_step)
 
     def open_gripper(self, max_s: float = 1.0, on_step: StepCallback | None = None) -> float:
         """Command the full opening and step until the fingers stop; returns the width [m]."""
-        return self._move_gripper(GRIPPER_MAX_WIDTH_M, max_s, on_step)
+        return self.move_gripper(GRIPPER_MAX_WIDTH_M, max_s, on_step)
 
     def pad_contacts(self) -> set[int]:
         """Ids of the bodies touched by both finger pads (e.g. a grasped object)."""

@@ -183,3 +183,21 @@ def test_trajectory_must_start_at_the_arm():
     far = READY_Q + 0.3
     with pytest.raises(RobotError, match="plan it from"):
         ctrl.execute(plan_joint_trajectory(far, READY_Q))
+
+
+def test_set_q_stable_and_collision_check(ik):
+    model, data = make_scene()
+    ctrl = ArmController(model, data)
+    ctrl.reset_home()
+    above, _ = ik.solve_top_down(np.array([0.5, 0.0, 0.15]), 0.0)
+    into_box, _ = ik.solve_top_down(np.array([0.5, 0.0, 0.03]), np.pi / 2)
+    qpos = data.qpos.copy()
+    assert not ctrl.in_collision(above.q)
+    assert ctrl.in_collision(into_box.q, width_m=0.03)  # pads inside the 4 cm box
+    assert not ctrl.in_collision(into_box.q, width_m=0.08)  # open wide enough
+    np.testing.assert_array_equal(data.qpos, qpos)  # state untouched
+    ctrl.set_q(above.q)
+    np.testing.assert_allclose(ctrl.q(), above.q)
+    assert ctrl.hold(0.2) and ctrl.stable()
+    np.testing.assert_allclose(ctrl.q(), above.q, atol=1e-3)
+    assert ctrl.move_gripper(0.05) == pytest.approx(0.05, abs=1e-3)
