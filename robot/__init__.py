@@ -11,6 +11,7 @@ from robot.ik import IKResult, IKSolver, top_down_quat
 from robot.model import (
     ACCELERATION_LIMITS,
     ARM_ACTUATORS,
+    ARM_BODIES,
     ARM_JOINTS,
     ARM_XML,
     FINGER_JOINTS,
@@ -32,6 +33,7 @@ from robot.trajectory import JointTrajectory, plan_joint_trajectory
 __all__ = [
     "ACCELERATION_LIMITS",
     "ARM_ACTUATORS",
+    "ARM_BODIES",
     "ARM_JOINTS",
     "ARM_XML",
     "ArmController",
