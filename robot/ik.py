@@ -215,6 +215,44 @@ class IKSolver:
         target_mat = target_mat.reshape(3, 3)
         self.frame_task.set_target(mink.SE3(wxyz_xyz=np.concatenate([quat, target_pos])))
 
+        # Differential IK is local: if the warm start fails, retry from seeds turned towards the target
+        # (base to its azimuth, wrist to its yaw); keep the best answer.
+        best: IKResult | None = None
+        total_iters = 0
+        for seed in (q0, self._aligned_seed(q0, target_pos, target_mat), None):
+            if seed is None:
+                seed = self._aligned_seed(READY_Q, target_pos, target_mat)
+            result = self._solve_from(seed, target_pos, target_mat)
+            total_iters += result.iterations
+            if best is None or (result.success, -result.pos_err_m) > (best.success, -best.pos_err_m):
+                best = result
+            if result.success:
+                break
+        assert best is not None
+        return IKResult(
+            q=best.q,
+            success=best.success,
+            pos_err_m=best.pos_err_m,
+            rot_err_rad=best.rot_err_rad,
+            iterations=total_iters,
+            reason=best.reason,
+        )
+
+    def _aligned_seed(self, q_ref: np.ndarray, target_pos: np.ndarray, target_mat: np.ndarray) -> np.ndarray:
+        """``q_ref`` with joint 1 turned to the target's azimuth and joint 7 to its closing-axis yaw."""
+        pos, rot = self.fk(q_ref)
+        seed = q_ref.copy()
+        dazimuth = _wrap(math.atan2(target_pos[1], target_pos[0]) - math.atan2(pos[1], pos[0]))
+        seed[0] = q_ref[0] + dazimuth
+        dyaw = _wrap(math.atan2(target_mat[1, 1], target_mat[0, 1]) - math.atan2(rot[1, 1], rot[0, 1]) - dazimuth)
+        options = [q_ref[6] - dyaw + k * 2 * math.pi for k in (-1, 0, 1)]
+        inside = [q for q in options if JOINT_LOWER[6] < q < JOINT_UPPER[6]] or options
+        seed[6] = min(inside, key=lambda q: abs(q - q_ref[6]))
+        return np.clip(seed, JOINT_LOWER + 0.011, JOINT_UPPER - 0.011)
+
+    def _solve_from(self, q0: np.ndarray, target_pos: np.ndarray, target_mat: np.ndarray) -> IKResult:
+        """One differential-IK run from ``q0`` towards the target already set on the frame task."""
+
         full = self._q_full.copy()
         full[self._qadr] = q0
         self.configuration.update(full)
