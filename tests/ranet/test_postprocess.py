@@ -3,9 +3,9 @@ import math
 import numpy as np
 import pytest
 
+from ranet.grasp import Grasp2D
 from ranet.postprocess import PostprocessConfig, detect_grasps, find_peaks
 from ranet.targets import decode_width, encode_width, make_targets
-from ranet.grasp import Grasp2D
 
 
 def planted(h=64, w=80, u=50, v=20, angle=0.5, width_px=30.0):
