@@ -118,7 +118,7 @@ def draw(cfg: DetectConfig) -> str:
     for ax, (title, img, cmap, lim) in zip(axes[1:], [
             ("quality", maps.filtered.quality, "jet", (0, 1)),
             ("angle [rad]", maps.filtered.angle, "hsv", (-np.pi / 2, np.pi / 2)),
-            ("width [px, network input]", maps.filtered.width_px, "jet", (0, None))]):
+            ("width [px, network input]", maps.filtered.width_px, "jet", (0, None))], strict=False):
         im = ax.imshow(img, cmap=cmap, vmin=lim[0], vmax=lim[1])
         ax.set_title(title)
         fig.colorbar(im, ax=ax, fraction=0.046)

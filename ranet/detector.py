@@ -30,7 +30,7 @@ def fold_batchnorm(model: nn.Module) -> nn.Module:
     model = copy.deepcopy(model).eval()
     for seq in [m for m in model.modules() if isinstance(m, nn.Sequential)]:
         names = list(seq._modules)
-        for a, b in zip(names, names[1:]):
+        for a, b in zip(names, names[1:], strict=False):
             conv, bn = seq._modules[a], seq._modules[b]
             if isinstance(conv, (nn.Conv2d, nn.ConvTranspose2d)) and isinstance(bn, nn.BatchNorm2d):
                 seq._modules[a] = fuse_conv_bn_eval(conv, bn, transpose=isinstance(conv, nn.ConvTranspose2d))
@@ -121,7 +121,7 @@ class GraspDetector:
     def predict_maps(self, rgb: np.ndarray | None, depth: np.ndarray | None) -> DetectorMaps:
         x, m = self.input_tensor(rgb, depth)
         out = self.forward(x)[0].cpu().numpy()
-        raw = dict(zip(("quality", "cos", "sin", "width"), out))
+        raw = dict(zip(("quality", "cos", "sin", "width"), out, strict=False))
         return DetectorMaps(raw, filter_maps(raw["quality"], raw["cos"], raw["sin"], raw["width"],
                                              self.postprocess), m)
 

@@ -204,7 +204,7 @@ class HypercolumnHeads(nn.Module):
     def forward(self, feats: list[torch.Tensor]) -> GraspMaps:
         size = feats[0].shape[-2:]
         out = self.proj[0](feats[0])
-        for proj, f in zip(self.proj[1:], feats[1:]):
+        for proj, f in zip(self.proj[1:], feats[1:], strict=False):
             out = out + F.interpolate(proj(f), size=size, mode="bilinear", align_corners=False)
         q, c, s, w = torch.split(out, 1, dim=1)
         return GraspMaps(torch.sigmoid(q), torch.tanh(c), torch.tanh(s), torch.sigmoid(w))

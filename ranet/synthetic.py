@@ -26,7 +26,7 @@ def _scene(rng: np.random.Generator, size: int) -> tuple[np.ndarray, np.ndarray,
     rgb = np.clip(table + rng.normal(0, 6, (size, size, 3)), 0, 255)
     mask = np.zeros((size, size), np.uint8)
     lines = []
-    for k in range(int(rng.integers(1, 3))):
+    for _k in range(int(rng.integers(1, 3))):
         for _ in range(20):  # place without overlap
             major = rng.uniform(0.22, 0.45) * size
             minor = rng.uniform(0.25, 0.55) * major

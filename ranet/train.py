@@ -105,10 +105,11 @@ def grasp_loss(pred, target: torch.Tensor) -> torch.Tensor:
 
 @torch.no_grad()
 def evaluate(model: torch.nn.Module, samples: list[Sample], norm: Normalization, precision: str = "bf16",
-             batch_size: int = 8, postprocess: PostprocessConfig = PostprocessConfig()) -> float:
+             batch_size: int = 8, postprocess: PostprocessConfig | None = None) -> float:
     """Rectangle-metric accuracy of the best grasp per image (never augmented)."""
     if not samples:
         return float("nan")
+    postprocess = postprocess or PostprocessConfig()
     model.eval()
     correct = 0
     for i in range(0, len(samples), batch_size):
@@ -116,7 +117,7 @@ def evaluate(model: torch.nn.Module, samples: list[Sample], norm: Normalization,
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
             out = model(x.contiguous(memory_format=torch.channels_last) if precision == "bf16" else x)
         maps = torch.cat([t.float() for t in out], dim=1).numpy()
-        for m, gt in zip(maps, gts):
+        for m, gt in zip(maps, gts, strict=False):
             found = detect_grasps(m[0], m[1], m[2], m[3], postprocess, max_grasps=1)
             correct += bool(found) and grasp_match(found[0], gt)
     return correct / len(samples)

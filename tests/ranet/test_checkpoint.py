@@ -27,7 +27,7 @@ def test_save_load_identical_outputs(tmp_path):
     assert loaded.training["epoch"] == 3
     x = torch.randn(1, 4, 32, 32)
     with torch.no_grad():
-        for a, b in zip(model(x), loaded.model(x)):
+        for a, b in zip(model(x), loaded.model(x), strict=False):
             assert torch.equal(a, b)
     # the weights file path works too
     assert ck.load_checkpoint(tmp_path / "model.safetensors").config == model.config

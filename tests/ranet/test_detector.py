@@ -20,7 +20,7 @@ def model():
 def test_fold_batchnorm_same_function(model):
     x = torch.randn(1, 4, 32, 32)
     with torch.no_grad():
-        for a, b in zip(model(x), fold_batchnorm(model)(x)):
+        for a, b in zip(model(x), fold_batchnorm(model)(x), strict=False):
             torch.testing.assert_close(a, b, atol=1e-5, rtol=1e-4)
 
 
