@@ -33,6 +33,7 @@ import math
 import os
 import signal
 import struct
+import sys
 import threading
 import time
 import weakref
@@ -62,6 +63,8 @@ CHUNK_SIZE = 256 * 1024  # [bytes] smaller chunks: a truncated file loses less
 FLUSH_EVERY_S = 1.0  # [s of sim time] finish the current chunk at least this often (and at frames, attempts)
 
 _JSON_OBJECT = {"type": "object"}
+if sys.byteorder != "little":  # the binary records are written straight from native float64 arrays
+    raise ImportError("pipelines.episode_log writes little-endian records; this machine is big-endian")
 
 
 def _mj():
@@ -79,10 +82,9 @@ def _sigs():
     return step_sig, input_sig, full_sig, cont_sig
 
 
-def mj_quat_to_xyzw(q_wxyz) -> tuple[float, float, float, float]:
-    """MuJoCo quaternion (w, x, y, z) -> Foxglove (x, y, z, w). The one place this conversion happens."""
-    w, x, y, z = (float(v) for v in q_wxyz)
-    return x, y, z, w
+def mj_quat_to_xyzw(q_wxyz) -> np.ndarray:
+    """MuJoCo quaternion(s) (..., 4) as (w, x, y, z) -> Foxglove (x, y, z, w). The one place this happens."""
+    return np.asarray(q_wxyz, dtype=float)[..., [1, 2, 3, 0]]
 
 
 def _sub_slices(model, full_sig: int) -> dict[int, slice]:
@@ -98,9 +100,8 @@ def _sub_slices(model, full_sig: int) -> dict[int, slice]:
     return out
 
 
-def _gather(vec: np.ndarray, slices: dict[int, slice], sig: int) -> np.ndarray:
-    parts = [vec[s] for bit, s in slices.items() if sig & bit]
-    return np.concatenate(parts) if parts else np.zeros(0)
+def _index(slices: list[slice]) -> np.ndarray:
+    return np.concatenate([np.arange(s.start, s.stop) for s in slices]) if slices else np.zeros(0, dtype=int)
 
 
 def package_versions() -> dict[str, str]:
@@ -219,6 +220,8 @@ class EpisodeRecorder:
         self._step_idx = [sl for bit, sl in s.items() if self._step_sig & bit]
         self._input_idx = [sl for bit, sl in s.items() if self._input_sig & bit]
         self._cont_idx = [sl for bit, sl in s.items() if self._cont_sig & bit]
+        self._step_ix = _index(self._step_idx)
+        self._input_ix = _index(self._input_idx)
         self.n_steps = 0
         self.n_frames = 0
         self.n_attempts = 0
@@ -231,7 +234,7 @@ class EpisodeRecorder:
 
         mj.mj_getState(model, data, self._cur, self._full_sig)
         self._prev[:] = self._cur
-        self._inputs_prev = self._gather(self._cur, self._input_idx)
+        self._inputs_prev_b = self._cur[self._input_ix].tobytes()
         self._t0_ns = time.time_ns() - int(round(float(data.time) * 1e9))
 
         self._ctx = foxglove.Context()
@@ -341,12 +344,12 @@ class EpisodeRecorder:
         ts_ns = self._t_ns(data)
         stamp = self._stamp(ts_ns)
         tfs = []
-        xpos, xquat = data.xpos, data.xquat
+        xpos = data.xpos.tolist()
+        xyzw = mj_quat_to_xyzw(data.xquat).tolist()
         for i in range(1, self.model.nbody):
-            x, y, z, w = mj_quat_to_xyzw(xquat[i])
-            p = xpos[i]
+            p, (x, y, z, w) = xpos[i], xyzw[i]
             tfs.append(FrameTransform(timestamp=stamp, parent_frame_id="world", child_frame_id=self._body_names[i],
-                                      translation=Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
+                                      translation=Vector3(x=p[0], y=p[1], z=p[2]),
                                       rotation=Quaternion(x=x, y=y, z=z, w=w)))
         q = np.empty(4)
         for i, frame_name in enumerate(self._cam_frames):
@@ -360,7 +363,7 @@ class EpisodeRecorder:
         from foxglove.messages import FrameTransform, Quaternion, Vector3
 
         _mj().mju_mat2Quat(q, np.ascontiguousarray(R, dtype=float).ravel())
-        x, y, z, w = mj_quat_to_xyzw(q)
+        x, y, z, w = mj_quat_to_xyzw(q).tolist()
         return FrameTransform(timestamp=stamp, parent_frame_id="world", child_frame_id=child,
                               translation=Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
                               rotation=Quaternion(x=x, y=y, z=z, w=w))
@@ -368,8 +371,8 @@ class EpisodeRecorder:
     def _log_joints(self, data) -> None:
         self._ch_joints.log({
             "time": float(data.time), "names": self._joint_names,
-            "positions": [float(v) for v in data.qpos[self._joint_qadr]],
-            "velocities": [float(v) for v in data.qvel[self._joint_vadr]],
+            "positions": data.qpos[self._joint_qadr].tolist(),
+            "velocities": data.qvel[self._joint_vadr].tolist(),
         }, log_time=self._t_ns(data))
 
     def _sync_state(self, data, reason: str) -> None:
@@ -379,7 +382,7 @@ class EpisodeRecorder:
         if not np.array_equal(self._tmp_cont, self._gather(self._prev, self._cont_idx)):
             mj.mj_getState(self.model, data, self._cur, self._full_sig)
             self._prev[:] = self._cur
-            self._inputs_prev = self._gather(self._cur, self._input_idx)
+            self._inputs_prev_b = self._cur[self._input_ix].tobytes()
             self._log_reset(reason)
 
     # -- the recorder API -------------------------------------------------------------------------------
@@ -391,36 +394,39 @@ class EpisodeRecorder:
         cur, prev = self._cur, self._prev
         mj.mj_getState(self.model, data, cur, self._full_sig)
         self.n_steps += 1
+        n = self.n_steps
+        t = float(cur[0])  # mjSTATE_TIME comes first
         flags = 0
-        parts = [cur[self._sl_ctrl]]
-        if self.n_steps % self.state_every == 0:
+        parts = [b"", cur[self._sl_ctrl].tobytes()]
+        if n % self.state_every == 0:
             flags |= FLAG_STATE
-            parts.append(self._gather(cur, self._step_idx))
-        inputs = self._gather(cur, self._input_idx)
-        if inputs.size and not np.array_equal(inputs, self._inputs_prev):
-            flags |= FLAG_INPUTS
-            parts.append(inputs)
-            self._inputs_prev = inputs
-        t = float(cur[self._sl_time][0])
-        payload = STEP_HEADER.pack(self.n_steps, t, flags) + np.concatenate(parts).astype("<f8", copy=False).tobytes()
+            parts.append(cur[self._step_ix].tobytes())
+        if self._input_ix.size:
+            inputs = cur[self._input_ix].tobytes()
+            if inputs != self._inputs_prev_b:
+                flags |= FLAG_INPUTS
+                parts.append(inputs)
+                self._inputs_prev_b = inputs
+        parts[0] = STEP_HEADER.pack(n, t, flags)
         t_ns = self._t0_ns + int(round(t * 1e9))
-        self._ch_step.log(payload, log_time=t_ns)
+        self._ch_step.log(b"".join(parts), log_time=t_ns)
         # Something other than mj_step changed the state before this step (e.g. a teleport without
         # state_reset): keep the log replayable by storing the state after this step.
-        jump = t != float(prev[self._sl_time][0]) + self._dt
-        if not jump and self._check_continuity:
-            mj.mj_differentiatePos(self.model, self._vtmp, self._dt, prev[self._sl_qpos], cur[self._sl_qpos])
-            qvel = cur[self._sl_qvel]
-            if qvel.size:
-                jump = float(np.max(np.abs(self._vtmp - qvel))) > 1e-6 * (1.0 + float(np.max(np.abs(qvel))))
+        jump = t != float(prev[0]) + self._dt
+        if not jump and self._check_continuity and self.model.nv:
+            v = self._vtmp
+            mj.mj_differentiatePos(self.model, v, self._dt, prev[self._sl_qpos], cur[self._sl_qpos])
+            np.subtract(v, cur[self._sl_qvel], out=v)
+            np.abs(v, out=v)
+            jump = float(v.max()) > 1e-6
         if jump:
             self.n_auto_resets += 1
             self._log_reset("auto: untracked state change before this step")
         prev[:] = cur
-        if self.n_steps % self._tf_every == 0:
+        if n % self._tf_every == 0:
             self._log_tf(data)
             self._log_joints(data)
-        if self.n_steps % self._flush_every == 0:
+        if n % self._flush_every == 0:
             self._writer.flush()
 
     def state_reset(self, data) -> None:
@@ -430,7 +436,7 @@ class EpisodeRecorder:
         mj = _mj()
         mj.mj_getState(self.model, data, self._cur, self._full_sig)
         self._prev[:] = self._cur
-        self._inputs_prev = self._gather(self._cur, self._input_idx)
+        self._inputs_prev_b = self._cur[self._input_ix].tobytes()
         self._log_reset("state_reset")
         self._log_tf(data)
         self._log_joints(data)
@@ -545,7 +551,7 @@ class EpisodeRecorder:
         grasp = ev.get("grasp")
         if grasp and "position" in grasp:
             p = [float(x) for x in grasp["position"]]
-            x, y, z, w = mj_quat_to_xyzw(_topdown_quat_wxyz(float(grasp.get("yaw", 0.0))))
+            x, y, z, w = mj_quat_to_xyzw(_topdown_quat_wxyz(float(grasp.get("yaw", 0.0)))).tolist()
             self._ch_chosen.log(PoseInFrame(timestamp=self._stamp(t_ns), frame_id="world",
                                             pose=Pose(position=Vector3(x=p[0], y=p[1], z=p[2]),
                                                       orientation=Quaternion(x=x, y=y, z=z, w=w))), log_time=t_ns)

@@ -167,8 +167,10 @@ def test_messages_decode(demo_log):
 
 
 def test_quaternion_conversion_is_xyzw():
-    assert mj_quat_to_xyzw([1.0, 0.0, 0.0, 0.0]) == (0.0, 0.0, 0.0, 1.0)
-    assert mj_quat_to_xyzw([0.5, 0.1, 0.2, 0.3]) == (0.1, 0.2, 0.3, 0.5)
+    assert mj_quat_to_xyzw([1.0, 0.0, 0.0, 0.0]).tolist() == [0.0, 0.0, 0.0, 1.0]
+    assert mj_quat_to_xyzw([0.5, 0.1, 0.2, 0.3]).tolist() == [0.1, 0.2, 0.3, 0.5]
+    two = mj_quat_to_xyzw(np.array([[1.0, 0.0, 0.0, 0.0], [0.5, 0.1, 0.2, 0.3]]))
+    assert two.shape == (2, 4) and two[1].tolist() == [0.1, 0.2, 0.3, 0.5]
 
 
 def test_file_is_closed_on_exception(tmp_path):
