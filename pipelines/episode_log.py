@@ -169,7 +169,8 @@ _OPEN: weakref.WeakSet = weakref.WeakSet()
 
 def _close_all_open() -> None:
     for rec in list(_OPEN):
-        rec.close(reason="closed at interpreter exit")
+        if rec._pid == os.getpid():  # a forked child never finishes its parent's file
+            rec.close(reason="closed at interpreter exit")
 
 
 atexit.register(_close_all_open)
@@ -231,6 +232,7 @@ class EpisodeRecorder:
         self._last_frame_ts = None
         self._closed = False
         self._old_sigterm = None
+        self._pid = os.getpid()
 
         mj.mj_getState(model, data, self._cur, self._full_sig)
         self._prev[:] = self._cur
