@@ -34,7 +34,7 @@ class BenchConfig:
     runs: int = 50  # timed runs per precision (after warm-up)
     warmup: int = 10
     size: int = 224
-    base_width: int = 32
+    base_width: int = 24
     threads: int | None = None  # torch threads (default: all cores)
     json: str | None = None
     ablations: bool = True  # also params / FLOPs of the 8 hc/mac/ca combinations
@@ -117,7 +117,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--runs", type=int, default=50)
     p.add_argument("--warmup", type=int, default=10)
     p.add_argument("--size", type=int, default=224)
-    p.add_argument("--base-width", type=int, default=32)
+    p.add_argument("--base-width", type=int, default=24)
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--no-ablations", dest="ablations", action="store_false")
     bench(BenchConfig(**vars(p.parse_args(argv))))

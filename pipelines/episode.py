@@ -16,6 +16,7 @@ import numpy as np
 
 from pipelines._cli import PipelineError
 from pipelines.planners import GraspPose, make_planner
+from robot.ik import top_down_quat
 from scenes.camera import Camera, RgbdFrame
 from scenes.scene import CAMERA_NAME, IMAGE_SIZE, SCENES, Scene, build_scene, check_scene_name
 
@@ -116,7 +117,6 @@ class Round:
 
     def __init__(self, cfg: RoundConfig, recorder=None, planner=None, scene: Scene | None = None):
         from robot.controller import ArmController
-
         from robot.ik import IKSolver
 
         self.cfg = cfg
@@ -131,6 +131,7 @@ class Round:
         self.planner = planner if planner is not None else make_planner(cfg.planner, cfg.checkpoint)
         self.recorder = recorder
         self.sim_s = 0.0
+        self.infeasible = ""  # why the last observation gave no executable grasp
         self._arm_q(OBSERVE_Q)
 
     # -- helpers ---------------------------------------------------------------------------------------
@@ -160,6 +161,7 @@ class Round:
         return bool(res.ok)
 
     def _gripper(self, fn, t: dict, *args):
+        """Run a controller method that steps physics, accounting its sim and wall time."""
         t0 = time.perf_counter()
         s0 = self.scene.data.time
         out = fn(*args, on_step=self._on_step)
@@ -187,7 +189,7 @@ class Round:
                 break
             att = self.attempt(len(attempts))
             if att is None:
-                stop = "no grasp left"
+                stop = "no grasp left" if not self.infeasible else f"no feasible grasp ({self.infeasible})"
                 break
             attempts.append(att)
             if self.recorder is not None:
@@ -209,8 +211,7 @@ class Round:
                            time.perf_counter() - wall0, self.sim_s, [o.spec.shape for o in self.scene.objects])
 
     def attempt(self, index: int) -> Attempt | None:
-        from robot.ik import top_down_quat
-
+        """One observe-plan-execute-verify cycle; None when no candidate grasp is reachable and collision-free."""
         t = {"render": 0.0, "inference": 0.0, "ik": 0.0, "plan": 0.0, "sim": 0.0}
         t_start = time.perf_counter()
         t0 = time.perf_counter()
@@ -230,8 +231,8 @@ class Round:
         for g in candidates:
             tried += 1
             t0 = time.perf_counter()
-            quat = top_down_quat(g.yaw)
-            pre = self.ik.solve(g.position + [0, 0, PRE_GRASP_HEIGHT_M], quat, q_init=q_obs)
+            pre, yaw = self.ik.solve_top_down(g.position + [0, 0, PRE_GRASP_HEIGHT_M], g.yaw, q_init=q_obs)
+            quat = top_down_quat(yaw)
             grasp = self.ik.solve(g.position, quat, q_init=pre.q) if pre.success else pre
             lift = self.ik.solve(g.position + [0, 0, LIFT_HEIGHT_M], quat, q_init=grasp.q) if grasp.success else grasp
             t["ik"] += time.perf_counter() - t0
@@ -244,12 +245,12 @@ class Round:
             chosen = (g, pre.q, grasp.q, lift.q)
             break
         if chosen is None:
-            t["total"] = time.perf_counter() - t_start
-            return Attempt(index, False, reason, candidates_tried=tried, timings=t)
+            self.infeasible = f"{tried} candidates, all {reason}" if tried == 1 else f"{tried} candidates infeasible"
+            return None
         g, q_pre, q_grasp, q_lift = chosen
         att = Attempt(index, False, "", grasp=_pose_dict(g), candidates_tried=tried, timings=t)
-        ok = self._gripper(self.arm.set_gripper, t, g.width_m)
-        ok = self._move(q_pre, t) and ok
+        self._gripper(self.arm.move_gripper, t, g.width_m, 0.5)
+        ok = self._move(q_pre, t)
         ok = ok and self._move(q_grasp, t)
         heights = {o.body_name: float(self.scene.data.xpos[o.body_id][2]) for o in self.scene.objects}
         if ok:

@@ -15,15 +15,15 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from pipelines.planners import FINGER_CLEARANCE_M, tcp_height_for
+from robot.controller import GRIPPER_SPEED_M_S
 from robot.floating import FloatingGripper, load_floating_gripper_spec
 from scenes.camera import Camera, RgbdFrame, deproject_image, image_angle_to_world_yaw, wrap_half_pi
-from scenes.scene import CAMERA_NAME, IMAGE_SIZE, TABLE_TOP_Z, Scene, build_scene
+from scenes.scene import CAMERA_NAME, IMAGE_SIZE, Scene, build_scene
 
 PAD_WIDTH_M = 0.02  # [m] jaw size of the finger pads, written as Jacquard's "jaw"
-OPENING_MARGIN_M = 0.024  # [m] opening beyond the object's width (both sides together)
+OPENING_MARGIN_M = 2 * FINGER_CLEARANCE_M  # [m] opening beyond the object's width (both sides together)
 MAX_OBJECT_WIDTH_M = 0.07  # [m] widest part the gripper (80 mm) can take with margin
-GRASP_DEPTH_M = 0.022  # [m] fingertips below the object's top at the grasp
-MIN_TCP_Z_M = TABLE_TOP_Z + 0.008
 PARK_Z_M = 1.5  # [m] the floating gripper waits here, behind the camera (out of view)
 
 
@@ -51,10 +51,10 @@ class TrialResult:
 
 @dataclass(frozen=True)
 class TrialTiming:
-    descend_s: float = 0.20
-    close_s: float = 0.30
-    lift_s: float = 0.30
-    hold_s: float = 0.20
+    descend_s: float = 0.15
+    close_s: float = 0.25
+    lift_s: float = 0.25
+    hold_s: float = 0.15
     pre_height_m: float = 0.06
     lift_m: float = 0.15
     success_rise_m: float = 0.10
@@ -107,8 +107,9 @@ class GraspTrials:
             mujoco.mj_step(m, d)
         if g.collides(exclude_bodies={target_body}):
             return TrialResult(False, "collision", 0.0)
-        g.set_opening(0.0)
-        for _ in range(self._steps(tm.close_s)):
+        n = self._steps(tm.close_s)
+        for k in range(n):  # the command slews at the arm's gripper speed, as ArmController does
+            g.set_opening(opening_m - GRIPPER_SPEED_M_S * (k + 1) * m.opt.timestep)
             mujoco.mj_step(m, d)
         n = self._steps(tm.lift_s)
         for k in range(n):
@@ -125,6 +126,21 @@ class GraspTrials:
         if rise < tm.success_rise_m:
             return TrialResult(False, "slipped", rise)
         return TrialResult(True, "", rise)
+
+    def robust_trial(self, c: Candidate, rng: np.random.Generator, jitter_m: float = 0.0015,
+                     jitter_rad: float = math.radians(3.0)) -> bool:
+        """A candidate is kept only if it holds at its nominal pose and at a randomly jittered one."""
+        if not self.trial(c.position, c.yaw, c.opening_m, c.body).success:
+            return False
+        pos, yaw = jitter(c, rng, jitter_m, jitter_rad)
+        return self.trial(pos, yaw, c.opening_m, c.body).success
+
+
+def jitter(c: Candidate, rng: np.random.Generator, jitter_m: float = 0.0015,
+           jitter_rad: float = math.radians(3.0)) -> tuple[np.ndarray, float]:
+    """A candidate's TCP position and yaw perturbed uniformly by up to ``jitter_m`` [m] and ``jitter_rad``."""
+    pos = c.position + np.r_[rng.uniform(-jitter_m, jitter_m, size=2), 0.0]
+    return pos, c.yaw + float(rng.uniform(-jitter_rad, jitter_rad))
 
 
 def _smooth(s: float) -> float:
@@ -196,7 +212,7 @@ def sample_candidates(frame: RgbdFrame, scene: Scene, rng: np.random.Generator, 
                 line = [(int(round(um + t * du)), int(round(vm + t * dv)))
                         for t in np.linspace(-width_px / 2, width_px / 2, n_line)]
                 top_z = max(float(heights[y, x]) for x, y in line if 0 <= x < seg.shape[1] and 0 <= y < seg.shape[0])
-                tcp_z = max(top_z - GRASP_DEPTH_M, MIN_TCP_Z_M)
+                tcp_z = tcp_height_for(top_z)
                 # Fingers land at +-(opening/2 + 5 mm): the surface there must be below the fingertips.
                 blocked = False
                 for sgn in (1.0, -1.0):

@@ -48,7 +48,7 @@ class DatasetConfig:
     workers: int = 1  # processes
     objects_dir: str | None = None  # folder of .obj/.stl meshes instead of procedural objects
     object_scale: float = 1.0  # scale of the user meshes
-    centres: int = 6  # candidate centres per object (the mask centroid plus random mask pixels)
+    centres: int = 5  # candidate centres per object (the mask centroid plus random mask pixels)
     angles: int = 6  # candidate angles per centre
     retests: int = 2  # kept grasps per scene re-tested with a pose jitter from another seed
     randomize: bool = True  # domain randomisation
@@ -138,7 +138,7 @@ def label_scene(cfg: DatasetConfig, index: int) -> dict:
     """Build, render, trial and write one scene; returns its index entry."""
     import cv2
 
-    from pipelines.grasp_trials import GraspTrials, build_trial_scene, render_observation, sample_candidates
+    from pipelines.grasp_trials import GraspTrials, build_trial_scene, jitter, render_observation, sample_candidates
     from ranet.data import image_angle_to_jacquard
 
     t0 = time.process_time()
@@ -148,15 +148,14 @@ def label_scene(cfg: DatasetConfig, index: int) -> dict:
     frame = render_observation(scene)
     cands = sample_candidates(frame, scene, rng, n_centres=cfg.centres, n_angles=cfg.angles)
     trials = GraspTrials(scene)
-    kept = [c for c in cands if trials.trial(c.position, c.yaw, c.opening_m, c.body).success]
-    # Repeatability: re-test a few kept grasps with a small pose jitter drawn from another seed.
+    kept = [c for c in cands if trials.robust_trial(c, rng)]
+    # Repeatability: re-test a few kept grasps with a new pose jitter (up to 1.5 mm, 3 deg) from another seed.
     rrng = np.random.default_rng([cfg.seed, index, 1])
     retest_ok = 0
     sample = rrng.choice(len(kept), size=min(cfg.retests, len(kept)), replace=False) if kept else []
     for i in sample:
         c = kept[int(i)]
-        pos = c.position + np.r_[rrng.uniform(-0.0015, 0.0015, size=2), 0.0]
-        yaw = c.yaw + math.radians(rrng.uniform(-3, 3))
+        pos, yaw = jitter(c, rrng)
         retest_ok += trials.trial(pos, yaw, c.opening_m, c.body).success
     name = scene_name(index)
     stem = os.path.join(cfg.out, f"{name}_0")

@@ -33,8 +33,9 @@ class PickConfig(RoundConfig):
             raise PipelineError(f"objects dir {self.objects_dir!r} does not exist")
 
 
-def pick(cfg: PickConfig, out=sys.stdout) -> RoundResult:
-    """Run one round, printing one line per attempt and a summary."""
+def pick(cfg: PickConfig, out=None) -> RoundResult:
+    """Run one round, printing one line per attempt and a summary to ``out`` (default: stdout)."""
+    out = out or sys.stdout
     print(f"scene={cfg.scene} planner={cfg.planner} seed={cfg.seed} objects={cfg.n_objects}", file=out)
     result = run_round(cfg, on_attempt=lambda a: print(a.line(), file=out, flush=True))
     print(result.summary_line(), file=out)

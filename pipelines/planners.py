@@ -16,9 +16,9 @@ from scenes.camera import RgbdFrame, deproject, image_angle_to_world_yaw, wrap_h
 from scenes.scene import TABLE_TOP_Z, WORKSPACE_CENTER, Scene
 
 GRIPPER_MAX_OPENING_M = 0.08
-FINGER_CLEARANCE_M = 0.012  # [m] extra opening beyond the object on each side... total margin = 2x this
-GRASP_DEPTH_M = 0.022  # [m] how far the fingertips go below the object's top
-MIN_TCP_Z_M = TABLE_TOP_Z + 0.008  # [m] fingertips never lower than this
+FINGER_CLEARANCE_M = 0.012  # [m] extra opening beyond the object on each side (total margin: twice this)
+GRASP_DEPTH_M = 0.022  # [m] how far the TCP (the pads' centre) goes below the object's top
+MIN_TCP_Z_M = TABLE_TOP_Z + 0.014  # [m] the TCP never lower: the pads reach 1 cm below it, IK keeps 3 mm
 
 
 @dataclass(frozen=True)

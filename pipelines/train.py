@@ -44,7 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lr", type=float, default=1e-4)
     p.add_argument("--out", required=True, help="run folder")
     p.add_argument("--arch", default="ranet", help=f"one of {', '.join(ARCHS)}")
-    p.add_argument("--base-width", type=int, default=32)
+    p.add_argument("--base-width", type=int, default=24)
     for name in ("hc", "mac", "ca"):
         p.add_argument(f"--{name}", action=argparse.BooleanOptionalAction, default=True,
                        help=f"{name.upper()} module on/off")

@@ -85,6 +85,7 @@ def test_deprojecting_object_centre_pixel_lands_near_truth():
 
 def test_arm_in_observe_pose_is_out_of_view_and_image_axes_match_convention():
     from robot.controller import ArmController
+    from robot.model import ARM_BODIES
 
     from pipelines.episode import OBSERVE_Q
 
@@ -94,7 +95,7 @@ def test_arm_in_observe_pose_is_out_of_view_and_image_axes_match_convention():
     mujoco.mj_forward(scene.model, scene.data)
     cam = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
     frame = cam.render(scene.data, segmentation=True)
-    arm_bodies = set(arm.body_ids)
+    arm_bodies = {mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_BODY, n) for n in ARM_BODIES}
     assert not np.isin(frame.segmentation, list(arm_bodies)).any()
     # image u grows towards world -y, v towards world -x
     a = deproject(100, 100, 0.7, frame.K, frame.T_world_cam)
