@@ -189,7 +189,7 @@ class Round:
                 break
             att = self.attempt(len(attempts))
             if att is None:
-                stop = "no grasp left" if not self.infeasible else f"no feasible grasp ({self.infeasible})"
+                stop = f"no feasible grasp ({self.infeasible})" if self.infeasible else "no grasp left"
                 break
             attempts.append(att)
             if self.recorder is not None:
@@ -226,7 +226,7 @@ class Round:
             self.recorder.candidates(candidates)
         q_obs = self.arm.q()
         chosen = None
-        reason = "unreachable"
+        rejected: dict[str, int] = {}
         tried = 0
         for g in candidates:
             tried += 1
@@ -237,15 +237,15 @@ class Round:
             lift = self.ik.solve(g.position + [0, 0, LIFT_HEIGHT_M], quat, q_init=grasp.q) if grasp.success else grasp
             t["ik"] += time.perf_counter() - t0
             if not (pre.success and grasp.success and lift.success):
-                reason = "unreachable"
+                rejected["unreachable"] = rejected.get("unreachable", 0) + 1
                 continue
             if self.arm.in_collision(grasp.q, g.width_m):
-                reason = "collision"
+                rejected["collision"] = rejected.get("collision", 0) + 1
                 continue
             chosen = (g, pre.q, grasp.q, lift.q)
             break
         if chosen is None:
-            self.infeasible = f"{tried} candidates, all {reason}" if tried == 1 else f"{tried} candidates infeasible"
+            self.infeasible = f"{tried} candidates: " + ", ".join(f"{n} {k}" for k, n in sorted(rejected.items()))
             return None
         g, q_pre, q_grasp, q_lift = chosen
         att = Attempt(index, False, "", grasp=_pose_dict(g), candidates_tried=tried, timings=t)

@@ -48,6 +48,12 @@ def _run_one(cfg: RoundConfig) -> dict:
     return run_round(cfg).to_dict()
 
 
+def _mean_timings(episodes: list[dict]) -> dict:
+    keys = ("render", "inference", "ik", "plan", "sim", "total")
+    rows = [a["timings"] for e in episodes for a in e["attempts"]]
+    return {k: sum(r.get(k, 0.0) for r in rows) / len(rows) for k in keys} if rows else {}
+
+
 def summarize(cfg: EvaluateConfig, episodes: list[dict], wall_s: float) -> dict:
     attempts = sum(len(e["attempts"]) for e in episodes)
     successes = sum(e["successes"] for e in episodes)
@@ -69,6 +75,9 @@ def summarize(cfg: EvaluateConfig, episodes: list[dict], wall_s: float) -> dict:
         "declutter_rate": removed / objects if objects else 0.0,
         "failure_reasons": reasons,
         "mean_round_wall_s": sum(e["wall_s"] for e in episodes) / max(1, len(episodes)),
+        "mean_round_sim_s": sum(e["sim_s"] for e in episodes) / max(1, len(episodes)),
+        "sim_to_wall": sum(e["sim_s"] for e in episodes) / max(1e-9, sum(e["wall_s"] for e in episodes)),
+        "mean_attempt_timings_s": _mean_timings(episodes),
         "wall_s": wall_s,
         "seed": cfg.round.seed,
         "workers": cfg.workers,

@@ -42,10 +42,11 @@ class OraclePlanner:
 
     name = "oracle"
 
-    def __init__(self, n_yaw: int = 18, band_m: float = 0.012, max_opening_m: float = 0.07):
+    def __init__(self, n_yaw: int = 18, band_m: float = 0.012, max_opening_m: float = 0.07, per_object: int = 4):
         self.yaws = np.linspace(-math.pi / 2, math.pi / 2, n_yaw, endpoint=False) + math.pi / n_yaw
         self.band = band_m
         self.max_opening = max_opening_m
+        self.per_object = per_object
 
     def plan(self, frame: RgbdFrame, scene: Scene, rng: np.random.Generator) -> list[GraspPose]:
         remaining = scene.remaining()
@@ -59,25 +60,35 @@ class OraclePlanner:
         for o in remaining:
             pts = clouds[o.body_name]
             others = [c for k, c in clouds.items() if k != o.body_name]
-            g = self._best_for_object(pts, others)
-            if g is not None:
-                grasps.append(g)
+            grasps.extend(self._grasps_for_object(pts, others))
         # Top of the pile first: highest objects are the least likely to be pinned by others.
         grasps.sort(key=lambda g: -g.quality)
         return grasps
 
-    def _best_for_object(self, pts: np.ndarray, others: list[np.ndarray]) -> GraspPose | None:
+    def _grasps_for_object(self, pts: np.ndarray, others: list[np.ndarray]) -> list[GraspPose]:
+        """The object's best few grasps, at distinct centres or angles."""
         centroid = pts.mean(axis=0)
         # Candidate centres: the centroid and a few surface points seen from above.
         top = pts[np.argsort(-pts[:, 2])[: max(8, len(pts) // 4)]]
         centres = [centroid[:2]] + [top[i, :2] for i in range(0, len(top), max(1, len(top) // 8))]
-        best = None
+        found = []
         for c in centres:
             for yaw in self.yaws:
                 g = self._evaluate(pts, others, np.asarray(c), float(yaw), centroid)
-                if g is not None and (best is None or g.quality > best.quality):
-                    best = g
-        return best
+                if g is not None:
+                    found.append(g)
+        found.sort(key=lambda g: -g.quality)
+        chosen: list[GraspPose] = []
+        for g in found:
+            distinct = all(
+                np.linalg.norm(g.position[:2] - h.position[:2]) > 0.01 or abs(wrap_half_pi(g.yaw - h.yaw)) > 0.3
+                for h in chosen
+            )
+            if distinct:
+                chosen.append(g)
+            if len(chosen) == self.per_object:
+                break
+        return chosen
 
     def _evaluate(self, pts, others, c, yaw, centroid) -> GraspPose | None:
         d = np.array([math.cos(yaw), math.sin(yaw)])
