@@ -41,7 +41,7 @@ class RanetConfig:
     """Network configuration (stored in every checkpoint's ``config.json``)."""
 
     in_channels: int = 4  # 1: depth, 3: RGB, 4: depth + RGB
-    base_width: int = 32  # channels of the first encoder module; doubles at each level
+    base_width: int = 24  # channels of the first encoder module; doubles at each level (24: ≤ 17 ms bf16)
     hc: bool = True  # hypercolumn fusion
     mac: bool = True  # multi-atrous-convolution bottleneck
     ca: bool = True  # coordinate attention in the decoder

@@ -58,7 +58,7 @@ class TrainConfig:
     batch_size: int = 8
     lr: float = 1e-4  # Adam learning rate
     arch: str = "ranet"  # "ranet", "ggcnn2" or "grconvnet"
-    base_width: int = 32
+    base_width: int = 24
     hc: bool = True
     mac: bool = True
     ca: bool = True
