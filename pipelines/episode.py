@@ -130,7 +130,6 @@ class Round:
         self.ik = IKSolver()
         self.planner = planner if planner is not None else make_planner(cfg.planner, cfg.checkpoint)
         self.recorder = recorder
-        self.sim_s = 0.0
         self.infeasible = ""  # why the last observation gave no executable grasp
         self._arm_q(OBSERVE_Q)
 
@@ -157,15 +156,12 @@ class Round:
         t0 = time.perf_counter()
         res = self.arm.execute(traj, on_step=self._on_step)
         t["sim"] += time.perf_counter() - t0
-        self.sim_s += traj.duration_s
         return bool(res.ok)
 
     def _gripper(self, fn, t: dict, *args):
         """Run a controller method that steps physics, accounting its sim and wall time."""
         t0 = time.perf_counter()
-        s0 = self.scene.data.time
         out = fn(*args, on_step=self._on_step)
-        self.sim_s += self.scene.data.time - s0
         t["sim"] += time.perf_counter() - t0
         return out
 
@@ -179,6 +175,7 @@ class Round:
     def run(self, on_attempt: Callable[[Attempt], None] | None = None) -> RoundResult:
         cfg = self.cfg
         wall0 = time.perf_counter()
+        sim0 = float(self.scene.data.time)
         attempts: list[Attempt] = []
         fails = 0
         max_attempts = cfg.max_attempts or 2 * cfg.n_objects + 2
@@ -208,7 +205,8 @@ class Round:
                 stop = "table clear"
         removed = sum(o.removed for o in self.scene.objects)
         return RoundResult(cfg.scene, cfg.planner, cfg.seed, len(self.scene.objects), attempts, removed, stop,
-                           time.perf_counter() - wall0, self.sim_s, [o.spec.shape for o in self.scene.objects])
+                           time.perf_counter() - wall0, float(self.scene.data.time) - sim0,
+                           [o.spec.shape for o in self.scene.objects])
 
     def attempt(self, index: int) -> Attempt | None:
         """One observe-plan-execute-verify cycle; None when no candidate grasp is reachable and collision-free."""
@@ -272,6 +270,8 @@ class Round:
             if rise >= LIFT_SUCCESS_M:
                 att.success = True
                 self.scene.park(held)
+                if self.recorder is not None:
+                    self.recorder.state_reset(self.scene.data)
             else:
                 att.reason = "slipped"
         self._gripper(self.arm.open_gripper, t)
@@ -292,11 +292,26 @@ class Round:
 
 
 def run_round(
-    cfg: RoundConfig, recorder=None, on_attempt=None, planner=None, scene: Scene | None = None
+    cfg: RoundConfig, recorder=None, on_attempt=None, planner=None, scene: Scene | None = None,
+    log_path: str | None = None,
 ) -> RoundResult:
-    """Build the scene for ``cfg`` (or use ``scene``) and run one closed-loop round."""
+    """Build the scene for ``cfg`` (or use ``scene``) and run one closed-loop round.
+
+    With ``log_path`` the round is recorded to that MCAP file (see :mod:`pipelines.episode_log`).
+    """
     rnd = Round(cfg, recorder=recorder, planner=planner, scene=scene)
     try:
-        return rnd.run(on_attempt=on_attempt)
+        if log_path is None:
+            return rnd.run(on_attempt=on_attempt)
+        from pipelines.episode_log import EpisodeRecorder, round_metadata
+
+        with EpisodeRecorder(log_path, rnd.scene.model, rnd.scene.data, round_metadata(cfg)) as rec:
+            rnd.recorder = rec
+            return rnd.run(on_attempt=on_attempt)
     finally:
         rnd.close()
+
+
+def log_file_name(cfg: RoundConfig) -> str:
+    """Default MCAP file name of a round: ``<scene>_<planner>_seed<seed>.mcap``."""
+    return f"{cfg.scene}_{cfg.planner}_seed{cfg.seed}.mcap"

@@ -15,8 +15,8 @@ import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from pipelines._cli import ArgumentParser, PipelineError, run_cli
-from pipelines.episode import RoundConfig, RoundResult, run_round
+from pipelines._cli import ArgumentParser, PipelineError, ensure_writable_dir, run_cli
+from pipelines.episode import RoundConfig, RoundResult, log_file_name, run_round
 from pipelines.planners import PLANNERS
 from scenes.scene import scene_names
 
@@ -25,7 +25,9 @@ DEFAULT_PLANNER = "oracle"
 
 @dataclass
 class PickConfig(RoundConfig):
-    """One closed-loop round (see :class:`pipelines.episode.RoundConfig` for the fields)."""
+    """One closed-loop round (see :class:`pipelines.episode.RoundConfig` for the other fields)."""
+
+    log_dir: str | None = "logs"  # folder for the round's MCAP log; None: no log
 
     def __post_init__(self):
         super().__post_init__()
@@ -37,14 +39,21 @@ def pick(cfg: PickConfig, out=None) -> RoundResult:
     """Run one round, printing one line per attempt and a summary to ``out`` (default: stdout)."""
     out = out or sys.stdout
     print(f"scene={cfg.scene} planner={cfg.planner} seed={cfg.seed} objects={cfg.n_objects}", file=out)
-    result = run_round(cfg, on_attempt=lambda a: print(a.line(), file=out, flush=True))
+    log_path = None
+    if cfg.log_dir is not None:
+        log_path = os.path.join(ensure_writable_dir(cfg.log_dir), log_file_name(cfg))
+    result = run_round(cfg, on_attempt=lambda a: print(a.line(), file=out, flush=True), log_path=log_path)
     print(result.summary_line(), file=out)
+    if log_path is not None:
+        print(f"log: {log_path} (replay: python -m pipelines.replay {log_path} --summary)", file=out)
     return result
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = ArgumentParser(prog="python -m pipelines.pick", description=__doc__.split("\n")[0])
     add_round_args(p)
+    p.add_argument("--log-dir", default="logs", help="folder for the round's MCAP log (default: logs)")
+    p.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
     return p
 
 
@@ -67,7 +76,7 @@ def round_kwargs(args: argparse.Namespace) -> dict:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    pick(PickConfig(**round_kwargs(args)))
+    pick(PickConfig(**round_kwargs(args), log_dir=None if args.no_log else args.log_dir))
     return 0
 
 

@@ -79,3 +79,21 @@ def test_evaluate_unwritable_out_exits_2(tmp_path):
     blocker.write_text("x")
     r = _cli("pipelines.evaluate", "--planner", "oracle", "--rounds", "1", "--out", str(blocker / "sub"))
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_logged_oracle_round_replays_exactly(tmp_path):
+    from mcap.reader import make_reader
+
+    from pipelines.replay import main as replay_main
+
+    cfg = pick_mod.PickConfig(scene="clutter", objects=2, planner="oracle", seed=4, log_dir=str(tmp_path))
+    res = pick_mod.pick(cfg)
+    log = tmp_path / "clutter_oracle_seed4.mcap"
+    assert log.is_file() and res.successes >= 1
+    with open(log, "rb") as f:
+        schemas = {ch.schema_id: None for ch in make_reader(f).get_summary().channels.values()}
+        f.seek(0)
+        names = {s.name for s in make_reader(f).get_summary().schemas.values()}
+    assert schemas and {"foxglove.RawImage", "foxglove.CameraCalibration", "foxglove.FrameTransforms"} <= names
+    # the round includes parking picked objects (direct state writes): replay must still match exactly
+    assert replay_main([str(log), "--verify"]) == 0
