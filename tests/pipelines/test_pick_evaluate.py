@@ -26,7 +26,7 @@ def test_oracle_pick_of_a_box_succeeds():
 
 
 def test_pick_prints_one_line_per_attempt_and_a_summary(capsys):
-    cfg = pick_mod.PickConfig(scene="clutter", objects=2, planner="oracle", seed=1)
+    cfg = pick_mod.PickConfig(scene="clutter", objects=2, planner="oracle", seed=1, log_dir=None)
     res = pick_mod.pick(cfg)
     out = capsys.readouterr().out.strip().splitlines()
     assert sum(line.startswith("attempt ") for line in out) == len(res.attempts)
