@@ -221,6 +221,9 @@ class Round:
         if not candidates:
             return None
         if self.recorder is not None:
+            maps = getattr(self.planner, "last_maps", None)
+            if maps is not None:
+                self.recorder.maps(maps.quality, maps.angle, maps.width_px)
             self.recorder.candidates(candidates)
         q_obs = self.arm.q()
         chosen = None

@@ -152,7 +152,11 @@ class NaivePlanner:
 
 
 class RanetPlanner:
-    """RANET grasps (image) deprojected to top-down world grasps."""
+    """RANET grasps (image) deprojected to top-down world grasps.
+
+    The width map is trained on the opening the gripper used in the simulated trial (see
+    :mod:`pipelines.grasp_trials`), so it is commanded as is, without extra clearance.
+    """
 
     name = "ranet"
 
@@ -161,41 +165,37 @@ class RanetPlanner:
 
         self.detector = GraspDetector(checkpoint, precision=precision)
         self.max_grasps = max_grasps
+        self.last_maps = None  # filtered maps of the last observation (quality, angle, width_px)
 
     def plan(self, frame: RgbdFrame, scene: Scene, rng: np.random.Generator) -> list[GraspPose]:
         depth = fill_depth(frame.depth)
-        grasps2d = self.detector.detect(frame.rgb, depth, max_grasps=self.max_grasps)
+        maps = self.detector.predict_maps(frame.rgb, depth)
+        self.last_maps = maps.filtered
         out = []
         H, W = depth.shape
-        for g in grasps2d:
+        for g in self.detector.grasps_in_image(maps, self.max_grasps):
             u, v = float(g.center[0]), float(g.center[1])
             ui, vi = int(round(min(max(u, 0), W - 1))), int(round(min(max(v, 0), H - 1)))
             # The grasp's top: the nearest surface in a small window around the centre.
-            win = depth[max(0, vi - 3) : vi + 4, max(0, ui - 3) : ui + 4]
-            z_cam = float(np.min(win))
+            z_cam = float(np.min(depth[max(0, vi - 3) : vi + 4, max(0, ui - 3) : ui + 4]))
             p = deproject(u, v, z_cam, frame.K, frame.T_world_cam)
             if p[2] < TABLE_TOP_Z + 0.005:
                 continue
-            width_m = float(g.width_px) * z_cam / frame.K[0, 0]
+            opening = float(np.clip(float(g.width_px) * z_cam / frame.K[0, 0], 0.02, GRIPPER_MAX_OPENING_M))
             yaw = image_angle_to_world_yaw(float(g.angle), frame.T_world_cam)
-            opening = min(width_m + 2 * FINGER_CLEARANCE_M, GRIPPER_MAX_OPENING_M)
             out.append(GraspPose(np.array([p[0], p[1], tcp_height_for(p[2])]), yaw, opening, float(g.quality),
                                  {"u": u, "v": v, "angle": float(g.angle), "width_px": float(g.width_px)}))
         return out
 
 
 def fill_depth(depth: np.ndarray) -> np.ndarray:
-    """Replace NaNs, infinities and zeros (missing depth) by the nearest valid pixel's value."""
-    d = np.asarray(depth, dtype=np.float32).copy()
-    bad = ~np.isfinite(d) | (d <= 0)
-    if not bad.any():
-        return d
-    if bad.all():
-        raise PipelineError("depth image has no valid pixel")
-    from scipy import ndimage
+    """Missing depth (NaN, inf, <= 0) filled with the nearest valid pixel; no valid pixel is an error."""
+    from ranet.data import fill_depth as _fill
 
-    idx = ndimage.distance_transform_edt(bad, return_distances=False, return_indices=True)
-    return d[tuple(idx)]
+    d = np.asarray(depth, dtype=np.float32)
+    if not np.any(np.isfinite(d) & (d > 0)):
+        raise PipelineError("depth image has no valid pixel")
+    return _fill(d)
 
 
 def workspace_mask(frame: RgbdFrame, margin_m: float = 0.0) -> np.ndarray:

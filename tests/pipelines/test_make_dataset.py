@@ -1,0 +1,116 @@
+import hashlib
+import json
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from pipelines.grasp_trials import GraspTrials, build_trial_scene, render_observation, sample_candidates
+from pipelines.make_dataset import DatasetConfig, make_dataset, stereo_like_depth
+from ranet.data import jacquard_angle_to_image, open_dataset, split_entries
+
+
+def _small(out, **kw) -> DatasetConfig:
+    base = dict(out=str(out), scenes=3, seed=0, objects_per_scene=1, centres=3, angles=4, retests=1)
+    base.update(kw)
+    return DatasetConfig(**base)
+
+
+@pytest.fixture(scope="module")
+def small_dataset(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sim")
+    report = make_dataset(_small(out))
+    return out, report
+
+
+def _digest(folder) -> dict:
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.iterdir())
+            if p.name.endswith((".png", ".tiff", ".txt"))}
+
+
+def test_dataset_reads_back_through_the_jacquard_reader(small_dataset):
+    out, report = small_dataset
+    ds = open_dataset(out, "jacquard")
+    assert len(ds) == 3 and report["scenes"] == 3
+    index = json.loads((out / "index.json").read_text())["scenes"]
+    assert sorted(index) == ["s000000", "s000001", "s000002"]
+    for e in ds.entries:
+        assert e.object_ids == tuple(index[e.name.rsplit("_", 1)[0]]["object_ids"])
+    stereo = open_dataset(out, "jacquard", depth="stereo_depth")
+    assert len(stereo) == 3
+    train, test = split_entries(ds.entries, "object", seed=0, test_fraction=0.34)
+    assert not {o for e in train for o in e.object_ids} & {o for e in test for o in e.object_ids}
+    assert report["grasps_per_scene"] > 0 and report["trials_per_scene"] >= report["grasps_per_scene"]
+
+
+def test_every_written_grasp_lies_on_an_object(small_dataset):
+    from scenes.camera import intrinsics_from_fovy
+    from scenes.scene import CAMERA_FOVY_DEG, CAMERA_POS, IMAGE_SIZE
+
+    out, _ = small_dataset
+    fx = intrinsics_from_fovy(CAMERA_FOVY_DEG, IMAGE_SIZE, IMAGE_SIZE)[0, 0]
+    max_opening_px = 0.08 * fx / (CAMERA_POS[2] - 0.12)  # 80 mm seen on top of an object at most 12 cm tall
+    n = 0
+    for gfile in sorted(out.glob("*_grasps.txt")):
+        mask = cv2.imread(str(gfile).replace("_grasps.txt", "_mask.png"), cv2.IMREAD_GRAYSCALE)
+        for line in gfile.read_text().splitlines():
+            x, y, theta, opening, jaw = (float(v) for v in line.split(";"))
+            assert mask[int(round(y)), int(round(x))] == 255
+            assert 0 < opening <= max_opening_px and jaw > 0
+            assert -math.pi / 2 < jacquard_angle_to_image(theta) <= math.pi / 2
+            n += 1
+    assert n > 0
+
+
+def test_same_seed_writes_identical_files_and_resume_skips(small_dataset, tmp_path):
+    out, _ = small_dataset
+    again = tmp_path / "again"
+    make_dataset(_small(again, scenes=2))
+    first = _digest(out)
+    second = _digest(again)
+    assert second and all(first[k] == v for k, v in second.items())
+    # resuming to 3 scenes only labels the missing one
+    report = make_dataset(_small(again, scenes=3))
+    assert report["scenes_this_run"] == 1 and _digest(again) == first
+
+
+def test_resume_with_other_settings_is_refused(small_dataset):
+    from pipelines._cli import PipelineError
+
+    out, _ = small_dataset
+    with pytest.raises(PipelineError, match="seed"):
+        make_dataset(_small(out, seed=5))
+
+
+def test_kept_grasp_succeeds_again_when_retested():
+    rng = np.random.default_rng([7, 0])
+    scene = build_trial_scene(rng, 1)
+    frame = render_observation(scene)
+    cands = sample_candidates(frame, scene, rng, n_centres=3, n_angles=4)
+    trials = GraspTrials(scene)
+    kept = [c for c in cands if trials.trial(c.position, c.yaw, c.opening_m, c.body).success]
+    assert kept, "no candidate held"
+    c = kept[0]
+    # the same trial from the same settled state is repeatable
+    again = trials.trial(c.position, c.yaw, c.opening_m, c.body)
+    assert again.success and again.rise_m >= 0.10
+
+
+def test_stereo_depth_has_noise_and_holes_but_keeps_the_scene():
+    depth = np.full((64, 64), 0.7, np.float32)
+    depth[20:40, 20:40] = 0.65
+    noisy = stereo_like_depth(depth, np.random.default_rng(0))
+    valid = noisy > 0
+    assert 0.5 < valid.mean() < 1.0
+    assert np.abs(noisy[valid] - depth[valid]).max() < 0.01
+    assert not np.array_equal(noisy[valid], depth[valid])
+
+
+@pytest.mark.parametrize("kw, needle", [({"scenes": 0}, "--scenes"), ({"objects_per_scene": 0}, "objects-per-scene"),
+                                        ({"objects_dir": "/no/such/dir"}, "does not exist")])
+def test_bad_config_is_a_user_error(tmp_path, kw, needle):
+    from pipelines._cli import PipelineError
+
+    with pytest.raises(PipelineError, match=needle):
+        _small(tmp_path, **kw)
