@@ -7,6 +7,7 @@ The round stops when the table is clear, when the planner has no grasp left, or 
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections.abc import Callable
@@ -131,6 +132,8 @@ class Round:
         self.planner = planner if planner is not None else make_planner(cfg.planner, cfg.checkpoint)
         self.recorder = recorder
         self.infeasible = ""  # why the last observation gave no executable grasp
+        self.viewer = None  # a mujoco.viewer handle, synced while the physics steps
+        self._steps = 0
         self._arm_q(OBSERVE_Q)
 
     # -- helpers ---------------------------------------------------------------------------------------
@@ -145,6 +148,10 @@ class Round:
     def _on_step(self, data) -> None:
         if self.recorder is not None:
             self.recorder.step(data)
+        if self.viewer is not None:
+            self._steps += 1
+            if self._steps % 16 == 0:  # ~30 Hz of simulated time at 2 ms steps
+                self.viewer.sync()
 
     def _move(self, q_target, t: dict) -> bool:
         from robot.trajectory import plan_joint_trajectory
@@ -296,23 +303,27 @@ class Round:
 
 def run_round(
     cfg: RoundConfig, recorder=None, on_attempt=None, planner=None, scene: Scene | None = None,
-    log_path: str | None = None,
+    log_path: str | None = None, viewer: bool = False,
 ) -> RoundResult:
     """Build the scene for ``cfg`` (or use ``scene``) and run one closed-loop round.
 
-    With ``log_path`` the round is recorded to that MCAP file (see :mod:`pipelines.episode_log`).
+    With ``log_path`` the round is recorded to that MCAP file (see :mod:`pipelines.episode_log`); with
+    ``viewer`` the passive MuJoCo viewer shows it (needs a display).
     """
     rnd = Round(cfg, recorder=recorder, planner=planner, scene=scene)
-    try:
-        if log_path is None:
-            return rnd.run(on_attempt=on_attempt)
-        from pipelines.episode_log import EpisodeRecorder, round_metadata
+    with contextlib.ExitStack() as stack:
+        stack.callback(rnd.close)
+        if viewer:
+            import mujoco.viewer
 
-        with EpisodeRecorder(log_path, rnd.scene.model, rnd.scene.data, round_metadata(cfg)) as rec:
-            rnd.recorder = rec
-            return rnd.run(on_attempt=on_attempt)
-    finally:
-        rnd.close()
+            rnd.viewer = stack.enter_context(mujoco.viewer.launch_passive(rnd.scene.model, rnd.scene.data))
+        if log_path is not None:
+            from pipelines.episode_log import EpisodeRecorder, round_metadata
+
+            rnd.recorder = stack.enter_context(
+                EpisodeRecorder(log_path, rnd.scene.model, rnd.scene.data, round_metadata(cfg))
+            )
+        return rnd.run(on_attempt=on_attempt)
 
 
 def log_file_name(cfg: RoundConfig) -> str:

@@ -28,9 +28,13 @@ class PickConfig(RoundConfig):
     """One closed-loop round (see :class:`pipelines.episode.RoundConfig` for the other fields)."""
 
     log_dir: str | None = "logs"  # folder for the round's MCAP log; None: no log
+    viewer: bool = False  # show the round in the MuJoCo viewer (needs a display)
 
     def __post_init__(self):
         super().__post_init__()
+        if self.viewer and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            raise PipelineError("--viewer needs a display, and none is set (DISPLAY is empty): run without "
+                                "--viewer and watch the MCAP log instead (python -m pipelines.replay LOG --video)")
         if self.objects_dir is not None and not os.path.isdir(self.objects_dir):
             raise PipelineError(f"objects dir {self.objects_dir!r} does not exist")
 
@@ -42,7 +46,8 @@ def pick(cfg: PickConfig, out=None) -> RoundResult:
     log_path = None
     if cfg.log_dir is not None:
         log_path = os.path.join(ensure_writable_dir(cfg.log_dir), log_file_name(cfg))
-    result = run_round(cfg, on_attempt=lambda a: print(a.line(), file=out, flush=True), log_path=log_path)
+    result = run_round(cfg, on_attempt=lambda a: print(a.line(), file=out, flush=True), log_path=log_path,
+                       viewer=cfg.viewer)
     print(result.summary_line(), file=out)
     if log_path is not None:
         print(f"log: {log_path} (replay: python -m pipelines.replay {log_path} --summary)", file=out)
@@ -54,6 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_round_args(p)
     p.add_argument("--log-dir", default="logs", help="folder for the round's MCAP log (default: logs)")
     p.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
+    p.add_argument("--viewer", action="store_true", help="show the round in the MuJoCo viewer (needs a display)")
     return p
 
 
@@ -76,7 +82,7 @@ def round_kwargs(args: argparse.Namespace) -> dict:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    pick(PickConfig(**round_kwargs(args), log_dir=None if args.no_log else args.log_dir))
+    pick(PickConfig(**round_kwargs(args), log_dir=None if args.no_log else args.log_dir, viewer=args.viewer))
     return 0
 
 

@@ -1,4 +1,5 @@
 import json
+import os
 import subprocess
 import sys
 
@@ -13,7 +14,9 @@ from scenes.scene import build_scene
 
 
 def _cli(module: str, *args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, timeout=120)
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    return subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, timeout=120,
+                          env=env)
 
 
 def test_oracle_pick_of_a_box_succeeds():
@@ -57,6 +60,7 @@ def test_evaluate_two_rounds_writes_valid_json(tmp_path):
         (["--objects", "-3"], "positive"),
         (["--planner", "magic"], "valid planners"),
         (["--objects-dir", "/nonexistent/meshes"], "does not exist"),
+        (["--viewer"], "needs a display"),
     ],
 )
 def test_pick_bad_input_exits_2_with_one_line(args, needle):

@@ -84,10 +84,9 @@ def test_deprojecting_object_centre_pixel_lands_near_truth():
 
 
 def test_arm_in_observe_pose_is_out_of_view_and_image_axes_match_convention():
+    from pipelines.episode import OBSERVE_Q
     from robot.controller import ArmController
     from robot.model import ARM_BODIES
-
-    from pipelines.episode import OBSERVE_Q
 
     scene = build_scene("single", rng=0)
     arm = ArmController(scene.model, scene.data)

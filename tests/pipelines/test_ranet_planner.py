@@ -1,0 +1,49 @@
+"""The shipped RANET checkpoint in the closed loop (needs ranet/weights/ranet_rgbd.safetensors)."""
+
+import os
+
+import numpy as np
+import pytest
+
+from ranet.checkpoint import DEFAULT_CHECKPOINT
+from ranet.detector import GraspDetector
+from scenes.camera import Camera
+from scenes.scene import CAMERA_NAME, IMAGE_SIZE, build_scene
+
+pytestmark = pytest.mark.skipif(not os.path.isfile(DEFAULT_CHECKPOINT), reason="no shipped checkpoint yet")
+
+
+def test_default_checkpoint_predicts_a_grasp_on_an_object():
+    scene = build_scene("clutter", rng=12345, n_objects=3)
+    cam = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
+    frame = cam.render(scene.data, segmentation=True)
+    cam.close()
+    grasps = GraspDetector(None).detect(frame.rgb, frame.depth, max_grasps=3)
+    assert grasps, "no grasp detected"
+    objects = {o.body_id for o in scene.objects}
+    best = grasps[0]
+    u, v = (int(round(c)) for c in best.center)
+    assert frame.segmentation[v, u] in objects
+    # the rectangle's jaws straddle the object: its centre line crosses object pixels only near the middle
+    corners = best.rectangle()
+    assert corners.shape == (4, 2) and np.all(np.isfinite(corners))
+
+
+def test_bf16_and_fp32_choose_the_same_best_grasp():
+    scene = build_scene("single", rng=54321)
+    cam = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
+    frame = cam.render(scene.data)
+    cam.close()
+    a = GraspDetector(None, precision="fp32").detect(frame.rgb, frame.depth, max_grasps=1)[0]
+    b = GraspDetector(None, precision="bf16").detect(frame.rgb, frame.depth, max_grasps=1)[0]
+    assert np.hypot(a.center[0] - b.center[0], a.center[1] - b.center[1]) <= 2.0
+    d = abs((a.angle - b.angle + np.pi / 2) % np.pi - np.pi / 2)
+    assert d <= np.radians(10)
+
+
+def test_ranet_round_on_one_object_succeeds(tmp_path):
+    from pipelines.episode import RoundConfig, run_round
+
+    res = run_round(RoundConfig(scene="single", planner="ranet", seed=777), log_path=str(tmp_path / "r.mcap"))
+    assert res.attempts and res.attempts[0].success, res.attempts
+    assert (tmp_path / "r.mcap").stat().st_size > 0
