@@ -12,7 +12,6 @@ RANET-RGBD whether the best grasp (post-processed) is identical in both precisio
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import platform
@@ -23,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from pipelines._cli import PipelineError, ensure_writable_dir, run_cli
+from pipelines._cli import ArgumentParser, PipelineError, ensure_writable_dir, run_cli
 from ranet.detector import GraspDetector
 from ranet.model import RanetConfig, build_model, count_flops, count_parameters
 from ranet.postprocess import detect_grasps
@@ -106,13 +105,8 @@ def bench(cfg: BenchConfig) -> dict:
     return result
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):
-        raise PipelineError(f"{message} (see --help)")
-
-
 def main(argv: Sequence[str] | None = None) -> int:
-    p = _Parser(prog="python -m pipelines.bench_detector", description=__doc__.split("\n")[0])
+    p = ArgumentParser(prog="python -m pipelines.bench_detector", description=__doc__.split("\n")[0])
     p.add_argument("--json", default=None, help="write the figures here")
     p.add_argument("--runs", type=int, default=50)
     p.add_argument("--warmup", type=int, default=10)
