@@ -48,8 +48,8 @@ class DatasetConfig:
     workers: int = 1  # processes
     objects_dir: str | None = None  # folder of .obj/.stl meshes instead of procedural objects
     object_scale: float = 1.0  # scale of the user meshes
-    centres: int = 5  # candidate centres per object (the mask centroid plus random mask pixels)
-    angles: int = 6  # candidate angles per centre
+    centres: int = 4  # candidate centres per object (the mask centroid plus random mask pixels)
+    angles: int = 4  # candidate angles per centre
     retests: int = 2  # kept grasps per scene re-tested with a pose jitter from another seed
     randomize: bool = True  # domain randomisation
 
@@ -60,6 +60,8 @@ class DatasetConfig:
             raise PipelineError(f"--objects-per-scene must be >= 1, got {self.objects_per_scene}")
         if self.workers < 1:
             raise PipelineError(f"--workers must be >= 1, got {self.workers}")
+        if self.centres < 1 or self.angles < 1:
+            raise PipelineError(f"--centres and --angles must be >= 1, got {self.centres}, {self.angles}")
         if self.objects_dir is not None and not os.path.isdir(self.objects_dir):
             raise PipelineError(f"objects dir {self.objects_dir!r} does not exist")
 
@@ -182,6 +184,8 @@ def label_scene(cfg: DatasetConfig, index: int) -> dict:
         "shapes": [o.spec.shape for o in scene.objects],
         "grasp_objects": [body_to_obj[c.body] for c in kept],
         "candidates": len(cands),
+        "centres": cfg.centres,
+        "angles": cfg.angles,
         "trials": trials.trials - len(sample),
         "grasps": len(kept),
         "retests": len(sample),
@@ -215,7 +219,9 @@ def make_dataset(cfg: DatasetConfig) -> dict:
         except (ValueError, KeyError, TypeError):
             raise PipelineError(f"{index_path!r} is corrupt; delete it to regenerate the dataset") from None
         old = prev.get("config", {})
-        for key in ("seed", "objects_per_scene", "objects_dir", "centres", "angles", "randomize"):
+        # What defines the scenes must match; the label density (centres, angles) may change between runs
+        # (each scene records its own).
+        for key in ("seed", "objects_per_scene", "objects_dir", "object_scale", "randomize"):
             if key in old and old[key] != getattr(cfg, key):
                 raise PipelineError(f"{out!r} was generated with {key}={old[key]!r}, not {getattr(cfg, key)!r}; "
                                     "use another --out or the same settings to resume")
@@ -276,6 +282,8 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--objects-dir", default=None, help="folder of .obj/.stl meshes")
     p.add_argument("--object-scale", type=float, default=1.0)
     p.add_argument("--no-randomize", action="store_true", help="disable domain randomisation")
+    p.add_argument("--centres", type=int, default=4, help="candidate centres per object")
+    p.add_argument("--angles", type=int, default=4, help="candidate angles per centre")
     return p
 
 
@@ -283,7 +291,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
     cfg = DatasetConfig(out=a.out, scenes=a.scenes, seed=a.seed, objects_per_scene=a.objects_per_scene,
                         workers=a.workers, objects_dir=a.objects_dir, object_scale=a.object_scale,
-                        randomize=not a.no_randomize)
+                        randomize=not a.no_randomize, centres=a.centres, angles=a.angles)
     r = make_dataset(cfg)
     rate = r["retest_success_rate"]
     print(f"{r['scenes']} scenes in {a.out}: {r['grasps_per_scene']:.1f} grasps/scene from "
