@@ -42,6 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--epochs", type=int, default=10)
     p.add_argument("--batch-size", type=int, default=8)
     p.add_argument("--lr", type=float, default=1e-4)
+    p.add_argument("--lr-schedule", default="constant", help="constant or cosine (decays to 0 at the last epoch)")
     p.add_argument("--out", required=True, help="run folder")
     p.add_argument("--arch", default="ranet", help=f"one of {', '.join(ARCHS)}")
     p.add_argument("--base-width", type=int, default=24)

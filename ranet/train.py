@@ -47,6 +47,16 @@ from ranet.targets import make_targets
 PRECISIONS = ("bf16", "fp32")
 
 
+LR_SCHEDULES = ("constant", "cosine")
+
+
+def epoch_lr(cfg: TrainConfig, epoch: int) -> float:
+    """Learning rate of 1-based ``epoch``: a pure function of the epoch, so ``--resume`` needs no state."""
+    if cfg.lr_schedule == "cosine":
+        return cfg.lr * 0.5 * (1.0 + math.cos(math.pi * (epoch - 1) / cfg.epochs))
+    return cfg.lr
+
+
 @dataclass
 class TrainConfig:
     dataset: str  # dataset folder
@@ -57,6 +67,7 @@ class TrainConfig:
     epochs: int = 10
     batch_size: int = 8
     lr: float = 1e-4  # Adam learning rate
+    lr_schedule: str = "constant"  # "constant" or "cosine" (decays to 0 at the last epoch; resumable)
     arch: str = "ranet"  # "ranet", "ggcnn2" or "grconvnet"
     base_width: int = 24
     hc: bool = True
@@ -83,6 +94,8 @@ class TrainConfig:
             raise RanetError(f"epochs and batch size must be >= 1, got {self.epochs} and {self.batch_size}")
         if not self.lr > 0:
             raise RanetError(f"learning rate must be > 0, got {self.lr}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise RanetError(f"unknown lr schedule {self.lr_schedule!r}; choose one of {', '.join(LR_SCHEDULES)}")
         if self.size % 8:
             raise RanetError(f"input size must be a multiple of 8, got {self.size}")
 
@@ -183,6 +196,8 @@ def train(cfg: TrainConfig) -> dict:
         t0 = time.perf_counter()
         rng = np.random.default_rng([cfg.seed, epoch])
         torch.manual_seed(cfg.seed * 1000 + epoch)
+        for group in optimizer.param_groups:
+            group["lr"] = epoch_lr(cfg, epoch)
         order = rng.permutation(len(train_samples))
         batches = [order[i:i + cfg.batch_size] for i in range(0, len(order), cfg.batch_size)]
         model.train()
@@ -201,7 +216,7 @@ def train(cfg: TrainConfig) -> dict:
             n += len(idx)
             bar.set_postfix(loss=f"{total / n:.4f}")
         val_acc = evaluate(model, val_samples, norm, cfg.precision, cfg.batch_size)
-        row = {"epoch": epoch, "train_loss": total / n, "val_accuracy": val_acc,
+        row = {"epoch": epoch, "lr": epoch_lr(cfg, epoch), "train_loss": total / n, "val_accuracy": val_acc,
                "time_s": round(time.perf_counter() - t0, 2)}
         history.append(row)
         if cfg.progress:
