@@ -1,0 +1,62 @@
+"""pipelines.compare: tiny schedule, 2 variants on a 6-scene dataset; outputs written, second call resumes."""
+
+import json
+import os
+
+import pytest
+
+from pipelines import compare as cmp
+from pipelines._cli import PipelineError, run_cli
+from pipelines.make_dataset import DatasetConfig, make_dataset
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sim6")
+    make_dataset(DatasetConfig(out=str(out), scenes=6, seed=0, objects_per_scene=1, centres=3, angles=4, retests=0))
+    return str(out)
+
+
+def _mtimes(out) -> dict:
+    runs = os.path.join(out, "runs")
+    return {r: os.stat(os.path.join(runs, r, "model.safetensors")).st_mtime_ns for r in sorted(os.listdir(runs))}
+
+
+def test_tiny_compare_writes_tables_and_plots_then_resumes(dataset, tmp_path):
+    cfg = cmp.CompareConfig(dataset=dataset, out=str(tmp_path / "results"), schedule="tiny",
+                            variants=["ranet_rgbd", "ggcnn2"], progress=False)
+    first = cmp.compare(cfg)
+    out = cfg.out
+    for name in (cmp.RESULTS_MD, cmp.RESULTS_JSON, cmp.PLOT_LATENCY, cmp.PLOT_CLOSED_LOOP):
+        assert os.path.getsize(os.path.join(out, name)) > 0, name
+    # ranet_rgbd with 2 seeds (the spread) + ggcnn2; hc_mac_ca is the same config, so trained once.
+    assert sorted(first["counts"]["trained"]) == ["ggcnn2_seed0", "ranet_rgbd_seed0", "ranet_rgbd_seed1"]
+    assert first["variants"]["hc_mac_ca"] == first["variants"]["ranet_rgbd"]
+    run = first["runs"]["ranet_rgbd_seed0"]["scores"]
+    assert 0 <= run["heldout"]["accuracy"] <= 1 and run["heldout"]["images"] >= 1
+    assert 0 <= run["single"]["grasp_success_rate"] <= 1 and 0 <= run["clutter"]["declutter_rate"] <= 1
+    assert run["latency"]["bf16_ms"] > 0 and run["latency"]["fp32_ms"] > 0
+    md = open(os.path.join(out, cmp.RESULTS_MD)).read()
+    assert "tiny schedule" in md and "What to conclude" in md and "RANET > GG-CNN-like" in md
+    assert "python -m pipelines.evaluate --scene single" in md and "see paper" in md
+    assert len(first["spread"]["rectangle metric, held-out"]["values"]) == 2
+
+    before = _mtimes(out)
+    second = cmp.compare(cfg)
+    assert second["counts"]["trained"] == [] and second["counts"]["resumed"] == []
+    assert sorted(second["counts"]["cached_runs"]) == sorted(before)
+    assert second["counts"]["scores_computed"] == 0 and second["counts"]["scores_cached"] > 0
+    assert _mtimes(out) == before
+    saved = json.load(open(os.path.join(out, cmp.RESULTS_JSON)))
+    assert saved["runs"]["ggcnn2_seed0"]["scores"] == first["runs"]["ggcnn2_seed0"]["scores"]
+
+
+def test_user_mistakes_are_one_line_errors(tmp_path, capsys):
+    with pytest.raises(PipelineError, match="unknown variant"):
+        cmp.CompareConfig(dataset=str(tmp_path), variants=["nope"])
+    with pytest.raises(PipelineError, match="unknown schedule"):
+        cmp.CompareConfig(dataset=str(tmp_path), schedule="slow")
+    rc = run_cli(cmp.main, ["--dataset", str(tmp_path / "missing"), "--out", str(tmp_path / "o"), "--schedule",
+                            "tiny"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "does not exist" in err
