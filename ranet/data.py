@@ -252,9 +252,9 @@ def open_dataset(root: str | os.PathLike, format: str, depth: str = "perfect_dep
 
 def split_entries(entries: list[Entry], split: str, seed: int = 0,
                   test_fraction: float = 0.2) -> tuple[list[Entry], list[Entry]]:
-    """(train, test). ``image``: seeded shuffle of images; ``object``: seeded shuffle of object ids, images
-    whose objects are all on one side go there (mixed images are dropped), so no object is on both sides;
-    ``all``: every image in test (and train)."""
+    """(train, test). ``image``: seeded shuffle of images; ``object``: seeded shuffle of groups of images that
+    share objects, so no object is on both sides and no image is dropped; ``all``: every image in test (and
+    train)."""
     if split not in SPLITS:
         raise RanetError(f"unknown split {split!r}; choose one of {', '.join(SPLITS)}")
     if split == "all":
@@ -269,14 +269,38 @@ def split_entries(entries: list[Entry], split: str, seed: int = 0,
     if any(not e.object_ids for e in entries):
         raise RanetError("the object-wise split needs object ids: add an index.json "
                          "{'scenes': {name: {'object_ids': [...]}}} at the dataset root")
-    objects = sorted({o for e in entries for o in e.object_ids})
-    if len(objects) < 2:
-        raise RanetError(f"the object-wise split needs at least 2 objects, found {len(objects)}")
-    order = rng.permutation(len(objects))
-    n_test = max(1, int(round(test_fraction * len(objects))))
-    test_objects = {objects[i] for i in order[:n_test]}
-    train = [e for e in entries if not test_objects.intersection(e.object_ids)]
-    test = [e for e in entries if test_objects.issuperset(e.object_ids)]
+    # Images that share an object must stay together: group them (connected components over shared object
+    # ids), shuffle the groups and fill the test side up to ``test_fraction`` of the images. No image is
+    # dropped, and no object is on both sides. With unique objects per image this is a shuffle of images.
+    parent = list(range(len(entries)))
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    first_seen: dict[str, int] = {}
+    for i, e in enumerate(entries):
+        for o in e.object_ids:
+            j = first_seen.setdefault(o, i)
+            parent[find(i)] = find(j)
+    groups: dict[int, list[int]] = {}
+    for i in range(len(entries)):
+        groups.setdefault(find(i), []).append(i)
+    if len(groups) < 2:
+        raise RanetError(f"the object-wise split needs at least 2 groups of images without shared objects, "
+                         f"found {len(groups)}")
+    ordered = sorted(groups.values())
+    n_target = max(1, int(round(test_fraction * len(entries))))
+    test_idx: list[int] = []
+    for g in rng.permutation(len(ordered)):
+        if len(test_idx) >= n_target or len(test_idx) + len(ordered[g]) > len(entries) - 1:
+            continue
+        test_idx.extend(ordered[g])
+    test_set = set(test_idx)
+    train = [e for i, e in enumerate(entries) if i not in test_set]
+    test = [e for i, e in enumerate(entries) if i in test_set]
     return train, test
 
 
