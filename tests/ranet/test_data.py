@@ -127,3 +127,18 @@ def test_prepare_geometry_no_label_centred_crop(tiny_jacquard):
     np.testing.assert_array_equal(aug1.x, aug2.x)
     assert not np.allclose(aug1.x, a.x)
     assert os.path.isfile(ds.entries[0].rgb_path)
+
+
+def test_object_split_keeps_images_sharing_objects_together_and_drops_none():
+    from ranet.data import Entry
+
+    # Cornell-like: each object seen in several images; plus multi-object scenes chaining objects together
+    entries = [Entry(f"img{i}", "", "", "", (f"obj{i // 3}",)) for i in range(30)]
+    entries += [Entry(f"pile{i}", "", "", "", (f"p{i}", f"p{i + 1}")) for i in range(0, 10, 2)]
+    train, test = split_entries(entries, "object", seed=3, test_fraction=0.3)
+    assert len(train) + len(test) == len(entries)
+    assert not {o for e in train for o in e.object_ids} & {o for e in test for o in e.object_ids}
+    assert 0.2 <= len(test) / len(entries) <= 0.4
+    # a different seed gives a different partition, the same seed the same one
+    assert split_entries(entries, "object", seed=3, test_fraction=0.3) == (train, test)
+    assert split_entries(entries, "object", seed=4, test_fraction=0.3) != (train, test)
