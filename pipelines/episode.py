@@ -8,6 +8,7 @@ The round stops when the table is clear, when the planner has no grasp left, or 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -16,7 +17,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from pipelines._cli import PipelineError
-from pipelines.planners import GraspPose, make_planner
+from pipelines.planners import GRIPPER_MAX_OPENING_M, GraspPose, make_planner
 from robot.ik import top_down_quat
 from scenes.camera import Camera, RgbdFrame
 from scenes.scene import CAMERA_NAME, IMAGE_SIZE, SCENES, Scene, build_scene, check_scene_name
@@ -30,7 +31,7 @@ OBSERVE_Q = (-math.pi / 2, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2
 @dataclass
 class RoundConfig:
     scene: str = "clutter"  # registered scene name
-    planner: str = "oracle"  # ranet | oracle | naive
+    planner: str = "ranet"  # ranet | oracle | naive
     seed: int = 0  # the round's seed: scene, objects and planner randomness
     objects: int | None = None  # number of objects (default: the scene's)
     objects_dir: str | None = None  # folder of .obj/.stl meshes to use as objects
@@ -111,6 +112,11 @@ class RoundResult:
 def _pose_dict(g: GraspPose) -> dict:
     return {"position": [float(x) for x in g.position], "yaw": float(g.yaw), "width_m": float(g.width_m),
             "quality": float(g.quality), **{k: float(v) for k, v in g.image.items()}}
+
+
+def _openings(width_m: float) -> list[float]:
+    """Openings [m] to try for a grasp, narrowest first: as planned, 1.5 cm wider, fully open."""
+    return sorted({float(width_m), min(float(width_m) + 0.015, GRIPPER_MAX_OPENING_M), GRIPPER_MAX_OPENING_M})
 
 
 class Round:
@@ -247,10 +253,12 @@ class Round:
             if not (pre.success and grasp.success and lift.success):
                 rejected["unreachable"] = rejected.get("unreachable", 0) + 1
                 continue
-            if self.arm.in_collision(grasp.q, g.width_m):
+            # A predicted opening a few mm too narrow puts the open fingers into the object: widen before giving up.
+            opening = next((w for w in _openings(g.width_m) if not self.arm.in_collision(grasp.q, w)), None)
+            if opening is None:
                 rejected["collision"] = rejected.get("collision", 0) + 1
                 continue
-            chosen = (g, pre.q, grasp.q, lift.q)
+            chosen = (dataclasses.replace(g, width_m=opening), pre.q, grasp.q, lift.q)
             break
         if chosen is None:
             self.infeasible = f"{tried} candidates: " + ", ".join(f"{n} {k}" for k, n in sorted(rejected.items()))

@@ -20,7 +20,7 @@ from pipelines.episode import RoundConfig, RoundResult, log_file_name, run_round
 from pipelines.planners import PLANNERS
 from scenes.scene import scene_names
 
-DEFAULT_PLANNER = "oracle"
+DEFAULT_PLANNER = "ranet"
 
 
 @dataclass
