@@ -175,7 +175,7 @@ def bench_suite(cfg: BenchSuiteConfig) -> dict:
     rr = run_round(RoundConfig(scene="clutter", planner=planner, seed=700000, checkpoint=ckpt))
     res["clutter_round_s"] = time.perf_counter() - t0
     res["clutter_round"] = {"attempts": len(rr.attempts), "successes": rr.successes, "sim_s": rr.sim_s}
-    sp = eval_speedup(4 if q else 12, planner, ckpt)
+    sp = eval_speedup(4 if q else 20, planner, ckpt)
     res["eval"] = sp
     res["eval_speedup_2_workers"] = sp["speedup"]
     res["goals"] = {k: {"goal": f"{op} {v}", "met": (res[k] <= v) if op == "<=" else (res[k] >= v)}

@@ -113,6 +113,14 @@ def _fire(kind: str, seed: int, in_worker: bool) -> None:
     raise RuntimeError(f"injected {kind} fault ({FAULT_ENV}) in round seed={seed}")
 
 
+def _init_worker(workers: int) -> None:
+    """Share the cores between the worker processes: each torch gets cores // workers threads (at least one),
+    instead of every worker spinning a thread per core (oversubscribed oneDNN runs slower than one worker)."""
+    import torch
+
+    torch.set_num_threads(max(1, (os.cpu_count() or 1) // workers))
+
+
 def _run_one(cfg: RoundConfig, log_path: str | None = None, tries: int = 0, in_worker: bool = False) -> dict:
     """Run one round; returns ``{"ok": episode}``, ``{"error": line}`` or ``{"fatal": line}`` (a user error).
 
@@ -192,7 +200,7 @@ def _run_pool(batch: _Batch, workers: int) -> None:
     rerun one at a time, so a further death names its round and no other round is charged for it.
     """
     ctx = mp.get_context("spawn")
-    pool = ProcessPoolExecutor(workers, mp_context=ctx)
+    pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(workers,))
     inflight: dict = {}
     try:
         while batch.jobs or inflight:
@@ -215,7 +223,7 @@ def _run_pool(batch: _Batch, workers: int) -> None:
                     batch.handle(job, fut.result() if exc is None else {"error": _one_line(exc)})
             if suspects:
                 pool.shutdown(wait=True, cancel_futures=True)
-                pool = ProcessPoolExecutor(workers, mp_context=ctx)
+                pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(workers,))
                 if len(suspects) == 1:
                     batch.handle(suspects[0], {"error": "worker process died (BrokenProcessPool)"})
                 else:
