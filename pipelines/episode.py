@@ -140,17 +140,9 @@ class Round:
         self.infeasible = ""  # why the last observation gave no executable grasp
         self.viewer = None  # a mujoco.viewer handle, synced while the physics steps
         self._steps = 0
-        self._arm_q(OBSERVE_Q)
+        self.arm.set_q(np.asarray(OBSERVE_Q))  # out of the camera's view
 
     # -- helpers ---------------------------------------------------------------------------------------
-    def _arm_q(self, q) -> None:
-        """Teleport the arm to ``q`` (used once, at the start of a round)."""
-        import mujoco
-
-        m, d = self.scene.model, self.scene.data
-        self.arm.set_q(np.asarray(q))
-        mujoco.mj_forward(m, d)
-
     def _on_step(self, data) -> None:
         if self.recorder is not None:
             self.recorder.step(data)

@@ -95,9 +95,7 @@ def test_logged_oracle_round_replays_exactly(tmp_path):
     log = tmp_path / "clutter_oracle_seed4.mcap"
     assert log.is_file() and res.successes >= 1
     with open(log, "rb") as f:
-        schemas = {ch.schema_id: None for ch in make_reader(f).get_summary().channels.values()}
-        f.seek(0)
         names = {s.name for s in make_reader(f).get_summary().schemas.values()}
-    assert schemas and {"foxglove.RawImage", "foxglove.CameraCalibration", "foxglove.FrameTransforms"} <= names
+    assert {"foxglove.RawImage", "foxglove.CameraCalibration", "foxglove.FrameTransforms"} <= names
     # the round includes parking picked objects (direct state writes): replay must still match exactly
     assert replay_main([str(log), "--verify"]) == 0
