@@ -18,7 +18,7 @@ import numpy as np
 from pipelines.planners import FINGER_CLEARANCE_M, tcp_height_for
 from robot.controller import GRIPPER_SPEED_M_S
 from robot.floating import FloatingGripper, load_floating_gripper_spec
-from scenes.camera import Camera, RgbdFrame, deproject_image, image_angle_to_world_yaw, wrap_half_pi
+from scenes.camera import Camera, RgbdFrame, deproject_image, image_angle_to_world_yaw, mask_extent, wrap_half_pi
 from scenes.scene import CAMERA_NAME, IMAGE_SIZE, Scene, build_scene
 
 PAD_WIDTH_M = 0.02  # [m] jaw size of the finger pads, written as Jacquard's "jaw"
@@ -155,21 +155,6 @@ def render_observation(scene: Scene) -> RgbdFrame:
         cam.close()
 
 
-def _segment_extent(mask: np.ndarray, u: float, v: float, du: float, dv: float, max_px: int) -> tuple[float, float]:
-    """Distances [px] from (u, v) to the mask's boundary along +(du, dv) and -(du, dv)."""
-    H, W = mask.shape
-    out = []
-    for sgn in (1.0, -1.0):
-        t = 0.0
-        while t < max_px:
-            x, y = int(round(u + sgn * (t + 0.5) * du)), int(round(v + sgn * (t + 0.5) * dv))
-            if not (0 <= x < W and 0 <= y < H) or not mask[y, x]:
-                break
-            t += 0.5
-        out.append(t)
-    return out[0], out[1]
-
-
 def sample_candidates(frame: RgbdFrame, scene: Scene, rng: np.random.Generator, n_centres: int = 8,
                       n_angles: int = 6) -> list[Candidate]:
     """Candidate grasps on every visible object's mask, with a geometric finger-landing check."""
@@ -193,7 +178,7 @@ def sample_candidates(frame: RgbdFrame, scene: Scene, rng: np.random.Generator, 
             for k in range(n_angles):
                 ang = wrap_half_pi(-math.pi / 2 + offset + k * math.pi / n_angles)
                 du, dv = math.cos(ang), -math.sin(ang)
-                a, b = _segment_extent(mask, uc, vc, du, dv, 80)
+                a, b = mask_extent(mask, uc, vc, du, dv, 80)
                 width_px = a + b
                 if width_px < 3:
                     continue

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipelines._cli import PipelineError
-from scenes.camera import RgbdFrame, deproject, image_angle_to_world_yaw, wrap_half_pi
+from scenes.camera import RgbdFrame, deproject, deproject_image, image_angle_to_world_yaw, mask_extent, wrap_half_pi
 from scenes.scene import TABLE_TOP_Z, WORKSPACE_CENTER, Scene
 
 GRIPPER_MAX_OPENING_M = 0.08
@@ -160,11 +160,12 @@ class RanetPlanner:
 
     name = "ranet"
 
-    def __init__(self, checkpoint=None, precision: str = "bf16", max_grasps: int = 8):
+    def __init__(self, checkpoint=None, precision: str = "bf16", max_grasps: int = 8, refine: bool = True):
         from ranet.detector import GraspDetector
 
         self.detector = GraspDetector(checkpoint, precision=precision)
         self.max_grasps = max_grasps
+        self.refine = refine  # align each grasp with the object's narrowest local extent in the depth image
         self.last_maps = None  # filtered maps of the last observation (quality, angle, width_px)
 
     def plan(self, frame: RgbdFrame, scene: Scene, rng: np.random.Generator) -> list[GraspPose]:
@@ -173,19 +174,63 @@ class RanetPlanner:
         self.last_maps = maps.filtered
         out = []
         H, W = depth.shape
+        above = deproject_image(depth, frame.K, frame.T_world_cam)[..., 2] > TABLE_TOP_Z + 0.004
         for g in self.detector.grasps_in_image(maps, self.max_grasps):
-            u, v = float(g.center[0]), float(g.center[1])
-            ui, vi = int(round(min(max(u, 0), W - 1))), int(round(min(max(v, 0), H - 1)))
-            # The grasp's top: the nearest surface in a small window around the centre.
-            z_cam = float(np.min(depth[max(0, vi - 3) : vi + 4, max(0, ui - 3) : ui + 4]))
-            p = deproject(u, v, z_cam, frame.K, frame.T_world_cam)
-            if p[2] < TABLE_TOP_Z + 0.005:
-                continue
-            opening = float(np.clip(float(g.width_px) * z_cam / frame.K[0, 0], 0.02, GRIPPER_MAX_OPENING_M))
-            yaw = image_angle_to_world_yaw(float(g.angle), frame.T_world_cam)
-            out.append(GraspPose(np.array([p[0], p[1], tcp_height_for(p[2])]), yaw, opening, float(g.quality),
-                                 {"u": u, "v": v, "angle": float(g.angle), "width_px": float(g.width_px)}))
+            raw = (float(g.center[0]), float(g.center[1]), float(g.angle), float(g.width_px))
+            versions = [raw]
+            if self.refine:  # the refined grasp first, the network's own as the fall-back
+                z0 = float(depth[min(max(int(round(raw[1])), 0), H - 1), min(max(int(round(raw[0])), 0), W - 1)])
+                refined = refine_grasp(above, *raw, margin_px=2 * FINGER_CLEARANCE_M * frame.K[0, 0] / z0)
+                versions = [refined, raw] if refined != raw else [raw]
+            for u, v, angle, width_px in versions:
+                pose = self._world_grasp(frame, depth, u, v, angle, width_px, float(g.quality))
+                if pose is not None:
+                    out.append(pose)
         return out
+
+    @staticmethod
+    def _world_grasp(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, angle: float, width_px: float,
+                     quality: float) -> GraspPose | None:
+        """An image grasp deprojected to a top-down world grasp; None if it is not above the table."""
+        H, W = depth.shape
+        ui, vi = int(round(min(max(u, 0), W - 1))), int(round(min(max(v, 0), H - 1)))
+        # The grasp's top: the nearest surface in a small window around the centre.
+        z_cam = float(np.min(depth[max(0, vi - 3) : vi + 4, max(0, ui - 3) : ui + 4]))
+        p = deproject(u, v, z_cam, frame.K, frame.T_world_cam)
+        if p[2] < TABLE_TOP_Z + 0.005:
+            return None
+        opening = float(np.clip(width_px * z_cam / frame.K[0, 0], 0.02, GRIPPER_MAX_OPENING_M))
+        yaw = image_angle_to_world_yaw(angle, frame.T_world_cam)
+        return GraspPose(np.array([p[0], p[1], tcp_height_for(p[2])]), yaw, opening, quality,
+                         {"u": u, "v": v, "angle": angle, "width_px": width_px})
+
+
+def refine_grasp(above: np.ndarray, u: float, v: float, angle: float, width_px: float, margin_px: float,
+                 search_rad: float = math.radians(30), step_rad: float = math.radians(3)):
+    """Align a detected grasp with the object under it, from the depth image only.
+
+    ``above`` marks the pixels higher than the table. Within ``search_rad`` of the network's angle, pick the
+    angle with the narrowest run of ``above`` pixels through the grasp centre (the direction a parallel
+    gripper closes on flat faces rather than on corners), re-centre on that run, and keep the network's
+    opening unless the run plus ``margin_px`` needs more. Returns (u, v, angle, width_px); unchanged if the
+    centre is not on an object.
+    """
+    H, W = above.shape
+    ui, vi = int(round(u)), int(round(v))
+    if not (0 <= ui < W and 0 <= vi < H and above[vi, ui]):
+        return u, v, angle, width_px
+    best = None
+    n = int(search_rad / step_rad)
+    for k in range(-n, n + 1):
+        a = wrap_half_pi(angle + k * step_rad)
+        du, dv = math.cos(a), -math.sin(a)
+        lo, hi = mask_extent(above, u, v, du, dv, 120)
+        key = (lo + hi, abs(k))
+        if best is None or key < best[0]:
+            best = (key, a, lo, hi, du, dv)
+    (extent, _), a, lo, hi, du, dv = best
+    shift = 0.5 * (lo - hi)
+    return u + shift * du, v + shift * dv, a, max(width_px, extent + margin_px)
 
 
 def fill_depth(depth: np.ndarray) -> np.ndarray:

@@ -174,3 +174,18 @@ def deproject_image(depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray) -
     z = depth.astype(np.float64)
     p = np.stack([(uu - K[0, 2]) / K[0, 0] * z, (vv - K[1, 2]) / K[1, 1] * z, z], axis=-1)
     return p @ T_world_cam[:3, :3].T + T_world_cam[:3, 3]
+
+
+def mask_extent(mask: np.ndarray, u: float, v: float, du: float, dv: float, max_px: int) -> tuple[float, float]:
+    """Distances [px] from (u, v) to the mask's boundary along +(du, dv) and -(du, dv)."""
+    H, W = mask.shape
+    out = []
+    for sgn in (1.0, -1.0):
+        t = 0.0
+        while t < max_px:
+            x, y = int(round(u + sgn * (t + 0.5) * du)), int(round(v + sgn * (t + 0.5) * dv))
+            if not (0 <= x < W and 0 <= y < H) or not mask[y, x]:
+                break
+            t += 0.5
+        out.append(t)
+    return out[0], out[1]

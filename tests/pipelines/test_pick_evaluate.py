@@ -99,3 +99,25 @@ def test_logged_oracle_round_replays_exactly(tmp_path):
     assert {"foxglove.RawImage", "foxglove.CameraCalibration", "foxglove.FrameTransforms"} <= names
     # the round includes parking picked objects (direct state writes): replay must still match exactly
     assert replay_main([str(log), "--verify"]) == 0
+
+
+def test_refine_grasp_aligns_with_the_narrow_side_of_a_rotated_box():
+    import math
+
+    import cv2
+
+    from pipelines.planners import refine_grasp
+
+    above = np.zeros((120, 120), np.uint8)
+    box = cv2.boxPoints(((60.0, 60.0), (50.0, 30.0), 25.0))  # 50 x 30 px, rotated 25 deg on screen
+    cv2.fillPoly(above, [box.astype(np.int32)], 1)
+    above = above.astype(bool)
+    # the narrow (30 px) side's normal, as an image angle (counter-clockwise on screen, v down)
+    normal = math.radians(-25.0 - 90.0)
+    u, v, angle, width = refine_grasp(above, 62.0, 58.0, normal + math.radians(20), 20.0, margin_px=10.0)
+    d = abs((angle - normal + math.pi / 2) % math.pi - math.pi / 2)
+    assert d <= math.radians(4), math.degrees(d)
+    assert 28 <= width - 10.0 <= 34  # the box's 30 px across plus the margin
+    assert math.hypot(u - 60.0, v - 60.0) < 4.0
+    # off the object: unchanged
+    assert refine_grasp(above, 5.0, 5.0, 0.3, 20.0, margin_px=10.0) == (5.0, 5.0, 0.3, 20.0)
