@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from pipelines.planners import FINGER_CLEARANCE_M, tcp_height_for
+from pipelines.planners import FINGER_CLEARANCE_M, GRIPPER_MAX_OPENING_M, tcp_height_for
 from robot.controller import GRIPPER_SPEED_M_S
 from robot.floating import FloatingGripper, load_floating_gripper_spec
 from scenes.camera import Camera, RgbdFrame, deproject_image, image_angle_to_world_yaw, mask_extent, wrap_half_pi
@@ -76,7 +76,7 @@ class GraspTrials:
         self.m, self.d = scene.model, scene.data
         self.gripper = FloatingGripper(self.m, self.d)
         self.timing = timing
-        self.gripper.teleport((0.5, 0.0, PARK_Z_M), 0.0, 0.08)
+        self.gripper.teleport((0.5, 0.0, PARK_Z_M), 0.0, GRIPPER_MAX_OPENING_M)
         self._spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self._state0 = np.empty(mujoco.mj_stateSize(self.m, self._spec))
         mujoco.mj_getState(self.m, self.d, self._state0, self._spec)
@@ -190,7 +190,7 @@ def sample_candidates(frame: RgbdFrame, scene: Scene, rng: np.random.Generator, 
                 width_m = width_px * m_per_px
                 if width_m > MAX_OBJECT_WIDTH_M:
                     continue
-                opening_m = min(width_m + OPENING_MARGIN_M, 0.08)
+                opening_m = min(width_m + OPENING_MARGIN_M, GRIPPER_MAX_OPENING_M)
                 # Top of the object along the jaw's line.
                 n_line = max(2, int(width_px))
                 line = [(int(round(um + t * du)), int(round(vm + t * dv)))

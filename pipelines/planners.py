@@ -12,10 +12,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipelines._cli import PipelineError
+from robot.model import GRIPPER_MAX_WIDTH_M
 from scenes.camera import RgbdFrame, deproject, deproject_image, image_angle_to_world_yaw, mask_extent, wrap_half_pi
-from scenes.scene import TABLE_TOP_Z, WORKSPACE_CENTER, Scene
+from scenes.scene import TABLE_TOP_Z, WORKSPACE_CENTER, WORKSPACE_SIZE, Scene
 
-GRIPPER_MAX_OPENING_M = 0.08
+GRIPPER_MAX_OPENING_M = GRIPPER_MAX_WIDTH_M  # [m] the gripper's full stroke
 FINGER_CLEARANCE_M = 0.012  # [m] extra opening beyond the object on each side (total margin: twice this)
 GRASP_DEPTH_M = 0.022  # [m] how far the TCP (the pads' centre) goes below the object's top
 MIN_TCP_Z_M = TABLE_TOP_Z + 0.014  # [m] the TCP never lower: the pads reach 1 cm below it, IK keeps 3 mm
@@ -245,14 +246,9 @@ def fill_depth(depth: np.ndarray) -> np.ndarray:
 
 def workspace_mask(frame: RgbdFrame, margin_m: float = 0.0) -> np.ndarray:
     """Pixels whose table-height deprojection falls in the 30x30 cm workspace."""
-    H, W = frame.depth.shape
-    uu, vv = np.meshgrid(np.arange(W), np.arange(H))
     z_cam = frame.T_world_cam[2, 3] - TABLE_TOP_Z
-    x = (uu - frame.K[0, 2]) / frame.K[0, 0] * z_cam
-    y = (vv - frame.K[1, 2]) / frame.K[1, 1] * z_cam
-    R, t = frame.T_world_cam[:3, :3], frame.T_world_cam[:3, 3]
-    pw = np.stack([x, y, np.full_like(x, z_cam)], axis=-1) @ R.T + t
-    half = 0.15 + margin_m
+    pw = deproject_image(np.full(frame.depth.shape, z_cam), frame.K, frame.T_world_cam)
+    half = WORKSPACE_SIZE / 2 + margin_m
     return (np.abs(pw[..., 0] - WORKSPACE_CENTER[0]) < half) & (np.abs(pw[..., 1] - WORKSPACE_CENTER[1]) < half)
 
 

@@ -22,7 +22,8 @@ WORKSPACE_SIZE = 0.30  # [m] side of the square workspace
 CAMERA_NAME = "overhead"
 CAMERA_POS = (0.5, 0.0, 0.70)  # [m]
 IMAGE_SIZE = 224  # [px] square images, the network's input size
-CAMERA_FOVY_DEG = 2.0 * math.degrees(math.atan(0.18 / (CAMERA_POS[2] - TABLE_TOP_Z)))  # 0.36 m at the table
+VIEW_HALF_M = 0.18  # [m] half the side of the square the camera sees on the table
+CAMERA_FOVY_DEG = 2.0 * math.degrees(math.atan(VIEW_HALF_M / (CAMERA_POS[2] - TABLE_TOP_Z)))
 FLOOR_Z = -0.75  # [m]
 PARK_POS = (0.0, 1.2, FLOOR_Z + 0.15)  # [m] where removed objects are parked, out of every view
 
@@ -63,11 +64,10 @@ class Scene:
         if obj.removed:
             return False
         p = self.data.xpos[obj.body_id]
-        half = 0.18
         return bool(
             p[2] > TABLE_TOP_Z - 0.02
-            and abs(p[0] - WORKSPACE_CENTER[0]) < half
-            and abs(p[1] - WORKSPACE_CENTER[1]) < half
+            and abs(p[0] - WORKSPACE_CENTER[0]) < VIEW_HALF_M
+            and abs(p[1] - WORKSPACE_CENTER[1]) < VIEW_HALF_M
         )
 
     def remaining(self) -> list[SceneObject]:
