@@ -61,6 +61,17 @@ TABLE1 = [("ggcnn2", "GG-CNN-like baseline"), ("ca_only", "CA"), ("mac_ca", "MAC
 TABLE2 = [("ranet_d", "RANET, D"), ("ranet_rgb", "RANET, RGB"), ("ranet_rgbd", "RANET, RGB-D"),
           ("ggcnn2", "GG-CNN-like (GG-CNN2), RGB-D"), ("grconvnet", "GR-ConvNet-like, RGB-D")]
 
+# Published figures for reference: Cornell rectangle-metric accuracy, image-wise / object-wise [%], and latency.
+# Only figures this project's issues quote or that the baselines' own papers report; rows the RANET paper's
+# ablation tables give (HC / MAC / CA, D / RGB) are not copied: the paper text is not available here to check them.
+PUBLISHED: dict[str, str] = {
+    "ranet_rgbd": "98.9 / 97.7, 17 ms on a V100 (RANET paper)",
+    "hc_mac_ca": "98.9 / 97.7 (RANET paper)",
+    "grconvnet": "97.7 / 96.6, Jacquard 94.6 (Kumra et al. 2020, GR-ConvNet RGB-D)",
+    "ggcnn2": "73.0 / 69.0 (GG-CNN, Morrison et al. 2018, as tabulated by Kumra et al.); Jacquard 84 (GG-CNN2)",
+}
+NOT_PUBLISHED = "not copied (see the paper)"
+
 # Training keys that must match for a run folder to be reused (the rest are bookkeeping or may grow).
 _RUN_BOOKKEEPING = ("out", "resume", "progress", "num_threads", "epochs")
 
@@ -72,6 +83,7 @@ class Schedule:
     epochs: int
     batch_size: int
     lr: float
+    lr_schedule: str  # "constant" or "cosine" (ranet.train)
     max_train_images: int | None  # None: every training image
     base_width: int
     size: int  # network input side [px]
@@ -83,16 +95,18 @@ class Schedule:
 
 
 SCHEDULES: dict[str, Schedule] = {
-    "full": Schedule(epochs=50, batch_size=64, lr=1e-3, max_train_images=None, base_width=24, size=224,
+    "full": Schedule(epochs=50, batch_size=64, lr=1e-3, lr_schedule="cosine", max_train_images=None, base_width=24,
+                     size=224,
                      single_rounds=100, clutter_rounds=20, latency_runs=50, latency_warmup=10,
                      doc="the paper's training schedule (batch 64, 50 epochs), all training images; for a "
                          "machine with a GPU or many cores"),
-    "quick": Schedule(epochs=4, batch_size=8, lr=1e-3, max_train_images=400, base_width=24, size=224,
-                      single_rounds=10, clutter_rounds=3, latency_runs=20, latency_warmup=5,
-                      doc="fits one working session on a 2-core CPU: 400 training images, 4 epochs, batch 8; "
-                          "10 single + 3 clutter rounds per run. Far shorter than the paper's: the networks are "
-                          "under-trained and small differences are noise"),
-    "tiny": Schedule(epochs=1, batch_size=4, lr=1e-3, max_train_images=4, base_width=8, size=64,
+    "quick": Schedule(epochs=4, batch_size=8, lr=1e-3, lr_schedule="cosine", max_train_images=1000, base_width=24,
+                      size=224, single_rounds=30, clutter_rounds=6, latency_runs=20, latency_warmup=5,
+                      doc="fits one working session on a 2-core CPU: the first 1000 training images, 4 epochs, "
+                          "batch 8, cosine lr; 30 single + 6 clutter rounds per run. Far shorter than the paper's "
+                          "schedule: the networks are under-trained and small differences are noise"),
+    "tiny": Schedule(epochs=1, batch_size=4, lr=1e-3, lr_schedule="constant", max_train_images=4, base_width=8,
+                     size=64,
                      single_rounds=1, clutter_rounds=1, latency_runs=2, latency_warmup=1,
                      doc="plumbing test only (4 images, 1 epoch, width 8, 64 px): the figures mean nothing"),
 }
@@ -173,7 +187,8 @@ def _train_config(cfg: CompareConfig, run: _Run):
 
     p = cfg.plan
     return TrainConfig(dataset=os.path.abspath(cfg.dataset), out=os.path.join(cfg.out, "runs", run.name),
-                       split=cfg.split, epochs=p.epochs, batch_size=p.batch_size, lr=p.lr, base_width=p.base_width,
+                       split=cfg.split, epochs=p.epochs, batch_size=p.batch_size, lr=p.lr, lr_schedule=p.lr_schedule,
+                       base_width=p.base_width,
                        size=p.size, max_train_images=p.max_train_images, seed=run.seed, progress=cfg.progress,
                        **run.overrides)
 
@@ -181,7 +196,8 @@ def _train_config(cfg: CompareConfig, run: _Run):
 def _train_command(tc) -> str:
     parts = ["python -m pipelines.train", "--dataset", tc.dataset, "--out", tc.out, "--split", tc.split,
              "--input", tc.input, "--arch", tc.arch, "--epochs", tc.epochs, "--batch-size", tc.batch_size,
-             "--lr", tc.lr, "--base-width", tc.base_width, "--size", tc.size, "--seed", tc.seed]
+             "--lr", tc.lr, "--lr-schedule", tc.lr_schedule,
+             "--base-width", tc.base_width, "--size", tc.size, "--seed", tc.seed]
     if tc.max_train_images:
         parts += ["--max-train-images", tc.max_train_images]
     parts += [f"--no-{m}" for m in ("hc", "mac", "ca") if not getattr(tc, m)]
@@ -332,8 +348,10 @@ def _ms(v: float) -> str:
     return "–" if v is None or math.isnan(v) else f"{v:.1f}"
 
 
-METRICS = (("heldout", "accuracy", "rectangle metric, held-out"), ("single", "grasp_success_rate",
-           "closed-loop grasp success, single"))
+METRICS = (("heldout", "accuracy", "rectangle metric, held-out"), ("fresh", "accuracy", "rectangle metric, fresh"),
+           ("single", "grasp_success_rate", "closed-loop grasp success, single"),
+           ("clutter", "grasp_success_rate", "closed-loop grasp success, clutter"))
+COUNT_KEYS = {"heldout": "images", "fresh": "images", "single": "attempts", "clutter": "attempts"}  # sample sizes
 
 
 def spread(results: dict, stage: str, key: str) -> dict:
@@ -344,16 +362,25 @@ def spread(results: dict, stage: str, key: str) -> dict:
             "range": (max(vals) - min(vals)) if len(vals) > 1 else float("nan")}
 
 
-def _verdict(delta: float, noise: float) -> str:
+def _verdict(delta: float, margin: float) -> str:
     if math.isnan(delta):
         return "not measured"
-    if math.isnan(noise):
-        return "holds (no seed spread measured)" if delta > 0 else "does not hold (no seed spread measured)"
-    if delta > noise:
+    if delta > margin:
         return "holds"
-    if delta < -noise:
+    if delta < -margin:
         return "does not hold (reversed)"
-    return "not resolved (difference within the seed spread)"
+    return "not resolved"
+
+
+def _sampling_error(results: dict, a: str, b: str, stage: str, key: str, seed: int) -> float:
+    """Two standard errors of the difference of two success fractions (images or grasp attempts), unpaired."""
+    var = 0.0
+    for v in (a, b):
+        p, n = _metric(results, v, stage, key, seed), _metric(results, v, stage, COUNT_KEYS[stage], seed)
+        if math.isnan(p) or math.isnan(n) or n < 1:
+            return float("nan")
+        var += p * (1 - p) / n
+    return 2 * math.sqrt(var)
 
 
 CLAIMS = [  # (claim, [(better, worse), ...]) each pair compared at the first seed
@@ -368,21 +395,24 @@ CLAIMS = [  # (claim, [(better, worse), ...]) each pair compared at the first se
 
 
 def conclusions(results: dict) -> list[dict]:
-    """Each paper claim judged per metric: the difference against the spread of the full row over seeds."""
+    """Each paper claim judged per metric: every difference behind it against a margin, the larger of the full
+    row's range over training seeds and two standard errors of the difference (the finite test set or rounds)."""
     seed = results["seeds"][0]
     out = []
     for claim, pairs in CLAIMS:
         for stage, key, label in METRICS:
             noise = spread(results, stage, key)["range"]
-            deltas = [_metric(results, a, stage, key, seed) - _metric(results, b, stage, key, seed) for a, b in pairs]
-            deltas = [d for d in deltas if not math.isnan(d)]
-            if not deltas:
+            found = [(_metric(results, a, stage, key, seed) - _metric(results, b, stage, key, seed),
+                      _sampling_error(results, a, b, stage, key, seed)) for a, b in pairs]
+            found = [(d, se) for d, se in found if not math.isnan(d)]
+            if not found:
                 continue
-            verdicts = {_verdict(d, noise) for d in deltas}
-            verdict = verdicts.pop() if len(verdicts) == 1 else "mixed: " + " / ".join(
-                _verdict(d, noise) for d in deltas)
-            out.append({"claim": claim, "metric": label, "pairs": [list(p) for p in pairs], "deltas": deltas,
-                        "seed_spread": noise, "verdict": verdict})
+            margins = [max([x for x in (noise, se) if not math.isnan(x)], default=0.0) for _, se in found]
+            verdicts = [_verdict(d, m) for (d, _), m in zip(found, margins, strict=True)]
+            verdict = verdicts[0] if len(set(verdicts)) == 1 else "mixed: " + " / ".join(verdicts)
+            out.append({"claim": claim, "metric": label, "pairs": [list(p) for p in pairs],
+                        "deltas": [d for d, _ in found], "seed_spread": noise,
+                        "sampling_error": [se for _, se in found], "margins": margins, "verdict": verdict})
     return out
 
 
@@ -396,12 +426,17 @@ def _row(results: dict, variant: str, label: str, seed: int) -> str:
     return (f"| {label} | `{run}` | {seed} | {_pct(_get(s, 'heldout', 'accuracy'))} | {fresh} | "
             f"{_pct(_get(s, 'single', 'grasp_success_rate'))} | {_pct(_get(s, 'clutter', 'grasp_success_rate'))} | "
             f"{_pct(_get(s, 'clutter', 'declutter_rate'))} | {_ms(_get(s, 'latency', 'fp32_ms'))} | "
-            f"{_ms(_get(s, 'latency', 'bf16_ms'))} | see paper |\n")
+            f"{_ms(_get(s, 'latency', 'bf16_ms'))} | {PUBLISHED.get(variant, NOT_PUBLISHED)} |\n")
 
 
 _HEADER = ("| variant | run | seed | rect. held-out % (image- = object-wise) | rect. fresh % | single success % | "
-           "clutter success % | declutter % | fp32 ms | bf16 ms | paper (Cornell) |\n"
+           "clutter success % | declutter % | fp32 ms | bf16 ms | published, Cornell IW / OW % |\n"
            "|---|---|---|---|---|---|---|---|---|---|---|\n")
+
+
+def _shown(text: str) -> str:
+    """Paths under the working directory written relative to it, so the commands are copyable from a checkout."""
+    return text.replace(os.getcwd() + os.sep, "")
 
 
 def write_markdown(results: dict, path: str) -> None:
@@ -413,10 +448,10 @@ def write_markdown(results: dict, path: str) -> None:
              f"{p['max_train_images'] or 'all'} training images, base width {p['base_width']}, "
              f"{p['size']} px input, bf16 autocast.\n\n",
              f"Command: `{results['command']}`\n\n",
-             f"Dataset `{results['dataset']}`; held-out split `{results['split']}` (the training's own validation "
-             "split, same seed as the training). Our simulated scenes have unique object instances, so the "
+             f"Dataset `{_shown(results['dataset'])}`; held-out split `{results['split']}` (the training's own "
+             "validation split, same seed as the training). Our simulated scenes have unique object instances, so the "
              "held-out images are also object-disjoint: the held-out score is both the image-wise and the "
-             "object-wise figure. " + (f"Fresh dataset `{results['fresh_dataset']}`, every image.\n\n"
+             "object-wise figure. " + (f"Fresh dataset `{_shown(results['fresh_dataset'])}`, every image.\n\n"
                                        if results["fresh_dataset"] else "No fresh dataset given.\n\n"),
              f"Closed loop: planner `ranet` with each run's checkpoint; {p['single_rounds']} `single` rounds "
              f"(seeds {SINGLE_SEED}..{SINGLE_SEED + p['single_rounds'] - 1}) and {p['clutter_rounds']} `clutter` "
@@ -424,8 +459,11 @@ def write_markdown(results: dict, path: str) -> None:
              "for every run. Latency: median network forward (BN folded, batch 1) over "
              f"{p['latency_runs']} runs on this machine, measured while the rest of the comparison ran: "
              "compare within the table, not with docs/ranet.md.\n\n",
-             "The paper column is left as \"see paper\": the paper's Cornell/Jacquard figures are on other data "
-             "and are not copied here unverified.\n\n",
+             "The last column quotes published figures for reference only: they are on Cornell (real images, "
+             "human-labelled rectangles, the authors' schedules), not on this benchmark, so compare the *order* "
+             "of the rows, not the numbers. Only the figures quoted in this project's issues (RANET) and those "
+             "of the baselines' own papers are given; the RANET paper's ablation and modality rows are not "
+             "copied, since the paper's text is not at hand to check them.\n\n",
              "## Table 1: ablation (HC, MAC, CA)\n\n", _HEADER]
     lines += [_row(results, v, lab, seed0) for v, lab in TABLE1]
     lines += ["\n## Table 2: input modality and baselines\n\n", _HEADER]
@@ -433,29 +471,35 @@ def write_markdown(results: dict, path: str) -> None:
     lines += ["\n## Spread of the full RANET-RGBD row over training seeds\n\n", _HEADER]
     lines += [_row(results, FULL_ROW, f"RANET, RGB-D (seed {s})", s) for s in results["seeds"]]
     lines += ["\n"]
-    for stage, key, label in METRICS + (("clutter", "grasp_success_rate", "closed-loop grasp success, clutter"),):
+    for stage, key, label in METRICS:
         sp = spread(results, stage, key)
         lines.append(f"- {label}: {', '.join(_pct(v) for v in sp['values']) or '–'} % "
                      f"(mean {_pct(sp['mean'])}, range {_pct(sp['range'])} points)\n")
     lines += ["\n## What to conclude\n\n",
-              "A claim *holds* when every difference behind it exceeds the range of the full RANET-RGBD row over "
-              f"{len(results['seeds'])} training seeds (seed {seed0} rows compared), is *reversed* when it is "
-              "below minus that range, and is *not resolved* otherwise. Note that the seed also changes the "
-              "held-out split. With the quick or tiny schedule, networks are under-trained and few closed-loop "
-              "rounds are run: read unresolved claims as \"this benchmark run cannot tell\".\n\n",
-              "| claim | metric | difference(s), points | seed spread, points | verdict |\n|---|---|---|---|---|\n"]
+              "Rows are compared at training seed "
+              f"{seed0}. A difference *holds* when it exceeds its margin: the larger of (a) the range of the full "
+              f"RANET-RGBD row over {len(results['seeds'])} training seeds (what retraining alone changes; the "
+              "seed also changes the held-out split) and (b) two standard errors of the difference from the "
+              "finite number of test images or grasp attempts. It is *reversed* below minus the margin and *not "
+              "resolved* in between; a claim with several comparisons is *mixed* when they disagree. With the "
+              "quick or tiny schedule, networks are under-trained and few closed-loop rounds are run: read "
+              "\"not resolved\" as \"this benchmark run cannot tell\".\n\n",
+              "| claim | metric | difference(s), points | margin(s), points (seed range; 2 SE) | verdict |\n"
+              "|---|---|---|---|---|\n"]
     for c in results["conclusions"]:
+        margins = ", ".join(f"{100 * m:.1f}" for m in c["margins"])
+        ses = ", ".join(_pct(x) for x in c["sampling_error"])
         lines.append(f"| {c['claim']} | {c['metric']} | {', '.join(f'{100 * d:+.1f}' for d in c['deltas'])} | "
-                     f"{_pct(c['seed_spread'])} | {c['verdict']} |\n")
+                     f"{margins} ({_pct(c['seed_spread'])}; {ses}) | {c['verdict']} |\n")
     if not results["conclusions"]:
         lines.append("| (no claim: the selected variants do not form any of the comparisons) | | | | |\n")
     lines += ["\n## How each figure was produced\n\n"]
     for name, r in results["runs"].items():
         lines.append(f"### `{name}` (variants: {', '.join(r['variants'])}; training seed {r['seed']})\n\n")
-        lines.append(f"- training ({r['training']}, best epoch {r['best_epoch']}): `{r['train_command']}`\n")
+        lines.append(f"- training ({r['training']}, best epoch {r['best_epoch']}): `{_shown(r['train_command'])}`\n")
         for stage, s in r["scores"].items():
             if "command" in s:
-                lines.append(f"- {stage}: `{s['command']}`\n")
+                lines.append(f"- {stage}: `{_shown(s['command'])}`\n")
         lines.append("\n")
     lines.append("Plots: `accuracy_vs_latency.png`, `rect_vs_closed_loop.png`. Raw figures: `results.json`.\n")
     with open(path, "w") as f:
@@ -519,6 +563,8 @@ def _command(cfg: CompareConfig) -> str:
         parts += ["--workers", cfg.workers]
     if cfg.variants:
         parts += ["--variants", ",".join(cfg.variants)]
+    if cfg.seeds != CompareConfig.seeds:
+        parts += ["--seeds", ",".join(str(x) for x in cfg.seeds)]
     return " ".join(shlex.quote(str(x)) if i else str(x) for i, x in enumerate(parts))
 
 
@@ -552,7 +598,7 @@ def compare(cfg: CompareConfig) -> dict:
                "dataset": os.path.abspath(cfg.dataset),
                "fresh_dataset": os.path.abspath(cfg.fresh_dataset) if cfg.fresh_dataset else None,
                "split": cfg.split, "seeds": list(cfg.seeds), "single_seed": SINGLE_SEED, "clutter_seed": CLUTTER_SEED,
-               "paper": "see paper (figures not copied here)", "variants": variants, "runs": runs, "counts": counts}
+               "published": PUBLISHED, "variants": variants, "runs": runs, "counts": counts}
     results["spread"] = {label: spread(results, stage, key) for stage, key, label in METRICS}
     results["conclusions"] = conclusions(results)
     results["wall_s"] = round(time.perf_counter() - t0, 1)
@@ -570,11 +616,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--fresh-dataset", default=None, help="second dataset, scored on all its images")
     p.add_argument("--workers", type=int, default=1, help="processes for the closed-loop rounds")
     p.add_argument("--variants", default=None, help=f"comma-separated subset of: {', '.join(VARIANTS)}")
+    p.add_argument("--seeds", default="0,1",
+                   help="comma-separated training seeds of the full RANET-RGBD row; the other rows use the first "
+                        "(default: 0,1)")
     p.add_argument("--no-progress", dest="progress", action="store_false")
     args = p.parse_args(argv)
     variants = [v.strip() for v in args.variants.split(",") if v.strip()] if args.variants is not None else None
+    try:
+        seeds = tuple(int(x) for x in args.seeds.split(",") if x.strip())
+    except ValueError:
+        raise PipelineError(f"--seeds must be comma-separated integers, got {args.seeds!r}") from None
     cfg = CompareConfig(dataset=args.dataset, out=args.out, schedule=args.schedule, fresh_dataset=args.fresh_dataset,
-                        workers=args.workers, variants=variants, progress=args.progress)
+                        workers=args.workers, variants=variants, seeds=seeds, progress=args.progress)
     r = compare(cfg)
     c = r["counts"]
     print(f"{len(r['runs'])} runs ({len(c['trained'])} trained, {len(c['resumed'])} resumed, "

@@ -38,7 +38,7 @@ def test_tiny_compare_writes_tables_and_plots_then_resumes(dataset, tmp_path):
     assert run["latency"]["bf16_ms"] > 0 and run["latency"]["fp32_ms"] > 0
     md = open(os.path.join(out, cmp.RESULTS_MD)).read()
     assert "tiny schedule" in md and "What to conclude" in md and "RANET > GG-CNN-like" in md
-    assert "python -m pipelines.evaluate --scene single" in md and "see paper" in md
+    assert "python -m pipelines.evaluate --scene single" in md and "published, Cornell" in md
     assert len(first["spread"]["rectangle metric, held-out"]["values"]) == 2
 
     before = _mtimes(out)
@@ -60,3 +60,35 @@ def test_user_mistakes_are_one_line_errors(tmp_path, capsys):
                             "tiny"])
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and "does not exist" in err
+    rc = run_cli(cmp.main, ["--dataset", str(tmp_path), "--out", str(tmp_path / "o"), "--seeds", "0,x"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "--seeds" in err
+    with pytest.raises(PipelineError, match="distinct"):
+        cmp.CompareConfig(dataset=str(tmp_path), seeds=(1, 1))
+
+
+def _results(scores: dict[str, tuple[float, float]], seeds=(0, 1)) -> dict:
+    """A results dict with only held-out scores: variant -> (accuracy at seed 0, accuracy at seed 1 or nan)."""
+    res = {"seeds": list(seeds), "variants": {}, "runs": {}}
+    for variant, accs in scores.items():
+        for seed, acc in zip(seeds, accs, strict=False):
+            name = f"{variant}_seed{seed}"
+            res["variants"].setdefault(variant, {})[str(seed)] = name
+            res["runs"][name] = {"scores": {"heldout": {"accuracy": acc, "images": 600}}}
+    return res
+
+
+def test_conclusions_weigh_differences_against_seed_range_and_sampling_error():
+    # full row 0.90 / 0.91 (range 1 point); 2 SE of 0.90 vs 0.80 at 600 images each is ~4 points.
+    res = _results({"ranet_rgbd": (0.90, 0.91), "ggcnn2": (0.80,), "grconvnet": (0.89,), "ranet_rgb": (0.95,)})
+    by_claim = {c["claim"]: c for c in cmp.conclusions(res)}
+    assert by_claim["RANET > GG-CNN-like"]["verdict"] == "holds"
+    assert by_claim["RANET > GG-CNN-like"]["deltas"] == pytest.approx([0.10])
+    assert by_claim["RANET > GG-CNN-like"]["margins"][0] == pytest.approx(2 * (0.9 * 0.1 / 600 + 0.8 * 0.2 / 600)
+                                                                         ** 0.5)
+    assert by_claim["RANET > GR-ConvNet-like"]["verdict"] == "not resolved"  # +1 point, within both margins
+    assert by_claim["RGB-D > RGB"]["verdict"] == "does not hold (reversed)"
+    assert "HC helps" not in by_claim  # no ablation rows: no claim made
+    # a wide seed range swamps the same 10-point difference
+    wide = cmp.conclusions(_results({"ranet_rgbd": (0.90, 0.70), "ggcnn2": (0.80,)}))
+    assert wide[0]["verdict"] == "not resolved" and wide[0]["margins"][0] == pytest.approx(0.20)
