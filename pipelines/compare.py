@@ -348,10 +348,15 @@ def _ms(v: float) -> str:
     return "–" if v is None or math.isnan(v) else f"{v:.1f}"
 
 
-METRICS = (("heldout", "accuracy", "rectangle metric, held-out"), ("fresh", "accuracy", "rectangle metric, fresh"),
-           ("single", "grasp_success_rate", "closed-loop grasp success, single"),
-           ("clutter", "grasp_success_rate", "closed-loop grasp success, clutter"))
-COUNT_KEYS = {"heldout": "images", "fresh": "images", "single": "attempts", "clutter": "attempts"}  # sample sizes
+# (stage, key, label, sample-size key) of every figure the claims are judged on. Grasp success counts only the
+# attempts made: a network whose candidates all fail the pre-grasp collision check stops the round without an
+# attempt, so the declutter rate (objects removed / objects) is the closed-loop figure that sees it.
+METRICS = (("heldout", "accuracy", "rectangle metric, held-out", "images"),
+           ("fresh", "accuracy", "rectangle metric, fresh", "images"),
+           ("single", "grasp_success_rate", "closed-loop grasp success, single", "attempts"),
+           ("single", "declutter_rate", "closed-loop declutter, single", "objects"),
+           ("clutter", "grasp_success_rate", "closed-loop grasp success, clutter", "attempts"),
+           ("clutter", "declutter_rate", "closed-loop declutter, clutter", "objects"))
 
 
 def spread(results: dict, stage: str, key: str) -> dict:
@@ -372,13 +377,15 @@ def _verdict(delta: float, margin: float) -> str:
     return "not resolved"
 
 
-def _sampling_error(results: dict, a: str, b: str, stage: str, key: str, seed: int) -> float:
-    """Two standard errors of the difference of two success fractions (images or grasp attempts), unpaired."""
+def _sampling_error(results: dict, a: str, b: str, stage: str, key: str, n_key: str, seed: int) -> float:
+    """Two standard errors of the difference of two success fractions (of images, attempts or objects), unpaired;
+    each fraction shrunk as (k + 1) / (n + 2) so that 0 / n and n / n do not claim zero error."""
     var = 0.0
     for v in (a, b):
-        p, n = _metric(results, v, stage, key, seed), _metric(results, v, stage, COUNT_KEYS[stage], seed)
+        p, n = _metric(results, v, stage, key, seed), _metric(results, v, stage, n_key, seed)
         if math.isnan(p) or math.isnan(n) or n < 1:
             return float("nan")
+        p = (p * n + 1) / (n + 2)
         var += p * (1 - p) / n
     return 2 * math.sqrt(var)
 
@@ -400,10 +407,10 @@ def conclusions(results: dict) -> list[dict]:
     seed = results["seeds"][0]
     out = []
     for claim, pairs in CLAIMS:
-        for stage, key, label in METRICS:
+        for stage, key, label, n_key in METRICS:
             noise = spread(results, stage, key)["range"]
             found = [(_metric(results, a, stage, key, seed) - _metric(results, b, stage, key, seed),
-                      _sampling_error(results, a, b, stage, key, seed)) for a, b in pairs]
+                      _sampling_error(results, a, b, stage, key, n_key, seed)) for a, b in pairs]
             found = [(d, se) for d, se in found if not math.isnan(d)]
             if not found:
                 continue
@@ -422,21 +429,61 @@ def _row(results: dict, variant: str, label: str, seed: int) -> str:
     if run is None:
         return ""
     s = results["runs"][run]["scores"]
-    fresh = _pct(_get(s, "fresh", "accuracy")) if "fresh" in s else "–"
-    return (f"| {label} | `{run}` | {seed} | {_pct(_get(s, 'heldout', 'accuracy'))} | {fresh} | "
-            f"{_pct(_get(s, 'single', 'grasp_success_rate'))} | {_pct(_get(s, 'clutter', 'grasp_success_rate'))} | "
-            f"{_pct(_get(s, 'clutter', 'declutter_rate'))} | {_ms(_get(s, 'latency', 'fp32_ms'))} | "
-            f"{_ms(_get(s, 'latency', 'bf16_ms'))} | {PUBLISHED.get(variant, NOT_PUBLISHED)} |\n")
+    cells = [label, f"`{run}`", str(seed), _pct(_get(s, "heldout", "accuracy")),
+             _pct(_get(s, "fresh", "accuracy")) if "fresh" in s else "–",
+             *(_pct(_get(s, scene, key)) for scene in ("single", "clutter")
+               for key in ("grasp_success_rate", "declutter_rate")),
+             _ms(_get(s, "latency", "fp32_ms")), _ms(_get(s, "latency", "bf16_ms")),
+             PUBLISHED.get(variant, NOT_PUBLISHED)]
+    return "| " + " | ".join(cells) + " |\n"
 
 
 _HEADER = ("| variant | run | seed | rect. held-out % (image- = object-wise) | rect. fresh % | single success % | "
-           "clutter success % | declutter % | fp32 ms | bf16 ms | published, Cornell IW / OW % |\n"
-           "|---|---|---|---|---|---|---|---|---|---|---|\n")
+           "single declutter % | clutter success % | clutter declutter % | fp32 ms | bf16 ms | "
+           "published, Cornell IW / OW % |\n"
+           "|---|---|---|---|---|---|---|---|---|---|---|---|\n")
 
 
 def _shown(text: str) -> str:
     """Paths under the working directory written relative to it, so the commands are copyable from a checkout."""
     return text.replace(os.getcwd() + os.sep, "")
+
+
+def correlations(results: dict) -> dict[str, dict]:
+    """Pearson r, over every run, between the held-out rectangle metric and each closed-loop figure."""
+    out = {}
+    for stage, key, label, _ in METRICS[2:]:
+        pairs = [(_get(r["scores"], "heldout", "accuracy"), _get(r["scores"], stage, key))
+                 for r in results["runs"].values()]
+        pairs = [(x, y) for x, y in pairs if not (math.isnan(x) or math.isnan(y))]
+        r = float("nan")
+        if len(pairs) >= 3:
+            mx, my = (sum(v) / len(pairs) for v in zip(*pairs, strict=True))
+            sxy = sum((x - mx) * (y - my) for x, y in pairs)
+            sxx, syy = sum((x - mx) ** 2 for x, _ in pairs), sum((y - my) ** 2 for _, y in pairs)
+            r = sxy / math.sqrt(sxx * syy) if sxx > 0 and syy > 0 else float("nan")
+        out[label] = {"pearson_r": r, "runs": len(pairs)}
+    return out
+
+
+def _glance(results: dict) -> list[str]:
+    """One row per claim, one column per metric: the verdict and the difference(s) in points."""
+    short = {"holds": "**holds**", "does not hold (reversed)": "**reversed**", "not resolved": "not resolved"}
+    by = {(c["claim"], c["metric"]): c for c in results["conclusions"]}
+    labels = [m[2] for m in METRICS if any(k[1] == m[2] for k in by)]
+    if not labels:
+        return []
+    out = ["| claim | " + " | ".join(labels) + " |\n", "|---|" + "---|" * len(labels) + "\n"]
+    for claim, _ in CLAIMS:
+        if not any((claim, lab) in by for lab in labels):
+            continue
+        cells = []
+        for lab in labels:
+            c = by.get((claim, lab))
+            cells.append("–" if c is None else f"{short.get(c['verdict'], c['verdict'])} "
+                                                f"({', '.join(f'{100 * d:+.1f}' for d in c['deltas'])})")
+        out.append(f"| {claim} | " + " | ".join(cells) + " |\n")
+    return out
 
 
 def write_markdown(results: dict, path: str) -> None:
@@ -471,7 +518,7 @@ def write_markdown(results: dict, path: str) -> None:
     lines += ["\n## Spread of the full RANET-RGBD row over training seeds\n\n", _HEADER]
     lines += [_row(results, FULL_ROW, f"RANET, RGB-D (seed {s})", s) for s in results["seeds"]]
     lines += ["\n"]
-    for stage, key, label in METRICS:
+    for stage, key, label, _ in METRICS:
         sp = spread(results, stage, key)
         lines.append(f"- {label}: {', '.join(_pct(v) for v in sp['values']) or '–'} % "
                      f"(mean {_pct(sp['mean'])}, range {_pct(sp['range'])} points)\n")
@@ -483,7 +530,9 @@ def write_markdown(results: dict, path: str) -> None:
               "finite number of test images or grasp attempts. It is *reversed* below minus the margin and *not "
               "resolved* in between; a claim with several comparisons is *mixed* when they disagree. With the "
               "quick or tiny schedule, networks are under-trained and few closed-loop rounds are run: read "
-              "\"not resolved\" as \"this benchmark run cannot tell\".\n\n",
+              "\"not resolved\" as \"this benchmark run cannot tell\".\n\n"]
+    lines += _glance(results)
+    lines += ["\nEvery comparison:\n\n",
               "| claim | metric | difference(s), points | margin(s), points (seed range; 2 SE) | verdict |\n"
               "|---|---|---|---|---|\n"]
     for c in results["conclusions"]:
@@ -493,6 +542,16 @@ def write_markdown(results: dict, path: str) -> None:
                      f"{margins} ({_pct(c['seed_spread'])}; {ses}) | {c['verdict']} |\n")
     if not results["conclusions"]:
         lines.append("| (no claim: the selected variants do not form any of the comparisons) | | | | |\n")
+    lines += ["\n## Does a better rectangle score mean more objects picked?\n\n",
+              "Pearson correlation, over every run above, between the held-out rectangle-metric accuracy and each "
+              "closed-loop figure (`rect_vs_closed_loop.png` plots them). Grasp success counts only the attempts "
+              "made: the harness checks each candidate for collisions before it moves and the planner re-aligns "
+              "grasps on the depth image, so a weak network more often ends a round with *no feasible grasp* "
+              "than with a failed attempt. The declutter rate sees both.\n\n",
+              "| closed-loop figure | Pearson r with the rectangle metric | runs |\n|---|---|---|\n"]
+    for label, c in results.get("correlations", {}).items():
+        r = c["pearson_r"]
+        lines.append(f"| {label} | {'–' if math.isnan(r) else f'{r:+.2f}'} | {c['runs']} |\n")
     lines += ["\n## How each figure was produced\n\n"]
     for name, r in results["runs"].items():
         lines.append(f"### `{name}` (variants: {', '.join(r['variants'])}; training seed {r['seed']})\n\n")
@@ -506,52 +565,61 @@ def write_markdown(results: dict, path: str) -> None:
         f.writelines(lines)
 
 
+def _limits(values: list[float]) -> tuple[float, float]:
+    """Axis limits around fractions, padded, within [0, 1] plus room for markers at 1.0."""
+    vals = [v for v in values if not math.isnan(v)]
+    lo = max(0.0, min(vals, default=0.0) - 0.05)
+    return lo - 0.01, 1.02
+
+
 def write_plots(results: dict, out: str) -> None:
+    """Accuracy vs latency, and rectangle accuracy vs closed-loop success; one colour per run (legend)."""
+    from matplotlib import colormaps
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    pts = []
-    for name, r in results["runs"].items():
-        s = r["scores"]
-        pts.append((name, _get(s, "latency", "bf16_ms"), _get(s, "latency", "fp32_ms"), _get(s, "heldout", "accuracy"),
-                    _get(s, "single", "grasp_success_rate"), _get(s, "clutter", "grasp_success_rate")))
+    names = list(results["runs"])
+    colours = {n: colormaps["tab20"](i % 20) for i, n in enumerate(names)}
+    scores = {n: results["runs"][n]["scores"] for n in names}
+    acc = {n: _get(scores[n], "heldout", "accuracy") for n in names}
     tag = f"{results['schedule']} schedule"
 
-    fig = Figure(figsize=(7, 4.5), dpi=100)
+    fig = Figure(figsize=(9, 4.8), dpi=100)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
-    for name, bf16, fp32, acc, *_ in pts:
-        ax.scatter([bf16], [acc], color="tab:blue")
-        ax.scatter([fp32], [acc], color="tab:gray", marker="x")
-        ax.annotate(name, (bf16, acc), fontsize=7, xytext=(3, 3), textcoords="offset points")
-    ax.scatter([], [], color="tab:blue", label="bf16")
-    ax.scatter([], [], color="tab:gray", marker="x", label="fp32")
-    ax.set_xlabel("latency per image [ms] (network forward, batch 1)")
+    for n in names:
+        ax.scatter([_get(scores[n], "latency", "bf16_ms")], [acc[n]], color=colours[n], marker="o", label=n)
+        ax.scatter([_get(scores[n], "latency", "fp32_ms")], [acc[n]], color=colours[n], marker="x")
+    ax.set_xlabel("latency per image [ms] (network forward, batch 1): o bf16, x fp32")
     ax.set_ylabel("rectangle-metric accuracy, held-out")
-    ax.set_ylim(-0.02, 1.02)
-    ax.legend(fontsize=8)
-    ax.set_title(f"accuracy vs latency ({tag})")
+    ax.set_ylim(*_limits(list(acc.values())))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
+    ax.set_title(f"accuracy vs latency ({tag})", fontsize=10)
     fig.tight_layout()
     fig.savefig(os.path.join(out, PLOT_LATENCY), format="png")
 
-    fig = Figure(figsize=(7, 4.5), dpi=100)
+    fig = Figure(figsize=(12, 4.8), dpi=100)
     FigureCanvasAgg(fig)
-    ax = fig.add_subplot(1, 1, 1)
-    for name, _, _, acc, single, clutter in pts:
-        ax.scatter([acc], [single], color="tab:green")
-        if not math.isnan(clutter):
-            ax.scatter([acc], [clutter], color="tab:red", marker="^")
-        ax.annotate(name, (acc, single), fontsize=7, xytext=(3, 3), textcoords="offset points")
-    ax.scatter([], [], color="tab:green", label="single")
-    ax.scatter([], [], color="tab:red", marker="^", label="clutter")
-    ax.plot([0, 1], [0, 1], "k:", lw=0.8)
-    ax.set_xlim(-0.02, 1.02)
-    ax.set_ylim(-0.02, 1.02)
-    ax.set_xlabel("rectangle-metric accuracy, held-out")
-    ax.set_ylabel("closed-loop grasp success rate")
-    ax.legend(fontsize=8)
-    ax.set_title(f"rectangle metric vs closed-loop success ({tag})")
-    fig.tight_layout()
+    panels = (("grasp_success_rate", "grasp success rate (per attempt)"),
+              ("declutter_rate", "declutter rate (objects removed)"))
+    closed = [_get(scores[n], scene, key) for n in names for scene in ("single", "clutter") for key, _ in panels]
+    for col, (key, what) in enumerate(panels):
+        ax = fig.add_subplot(1, 2, col + 1)
+        for n in names:
+            ax.scatter([acc[n]], [_get(scores[n], "single", key)], color=colours[n], marker="o",
+                       label=n if col == 1 else None)
+            ax.scatter([acc[n]], [_get(scores[n], "clutter", key)], color=colours[n], marker="^")
+        ax.plot([0, 1], [0, 1], "k:", lw=0.8)
+        ax.set_xlim(*_limits(list(acc.values())))
+        ax.set_ylim(*_limits(closed))
+        ax.grid(alpha=0.3)
+        ax.set_xlabel("rectangle-metric accuracy, held-out")
+        ax.set_ylabel(f"closed-loop {what}")
+        ax.set_title(f"{what.split(' (')[0]}: o single, ^ clutter", fontsize=10)
+    fig.legend(fontsize=7, loc="center right")
+    fig.suptitle(f"rectangle metric vs closed loop ({tag})", fontsize=10)
+    fig.tight_layout(rect=(0, 0, 0.86, 1))
     fig.savefig(os.path.join(out, PLOT_CLOSED_LOOP), format="png")
 
 
@@ -599,8 +667,9 @@ def compare(cfg: CompareConfig) -> dict:
                "fresh_dataset": os.path.abspath(cfg.fresh_dataset) if cfg.fresh_dataset else None,
                "split": cfg.split, "seeds": list(cfg.seeds), "single_seed": SINGLE_SEED, "clutter_seed": CLUTTER_SEED,
                "published": PUBLISHED, "variants": variants, "runs": runs, "counts": counts}
-    results["spread"] = {label: spread(results, stage, key) for stage, key, label in METRICS}
+    results["spread"] = {label: spread(results, stage, key) for stage, key, label, _ in METRICS}
     results["conclusions"] = conclusions(results)
+    results["correlations"] = correlations(results)
     results["wall_s"] = round(time.perf_counter() - t0, 1)
     _write_json(os.path.join(out, RESULTS_JSON), results)
     write_markdown(results, os.path.join(out, RESULTS_MD))

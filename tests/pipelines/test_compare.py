@@ -84,8 +84,9 @@ def test_conclusions_weigh_differences_against_seed_range_and_sampling_error():
     by_claim = {c["claim"]: c for c in cmp.conclusions(res)}
     assert by_claim["RANET > GG-CNN-like"]["verdict"] == "holds"
     assert by_claim["RANET > GG-CNN-like"]["deltas"] == pytest.approx([0.10])
-    assert by_claim["RANET > GG-CNN-like"]["margins"][0] == pytest.approx(2 * (0.9 * 0.1 / 600 + 0.8 * 0.2 / 600)
-                                                                         ** 0.5)
+    pa, pb = 541 / 602, 481 / 602  # (k + 1) / (n + 2) of 540 / 600 and 480 / 600
+    assert by_claim["RANET > GG-CNN-like"]["margins"][0] == pytest.approx(
+        2 * (pa * (1 - pa) / 600 + pb * (1 - pb) / 600) ** 0.5)
     assert by_claim["RANET > GR-ConvNet-like"]["verdict"] == "not resolved"  # +1 point, within both margins
     assert by_claim["RGB-D > RGB"]["verdict"] == "does not hold (reversed)"
     assert "HC helps" not in by_claim  # no ablation rows: no claim made
