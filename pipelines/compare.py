@@ -101,9 +101,9 @@ SCHEDULES: dict[str, Schedule] = {
                      doc="the paper's training schedule (batch 64, 50 epochs), all training images; for a "
                          "machine with a GPU or many cores"),
     "quick": Schedule(epochs=4, batch_size=8, lr=1e-3, lr_schedule="cosine", max_train_images=1000, base_width=24,
-                      size=224, single_rounds=30, clutter_rounds=6, latency_runs=20, latency_warmup=5,
+                      size=224, single_rounds=100, clutter_rounds=20, latency_runs=20, latency_warmup=5,
                       doc="fits one working session on a 2-core CPU: the first 1000 training images, 4 epochs, "
-                          "batch 8, cosine lr; 30 single + 6 clutter rounds per run. Far shorter than the paper's "
+                          "batch 8, cosine lr; 100 single + 20 clutter rounds per run. Far shorter than the paper's "
                           "schedule: the networks are under-trained and small differences are noise"),
     "tiny": Schedule(epochs=1, batch_size=4, lr=1e-3, lr_schedule="constant", max_train_images=4, base_width=8,
                      size=64,
