@@ -494,7 +494,9 @@ def write_markdown(results: dict, path: str) -> None:
              f"Training: {p['epochs']} epoch(s), batch {p['batch_size']}, lr {p['lr']}, "
              f"{p['max_train_images'] or 'all'} training images, base width {p['base_width']}, "
              f"{p['size']} px input, bf16 autocast.\n\n",
-             f"Command: `{results['command']}`\n\n",
+             f"Command: `{results['command']}`. Training time summed over the {len(results['runs'])} runs: "
+             f"{sum(r['train_time_s'] for r in results['runs'].values()) / 60:.0f} min on this machine "
+             f"({os.cpu_count()} cores).\n\n",
              f"Dataset `{_shown(results['dataset'])}`; held-out split `{results['split']}` (the training's own "
              "validation split, same seed as the training). Our simulated scenes have unique object instances, so the "
              "held-out images are also object-disjoint: the held-out score is both the image-wise and the "
@@ -511,11 +513,12 @@ def write_markdown(results: dict, path: str) -> None:
              "of the rows, not the numbers. Only the figures quoted in this project's issues (RANET) and those "
              "of the baselines' own papers are given; the RANET paper's ablation and modality rows are not "
              "copied, since the paper's text is not at hand to check them.\n\n",
-             "## Table 1: ablation (HC, MAC, CA)\n\n", _HEADER]
+             f"## Table 1: ablation (HC, MAC, CA), {results['schedule']} schedule\n\n", _HEADER]
     lines += [_row(results, v, lab, seed0) for v, lab in TABLE1]
-    lines += ["\n## Table 2: input modality and baselines\n\n", _HEADER]
+    lines += [f"\n## Table 2: input modality and baselines, {results['schedule']} schedule\n\n", _HEADER]
     lines += [_row(results, v, lab, seed0) for v, lab in TABLE2]
-    lines += ["\n## Spread of the full RANET-RGBD row over training seeds\n\n", _HEADER]
+    lines += [f"\n## Spread of the full RANET-RGBD row over training seeds, {results['schedule']} schedule\n\n",
+              _HEADER]
     lines += [_row(results, FULL_ROW, f"RANET, RGB-D (seed {s})", s) for s in results["seeds"]]
     lines += ["\n"]
     for stage, key, label, _ in METRICS:
