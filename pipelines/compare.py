@@ -257,19 +257,21 @@ def _rect(run_dir: str, dataset: str, split: str, seed: int) -> dict:
                        f"--seed {seed} --checkpoint {shlex.quote(os.path.abspath(run_dir))}"}
 
 
-def _closed_loop(run_dir: str, scene: str, rounds: int, seed: int, workers: int, resume: bool) -> dict:
+def _closed_loop(run_dir: str, scene: str, rounds: int, seed: int, workers: int, resume: bool,
+                 planner: str = "ranet") -> dict:
     from pipelines.episode import RoundConfig
     from pipelines.evaluate import EvaluateConfig, evaluate
 
-    out = os.path.join(run_dir, f"eval_{scene}")
+    out = os.path.join(run_dir, f"eval_{scene}" + ("_raw" if planner == "ranet-raw" else ""))
     ckpt = os.path.abspath(run_dir)
-    s = evaluate(EvaluateConfig(out=out, round=RoundConfig(scene=scene, planner="ranet", seed=seed,
+    s = evaluate(EvaluateConfig(out=out, round=RoundConfig(scene=scene, planner=planner, seed=seed,
                                                            checkpoint=ckpt),
                                 rounds=rounds, workers=workers, resume=resume))
     return {"grasp_success_rate": s["grasp_success_rate"], "declutter_rate": s["declutter_rate"],
             "attempts": s["attempts"], "successes": s["successes"], "objects": s["objects"], "rounds": s["rounds"],
             "errors": s["errors"], "seed": seed, "seeds": f"{seed}..{seed + rounds - 1}",
-            "command": f"python -m pipelines.evaluate --scene {scene} --planner ranet --checkpoint "
+            "planner": planner,
+            "command": f"python -m pipelines.evaluate --scene {scene} --planner {planner} --checkpoint "
                        f"{shlex.quote(ckpt)} --rounds {rounds} --seed {seed} --workers {workers} "
                        f"--out {shlex.quote(os.path.abspath(out))} --resume"}
 
@@ -314,6 +316,10 @@ def score_run(cfg: CompareConfig, run: _Run, metrics: dict, counts: dict) -> dic
         wanted["clutter"] = ({"rounds": p.clutter_rounds, "seed": CLUTTER_SEED},
                              lambda: _closed_loop(run_dir, "clutter", p.clutter_rounds, CLUTTER_SEED, cfg.workers,
                                                   same_checkpoint))
+        # the same clutter scenes with the network's grasps as they are (no depth refinement by the planner)
+        wanted["clutter_raw"] = ({"rounds": p.clutter_rounds, "seed": CLUTTER_SEED, "planner": "ranet-raw"},
+                                 lambda: _closed_loop(run_dir, "clutter", p.clutter_rounds, CLUTTER_SEED, cfg.workers,
+                                                      same_checkpoint, planner="ranet-raw"))
     result = {}
     for stage, (key, compute) in wanted.items():
         old = stages.get(stage)
@@ -356,7 +362,8 @@ METRICS = (("heldout", "accuracy", "rectangle metric, held-out", "images"),
            ("single", "grasp_success_rate", "closed-loop grasp success, single", "attempts"),
            ("single", "declutter_rate", "closed-loop declutter, single", "objects"),
            ("clutter", "grasp_success_rate", "closed-loop grasp success, clutter", "attempts"),
-           ("clutter", "declutter_rate", "closed-loop declutter, clutter", "objects"))
+           ("clutter", "declutter_rate", "closed-loop declutter, clutter", "objects"),
+           ("clutter_raw", "declutter_rate", "closed-loop declutter, clutter, raw network grasps", "objects"))
 
 
 def spread(results: dict, stage: str, key: str) -> dict:
@@ -433,15 +440,16 @@ def _row(results: dict, variant: str, label: str, seed: int) -> str:
              _pct(_get(s, "fresh", "accuracy")) if "fresh" in s else "–",
              *(_pct(_get(s, scene, key)) for scene in ("single", "clutter")
                for key in ("grasp_success_rate", "declutter_rate")),
+             _pct(_get(s, "clutter_raw", "declutter_rate")),
              _ms(_get(s, "latency", "fp32_ms")), _ms(_get(s, "latency", "bf16_ms")),
              PUBLISHED.get(variant, NOT_PUBLISHED)]
     return "| " + " | ".join(cells) + " |\n"
 
 
 _HEADER = ("| variant | run | seed | rect. held-out % (image- = object-wise) | rect. fresh % | single success % | "
-           "single declutter % | clutter success % | clutter declutter % | fp32 ms | bf16 ms | "
-           "published, Cornell IW / OW % |\n"
-           "|---|---|---|---|---|---|---|---|---|---|---|---|\n")
+           "single declutter % | clutter success % | clutter declutter % | clutter declutter, raw grasps % | fp32 ms | "
+           "bf16 ms | published, Cornell IW / OW % |\n"
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n")
 
 
 def _shown(text: str) -> str:
@@ -505,7 +513,10 @@ def write_markdown(results: dict, path: str) -> None:
              f"Closed loop: planner `ranet` with each run's checkpoint; {p['single_rounds']} `single` rounds "
              f"(seeds {SINGLE_SEED}..{SINGLE_SEED + p['single_rounds'] - 1}) and {p['clutter_rounds']} `clutter` "
              f"rounds (seeds {CLUTTER_SEED}..{CLUTTER_SEED + max(p['clutter_rounds'], 1) - 1}); the same scenes "
-             "for every run. Latency: median network forward (BN folded, batch 1) over "
+             "for every run. The planner `ranet` re-aligns each network grasp on the depth image (and keeps the "
+             "network's own as a fall-back); the *raw grasps* column reruns the same clutter rounds with planner "
+             "`ranet-raw`, the network's grasps as they are, to show how much of the closed-loop figure is the "
+             "network's. Latency: median network forward (BN folded, batch 1) over "
              f"{p['latency_runs']} runs on this machine, measured while the rest of the comparison ran: "
              "compare within the table, not with docs/ranet.md.\n\n",
              "The last column quotes published figures for reference only: they are on Cornell (real images, "
@@ -606,20 +617,24 @@ def write_plots(results: dict, out: str) -> None:
     FigureCanvasAgg(fig)
     panels = (("grasp_success_rate", "grasp success rate (per attempt)"),
               ("declutter_rate", "declutter rate (objects removed)"))
-    closed = [_get(scores[n], scene, key) for n in names for scene in ("single", "clutter") for key, _ in panels]
+    closed = [_get(scores[n], scene, key) for n in names for scene in ("single", "clutter", "clutter_raw")
+              for key, _ in panels]
     for col, (key, what) in enumerate(panels):
         ax = fig.add_subplot(1, 2, col + 1)
         for n in names:
             ax.scatter([acc[n]], [_get(scores[n], "single", key)], color=colours[n], marker="o",
                        label=n if col == 1 else None)
             ax.scatter([acc[n]], [_get(scores[n], "clutter", key)], color=colours[n], marker="^")
+            if key == "declutter_rate":
+                ax.scatter([acc[n]], [_get(scores[n], "clutter_raw", key)], color=colours[n], marker="s")
         ax.plot([0, 1], [0, 1], "k:", lw=0.8)
         ax.set_xlim(*_limits(list(acc.values())))
         ax.set_ylim(*_limits(closed))
         ax.grid(alpha=0.3)
         ax.set_xlabel("rectangle-metric accuracy, held-out")
         ax.set_ylabel(f"closed-loop {what}")
-        ax.set_title(f"{what.split(' (')[0]}: o single, ^ clutter", fontsize=10)
+        ax.set_title(f"{what.split(' (')[0]}: o single, ^ clutter"
+                     + (", s clutter with raw network grasps" if col else ""), fontsize=10)
     fig.legend(fontsize=7, loc="center right")
     fig.suptitle(f"rectangle metric vs closed loop ({tag})", fontsize=10)
     fig.tight_layout(rect=(0, 0, 0.86, 1))

@@ -31,7 +31,7 @@ OBSERVE_Q = (-math.pi / 2, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2
 @dataclass
 class RoundConfig:
     scene: str = "clutter"  # registered scene name
-    planner: str = "ranet"  # ranet | oracle | naive
+    planner: str = "ranet"  # ranet | ranet-raw | oracle | naive (pipelines.planners.PLANNERS)
     seed: int = 0  # the round's seed: scene, objects and planner randomness
     objects: int | None = None  # number of objects (default: the scene's)
     objects_dir: str | None = None  # folder of .obj/.stl meshes to use as objects

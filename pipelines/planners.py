@@ -167,6 +167,7 @@ class RanetPlanner:
         self.detector = GraspDetector(checkpoint, precision=precision)
         self.max_grasps = max_grasps
         self.refine = refine  # align each grasp with the object's narrowest local extent in the depth image
+        self.name = "ranet" if refine else "ranet-raw"
         self.last_maps = None  # filtered maps of the last observation (quality, angle, width_px)
 
     def plan(self, frame: RgbdFrame, scene: Scene, rng: np.random.Generator) -> list[GraspPose]:
@@ -252,7 +253,7 @@ def workspace_mask(frame: RgbdFrame, margin_m: float = 0.0) -> np.ndarray:
     return (np.abs(pw[..., 0] - WORKSPACE_CENTER[0]) < half) & (np.abs(pw[..., 1] - WORKSPACE_CENTER[1]) < half)
 
 
-PLANNERS = ("ranet", "oracle", "naive")
+PLANNERS = ("ranet", "ranet-raw", "oracle", "naive")  # ranet-raw: the network's grasps as they are, unrefined
 
 
 def make_planner(name: str, checkpoint=None):
@@ -262,4 +263,6 @@ def make_planner(name: str, checkpoint=None):
         return NaivePlanner()
     if name == "ranet":
         return RanetPlanner(checkpoint)
+    if name == "ranet-raw":
+        return RanetPlanner(checkpoint, refine=False)
     raise PipelineError(f"unknown planner {name!r}; valid planners: {', '.join(PLANNERS)}")
