@@ -29,6 +29,8 @@ import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 
+import numpy as np
+
 from pipelines._cli import ArgumentParser, PipelineError, ensure_writable_dir, run_cli
 
 SCORES_FILE = "scores.json"
@@ -464,13 +466,9 @@ def correlations(results: dict) -> dict[str, dict]:
         pairs = [(_get(r["scores"], "heldout", "accuracy"), _get(r["scores"], stage, key))
                  for r in results["runs"].values()]
         pairs = [(x, y) for x, y in pairs if not (math.isnan(x) or math.isnan(y))]
-        r = float("nan")
-        if len(pairs) >= 3:
-            mx, my = (sum(v) / len(pairs) for v in zip(*pairs, strict=True))
-            sxy = sum((x - mx) * (y - my) for x, y in pairs)
-            sxx, syy = sum((x - mx) ** 2 for x, _ in pairs), sum((y - my) ** 2 for _, y in pairs)
-            r = sxy / math.sqrt(sxx * syy) if sxx > 0 and syy > 0 else float("nan")
-        out[label] = {"pearson_r": r, "runs": len(pairs)}
+        xy = np.array(pairs, dtype=float).reshape(-1, 2)
+        constant = len(xy) < 3 or np.ptp(xy[:, 0]) == 0 or np.ptp(xy[:, 1]) == 0
+        out[label] = {"pearson_r": float("nan") if constant else float(np.corrcoef(xy.T)[0, 1]), "runs": len(xy)}
     return out
 
 

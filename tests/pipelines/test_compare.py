@@ -1,6 +1,7 @@
 """pipelines.compare: tiny schedule, 2 variants on a 6-scene dataset; outputs written, second call resumes."""
 
 import json
+import math
 import os
 
 import pytest
@@ -93,3 +94,14 @@ def test_conclusions_weigh_differences_against_seed_range_and_sampling_error():
     # a wide seed range swamps the same 10-point difference
     wide = cmp.conclusions(_results({"ranet_rgbd": (0.90, 0.70), "ggcnn2": (0.80,)}))
     assert wide[0]["verdict"] == "not resolved" and wide[0]["margins"][0] == pytest.approx(0.20)
+
+
+def test_correlations_between_rectangle_metric_and_closed_loop():
+    runs = {f"r{i}": {"scores": {"heldout": {"accuracy": acc}, "single": {"grasp_success_rate": 1.0},
+                                 "clutter": {"declutter_rate": dec, "grasp_success_rate": 1 - dec}}}
+            for i, (acc, dec) in enumerate([(0.7, 0.5), (0.8, 0.6), (0.9, 0.9)])}
+    r = cmp.correlations({"runs": runs})
+    assert r["closed-loop declutter, clutter"]["pearson_r"] == pytest.approx(0.9607689, abs=1e-6)
+    assert r["closed-loop grasp success, clutter"]["pearson_r"] == pytest.approx(-0.9607689, abs=1e-6)
+    assert math.isnan(r["closed-loop grasp success, single"]["pearson_r"])  # constant: no correlation defined
+    assert r["closed-loop declutter, single"]["runs"] == 0
