@@ -122,22 +122,3 @@ def test_refine_grasp_aligns_with_the_narrow_side_of_a_rotated_box():
     # off the object: unchanged
     assert refine_grasp(above, 5.0, 5.0, 0.3, 20.0, margin_px=10.0) == (5.0, 5.0, 0.3, 20.0)
 
-
-def test_raw_ranet_planner_commands_the_network_grasps_and_refined_adds_aligned_ones():
-    from pipelines.episode import Round
-    from pipelines.planners import make_planner
-
-    box = generate_object(np.random.default_rng(5), shape="box")
-    rnd = Round(RoundConfig(scene="single", planner="ranet-raw", seed=0), scene=build_scene("single", 0, objects=[box]))
-    frame = rnd.observe()
-    raw_planner, refined_planner = rnd.planner, make_planner("ranet")
-    assert (raw_planner.name, refined_planner.name) == ("ranet-raw", "ranet")
-    raw = raw_planner.plan(frame, rnd.scene, np.random.default_rng(0))
-    refined = refined_planner.plan(frame, rnd.scene, np.random.default_rng(0))
-
-    def key(g):
-        return round(g.image["u"], 3), round(g.image["v"], 3), round(g.image["angle"], 4)
-
-    assert raw and {key(g) for g in raw} <= {key(g) for g in refined}  # the network's grasps stay as fall-backs
-    assert len(refined) > len(raw)  # and the re-aligned ones come first
-    assert key(refined[0]) not in {key(g) for g in raw}

@@ -47,3 +47,24 @@ def test_ranet_round_on_one_object_succeeds(tmp_path):
     res = run_round(RoundConfig(scene="single", planner="ranet", seed=777), log_path=str(tmp_path / "r.mcap"))
     assert res.attempts and res.attempts[0].success, res.attempts
     assert (tmp_path / "r.mcap").stat().st_size > 0
+
+
+def test_raw_ranet_planner_commands_the_network_grasps_and_refined_adds_aligned_ones():
+    from pipelines.planners import make_planner
+    from scenes.objects import generate_object
+
+    scene = build_scene("single", 0, objects=[generate_object(np.random.default_rng(5), shape="box")])
+    cam = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
+    frame = cam.render(scene.data)
+    cam.close()
+    raw_planner, refined_planner = make_planner("ranet-raw"), make_planner("ranet")
+    assert (raw_planner.name, refined_planner.name) == ("ranet-raw", "ranet")
+    raw = raw_planner.plan(frame, scene, np.random.default_rng(0))
+    refined = refined_planner.plan(frame, scene, np.random.default_rng(0))
+
+    def key(g):
+        return round(g.image["u"], 3), round(g.image["v"], 3), round(g.image["angle"], 4)
+
+    assert raw and {key(g) for g in raw} <= {key(g) for g in refined}  # the network's grasps stay as fall-backs
+    assert len(refined) > len(raw)  # and the re-aligned ones come first
+    assert key(refined[0]) not in {key(g) for g in raw}
