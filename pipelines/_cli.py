@@ -1,28 +1,31 @@
-"""Shared plumbing for the ``python -m pipelines.X`` entry points.
+"""The command-line layer of the ``python -m pipelines.X`` entry points.
 
-User mistakes (unknown scene, missing file, corrupt checkpoint...) become one line on stderr and exit
-code 2, never a traceback. Programming errors still raise with a full traceback.
+Entry points only parse, call the library and print. User mistakes (unknown scene, missing file, corrupt
+checkpoint...) raised by any package become one line on stderr and exit code 2, never a traceback;
+programming errors still raise with a full traceback. Parsers are built from the config dataclasses' fields
+marked with :func:`pipelines.common.flags.flag`.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 
 # MuJoCo reads MUJOCO_GL at import time; headless machines need EGL.
 if not os.environ.get("DISPLAY"):
     os.environ.setdefault("MUJOCO_GL", "egl")
 
+from pipelines.common.files import ensure_writable_dir, require_file  # noqa: E402
+from pipelines.errors import PipelineError  # noqa: E402
 from ranet.errors import RanetError  # noqa: E402
 from robot.errors import RobotError  # noqa: E402
 from scenes.errors import SceneError  # noqa: E402
 
-
-class PipelineError(Exception):
-    """A user mistake detected by a pipeline (bad flag combination, unwritable folder...)."""
-
+__all__ = ["USER_ERRORS", "ArgumentParser", "PipelineError", "add_config_flags", "config_kwargs",
+           "ensure_writable_dir", "require_file", "run_cli"]
 
 USER_ERRORS: tuple[type[BaseException], ...] = (
     PipelineError,
@@ -54,23 +57,38 @@ def run_cli(main: Callable[[Sequence[str] | None], int | None], argv: Sequence[s
     return 0 if rc is None else int(rc)
 
 
-def ensure_writable_dir(path: str | os.PathLike) -> str:
-    """Create ``path`` if needed and check it is writable; raise :class:`PipelineError` otherwise."""
-    path = os.fspath(path)
-    try:
-        os.makedirs(path, exist_ok=True)
-    except OSError as exc:
-        raise PipelineError(f"cannot create output folder {path!r}: {exc.strerror}") from None
-    if not os.access(path, os.W_OK):
-        raise PipelineError(f"output folder {path!r} is not writable")
-    return path
+def _flag_fields(cls) -> list[dataclasses.Field]:
+    return [f for f in dataclasses.fields(cls) if "flag" in f.metadata]
 
 
-def require_file(path: str | os.PathLike, what: str) -> str:
-    """Return ``path`` if it is a readable file, else raise :class:`PipelineError`."""
-    path = os.fspath(path)
-    if not os.path.isfile(path):
-        raise PipelineError(f"{what} {path!r} does not exist")
-    if not os.access(path, os.R_OK):
-        raise PipelineError(f"{what} {path!r} is not readable")
-    return path
+def add_config_flags(parser: argparse.ArgumentParser, cls, defaults: dict | None = None,
+                     exclude: Iterable[str] = ()) -> None:
+    """Add a flag for every field of dataclass ``cls`` declared with ``flag(...)``.
+
+    ``defaults`` overrides a field's default for this command (e.g. evaluate's scene), ``exclude`` leaves
+    fields out. A ``bool`` field whose default is False becomes a store-true switch.
+    """
+    defaults = defaults or {}
+    skip = set(exclude)
+    for f in _flag_fields(cls):
+        if f.name in skip:
+            continue
+        meta = f.metadata["flag"]
+        name = meta["name"] or "--" + f.name.replace("_", "-")
+        default = defaults.get(f.name, f.default if f.default is not dataclasses.MISSING else None)
+        choices = meta["choices"]
+        choices = choices() if callable(choices) else choices
+        help_ = meta["help"] + (f" (one of: {', '.join(choices)})" if choices else "")
+        if default not in (None, False, "") and not isinstance(default, bool):
+            help_ += f" (default: {default})"
+        if isinstance(f.default, bool) and not f.default:
+            parser.add_argument(name, dest=f.name, action="store_true", default=bool(default), help=help_)
+            continue
+        typ = meta["type"] or (type(f.default) if f.default not in (None, dataclasses.MISSING) else str)
+        parser.add_argument(name, dest=f.name, type=typ, default=default, help=help_, metavar=meta["metavar"])
+
+
+def config_kwargs(args: argparse.Namespace, cls, exclude: Iterable[str] = ()) -> dict:
+    """The values of ``cls``'s flag fields in parsed ``args``, to build the config with ``cls(**kwargs)``."""
+    skip = set(exclude)
+    return {f.name: getattr(args, f.name) for f in _flag_fields(cls) if f.name not in skip and hasattr(args, f.name)}

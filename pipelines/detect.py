@@ -17,123 +17,13 @@ runs exactly the inference path of the pick pipeline, in the original image's pi
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 
-import numpy as np
-
-from pipelines._cli import PipelineError, ensure_writable_dir, require_file, run_cli
-from ranet.data import DEPTH_FILES, FORMATS, SPLITS, open_dataset, read_depth, read_rgb, split_entries
-from ranet.detector import PRECISIONS, GraspDetector
+from pipelines._cli import PipelineError, run_cli
+from pipelines.study.detection import DetectConfig, detect, draw, score
+from ranet.data import DEPTH_FILES, FORMATS, SPLITS
+from ranet.detector import PRECISIONS
 from ranet.errors import RanetError
-from ranet.grasp import grasp_match
-
-
-@dataclass
-class DetectConfig:
-    checkpoint: str | None = None  # run folder or .safetensors (None: the shipped default)
-    dataset: str | None = None  # score a dataset ...
-    format: str = "jacquard"
-    split: str = "image"
-    depth: str = "perfect_depth"
-    seed: int = 0  # split seed (the training run's)
-    test_fraction: float = 0.2
-    json: str | None = None  # ... writing the scores here
-    rgb: str | None = None  # or draw one image ...
-    depth_image: str | None = None
-    out: str | None = None  # ... into this PNG
-    precision: str = "bf16"
-    max_grasps: int = 3
-
-    def __post_init__(self) -> None:
-        for name, value, valid in (("format", self.format, FORMATS), ("split", self.split, SPLITS),
-                                   ("precision", self.precision, PRECISIONS), ("depth", self.depth, DEPTH_FILES)):
-            if value not in valid:
-                raise PipelineError(f"unknown {name} {value!r}; choose one of {', '.join(valid)}")
-        if (self.dataset is None) == (self.rgb is None and self.depth_image is None):
-            raise PipelineError("give either --dataset DIR (with --json) or --rgb/--depth (with --out)")
-
-
-def score(cfg: DetectConfig) -> dict:
-    """Rectangle-metric accuracy of the best grasp on the chosen split; writes ``cfg.json`` if given."""
-    if not os.path.isdir(cfg.dataset):
-        raise PipelineError(f"dataset folder {cfg.dataset!r} does not exist")
-    detector = GraspDetector(cfg.checkpoint, precision=cfg.precision)
-    ds = open_dataset(cfg.dataset, cfg.format, cfg.depth)
-    _, test = split_entries(ds.entries, cfg.split, cfg.seed, cfg.test_fraction)
-    correct, t0, per_image = 0, time.perf_counter(), []
-    for e in test:
-        s = ds.load(e)
-        found = detector.detect(s.rgb, s.depth, max_grasps=1)
-        ok = bool(found) and grasp_match(found[0], s.grasps)
-        correct += ok
-        per_image.append({"name": s.name, "correct": bool(ok)})
-    result = {"images": len(test), "correct": correct, "accuracy": correct / len(test) if test else float("nan"),
-              "split": cfg.split, "format": cfg.format, "dataset": os.path.abspath(cfg.dataset),
-              "depth": cfg.depth, "precision": cfg.precision, "checkpoint": detector_path(cfg.checkpoint),
-              "seconds": round(time.perf_counter() - t0, 2), "per_image": per_image}
-    if cfg.json:
-        folder = os.path.dirname(os.path.abspath(cfg.json))
-        ensure_writable_dir(folder)
-        with open(cfg.json, "w") as f:
-            json.dump(result, f, indent=2)
-    return result
-
-
-def detector_path(path: str | None) -> str:
-    from ranet.checkpoint import DEFAULT_CHECKPOINT
-
-    return os.path.abspath(path) if path else DEFAULT_CHECKPOINT
-
-
-def draw(cfg: DetectConfig) -> str:
-    """A figure like the paper's Fig. 8: input, quality, angle and width maps, best grasps drawn."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    if not cfg.out:
-        raise PipelineError("--rgb/--depth need --out FIG.png")
-    detector = GraspDetector(cfg.checkpoint, precision=cfg.precision)
-    rgb = read_rgb(require_file(cfg.rgb, "rgb image")) if cfg.rgb else None
-    depth = read_depth(require_file(cfg.depth_image, "depth image")) if cfg.depth_image else None
-    if rgb is None and detector.normalization.input != "d":
-        raise PipelineError(f"this checkpoint takes {detector.normalization.input!r} input: give --rgb")
-    if depth is None and detector.normalization.input != "rgb":
-        raise PipelineError(f"this checkpoint takes {detector.normalization.input!r} input: give --depth")
-    maps = detector.predict_maps(rgb, depth)
-    grasps = detector.grasps_in_image(maps, cfg.max_grasps)
-    shown = rgb if rgb is not None else depth
-    fig, axes = plt.subplots(1, 4, figsize=(16, 4.2))
-    axes[0].imshow(shown, cmap=None if rgb is not None else "gray")
-    for i, g in enumerate(grasps):
-        r = np.vstack([g.rectangle(), g.rectangle()[:1]])
-        axes[0].plot(r[:2, 0], r[:2, 1], "r-" if i == 0 else "y-", lw=2)  # opening edge
-        axes[0].plot(r[1:, 0], r[1:, 1], "g-" if i == 0 else "y--", lw=1.5)
-    axes[0].set_title(f"best grasps (q = {grasps[0].quality:.2f})" if grasps else "no grasp found")
-    for ax, (title, img, cmap, lim) in zip(axes[1:], [
-            ("quality", maps.filtered.quality, "jet", (0, 1)),
-            ("angle [rad]", maps.filtered.angle, "hsv", (-np.pi / 2, np.pi / 2)),
-            ("width [px, network input]", maps.filtered.width_px, "jet", (0, None))], strict=False):
-        im = ax.imshow(img, cmap=cmap, vmin=lim[0], vmax=lim[1])
-        ax.set_title(title)
-        fig.colorbar(im, ax=ax, fraction=0.046)
-    for ax in axes:
-        ax.axis("off")
-    fig.tight_layout()
-    ensure_writable_dir(os.path.dirname(os.path.abspath(cfg.out)))
-    fig.savefig(cfg.out, dpi=90)
-    plt.close(fig)
-    return cfg.out
-
-
-def detect(cfg: DetectConfig) -> dict | str:
-    """Dispatch: :func:`score` for ``--dataset``, :func:`draw` for ``--rgb/--depth``."""
-    return score(cfg) if cfg.dataset is not None else draw(cfg)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -20,257 +20,15 @@ identical files.
 
 from __future__ import annotations
 
-import json
-import math
-import multiprocessing as mp
-import os
 import sys
-import time
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass
 
-import numpy as np
 from tqdm import tqdm
 
-from pipelines._cli import ArgumentParser, PipelineError, ensure_writable_dir, run_cli
+from pipelines._cli import ArgumentParser, run_cli
+from pipelines.dataset import DatasetConfig, make_dataset, stereo_like_depth
 
-INDEX = "index.json"
-REPORT = "report.json"
-
-
-@dataclass
-class DatasetConfig:
-    out: str  # output folder (Jacquard layout)
-    scenes: int = 100  # number of scenes
-    seed: int = 0  # scene i uses Generator([seed, i]); re-tests use Generator([seed, i, 1])
-    objects_per_scene: int = 3  # objects dropped per scene
-    workers: int = 1  # processes
-    objects_dir: str | None = None  # folder of .obj/.stl meshes instead of procedural objects
-    object_scale: float = 1.0  # scale of the user meshes
-    centres: int = 4  # candidate centres per object (the mask centroid plus random mask pixels)
-    angles: int = 4  # candidate angles per centre
-    retests: int = 2  # kept grasps per scene re-tested with a pose jitter from another seed
-    randomize: bool = True  # domain randomisation
-
-    def __post_init__(self):
-        if self.scenes < 1:
-            raise PipelineError(f"--scenes must be >= 1, got {self.scenes}")
-        if self.objects_per_scene < 1:
-            raise PipelineError(f"--objects-per-scene must be >= 1, got {self.objects_per_scene}")
-        if self.workers < 1:
-            raise PipelineError(f"--workers must be >= 1, got {self.workers}")
-        if self.centres < 1 or self.angles < 1:
-            raise PipelineError(f"--centres and --angles must be >= 1, got {self.centres}, {self.angles}")
-        if self.objects_dir is not None and not os.path.isdir(self.objects_dir):
-            raise PipelineError(f"objects dir {self.objects_dir!r} does not exist")
-
-
-def scene_name(index: int) -> str:
-    return f"s{index:06d}"
-
-
-def randomize_scene(spec, rng: np.random.Generator) -> None:
-    """Domain randomisation on an MjSpec: lights, headlight, table colour/texture, camera pose jitter."""
-    import mujoco
-
-    from scenes.scene import CAMERA_NAME
-
-    for light in spec.lights:
-        light.pos = np.asarray(light.pos) + rng.uniform(-0.3, 0.3, size=3)
-        light.diffuse = np.full(3, rng.uniform(0.2, 0.55))
-    spec.visual.headlight.ambient = np.full(3, rng.uniform(0.05, 0.25))
-    spec.visual.headlight.diffuse = np.full(3, rng.uniform(0.1, 0.35))
-    base = rng.uniform(0.2, 0.8, size=3)
-    spec.add_texture(name="table_tex", type=mujoco.mjtTexture.mjTEXTURE_2D,
-                     builtin=int(rng.choice([mujoco.mjtBuiltin.mjBUILTIN_FLAT, mujoco.mjtBuiltin.mjBUILTIN_CHECKER])),
-                     rgb1=base, rgb2=np.clip(base + rng.uniform(-0.12, 0.12, size=3), 0, 1),
-                     mark=mujoco.mjtMark.mjMARK_RANDOM, random=float(rng.uniform(0.0, 0.08)),
-                     markrgb=np.clip(base * rng.uniform(0.6, 1.4), 0, 1), width=256, height=256)
-    mat = spec.add_material(name="table_mat", texrepeat=rng.uniform(2, 10, size=2))
-    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "table_tex"
-    top = spec.geom("table_top")
-    top.material = "table_mat"
-    top.rgba = (1, 1, 1, 1)
-    cam = spec.camera(CAMERA_NAME)
-    cam.pos = np.asarray(cam.pos) + rng.normal(0, 0.004, size=3)
-    axis = rng.normal(size=3)
-    axis /= np.linalg.norm(axis)
-    ang = math.radians(rng.uniform(0, 1.5))
-    dq = np.array([math.cos(ang / 2), *(math.sin(ang / 2) * axis)])
-    q = np.zeros(4)
-    mujoco.mju_mulQuat(q, dq, np.asarray(cam.quat, dtype=float))
-    cam.quat = q
-
-
-def stereo_like_depth(depth: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """A depth image like a stereo sensor's: depth-dependent noise, 1 mm steps, holes at edges and blobs.
-
-    Missing pixels are 0 (as in real sensors' output).
-    """
-    import cv2
-
-    d = depth.astype(np.float64)
-    noisy = d + rng.normal(0.0, 1.0, d.shape) * (0.0006 + 0.0012 * d * d)
-    noisy = np.round(noisy * 1000.0) / 1000.0
-    gy, gx = np.gradient(d)
-    edges = np.hypot(gx, gy) > 0.004
-    edges = cv2.dilate(edges.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-    holes = edges & (rng.random(d.shape) < 0.6)
-    for _ in range(int(rng.poisson(3))):
-        c = (int(rng.integers(0, d.shape[1])), int(rng.integers(0, d.shape[0])))
-        axes = (int(rng.integers(2, 9)), int(rng.integers(2, 9)))
-        blob = np.zeros(d.shape, np.uint8)
-        cv2.ellipse(blob, c, axes, float(rng.uniform(0, 180)), 0, 360, 1, -1)
-        holes |= blob.astype(bool)
-    noisy[holes] = 0.0
-    return noisy.astype(np.float32)
-
-
-def _write_image(path: str, img) -> None:
-    import cv2
-
-    tmp = path + ".tmp" + os.path.splitext(path)[1]
-    if not cv2.imwrite(tmp, img):
-        raise PipelineError(f"cannot write {path!r}")
-    os.replace(tmp, path)
-
-
-def label_scene(cfg: DatasetConfig, index: int) -> dict:
-    """Build, render, trial and write one scene; returns its index entry."""
-    import cv2
-
-    from pipelines.grasp_trials import GraspTrials, build_trial_scene, jitter, render_observation, sample_candidates
-    from ranet.data import image_angle_to_jacquard
-
-    t0 = time.process_time()
-    rng = np.random.default_rng([cfg.seed, index])
-    scene = build_trial_scene(rng, cfg.objects_per_scene, objects_dir=cfg.objects_dir,
-                              object_scale=cfg.object_scale, randomize=randomize_scene if cfg.randomize else None)
-    frame = render_observation(scene)
-    cands = sample_candidates(frame, scene, rng, n_centres=cfg.centres, n_angles=cfg.angles)
-    trials = GraspTrials(scene)
-    kept = [c for c in cands if trials.robust_trial(c, rng)]
-    # Repeatability: re-test a few kept grasps with a new pose jitter (up to 1.5 mm, 3 deg) from another seed.
-    rrng = np.random.default_rng([cfg.seed, index, 1])
-    retest_ok = 0
-    sample = rrng.choice(len(kept), size=min(cfg.retests, len(kept)), replace=False) if kept else []
-    for i in sample:
-        c = kept[int(i)]
-        pos, yaw = jitter(c, rrng)
-        retest_ok += trials.trial(pos, yaw, c.opening_m, c.body).success
-    name = scene_name(index)
-    stem = os.path.join(cfg.out, f"{name}_0")
-    seg = frame.segmentation
-    obj_bodies = [o.body_id for o in scene.objects]
-    mask = np.isin(seg, obj_bodies).astype(np.uint8) * 255
-    _write_image(stem + "_RGB.png", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
-    _write_image(stem + "_perfect_depth.tiff", frame.depth.astype(np.float32))
-    _write_image(stem + "_stereo_depth.tiff", stereo_like_depth(frame.depth, rng))
-    _write_image(stem + "_mask.png", mask)
-    lines = [
-        f"{c.u:.2f};{c.v:.2f};{image_angle_to_jacquard(c.angle):.2f};{c.opening_px:.2f};{c.jaw_px:.2f}"
-        for c in kept
-    ]
-    tmp = stem + "_grasps.txt.tmp"
-    with open(tmp, "w") as f:
-        f.write("\n".join(lines) + ("\n" if lines else ""))
-    os.replace(tmp, stem + "_grasps.txt")
-    body_to_obj = {o.body_id: f"{name}_{o.body_name}" if cfg.objects_dir is None else o.spec.name
-                   for o in scene.objects}
-    return {
-        "scene": name,
-        "object_ids": [body_to_obj[o.body_id] for o in scene.objects],
-        "shapes": [o.spec.shape for o in scene.objects],
-        "grasp_objects": [body_to_obj[c.body] for c in kept],
-        "candidates": len(cands),
-        "centres": cfg.centres,
-        "angles": cfg.angles,
-        "trials": trials.trials - len(sample),
-        "grasps": len(kept),
-        "retests": len(sample),
-        "retest_successes": int(retest_ok),
-        "cpu_s": time.process_time() - t0,
-    }
-
-
-def _label(args) -> dict:
-    cfg, index = args
-    return label_scene(cfg, index)
-
-
-def _save_index(path: str, cfg: DatasetConfig, scenes: dict) -> None:
-    tmp = path + ".tmp"
-    with open(tmp, "w") as f:
-        json.dump({"config": asdict(cfg), "scenes": dict(sorted(scenes.items()))}, f)
-    os.replace(tmp, path)
-
-
-def make_dataset(cfg: DatasetConfig) -> dict:
-    """Generate (or resume) the dataset; returns the report."""
-    out = ensure_writable_dir(cfg.out)
-    index_path = os.path.join(out, INDEX)
-    scenes: dict[str, dict] = {}
-    if os.path.isfile(index_path):
-        try:
-            with open(index_path) as f:
-                prev = json.load(f)
-            scenes = prev["scenes"]
-        except (ValueError, KeyError, TypeError):
-            raise PipelineError(f"{index_path!r} is corrupt; delete it to regenerate the dataset") from None
-        old = prev.get("config", {})
-        # What defines the scenes must match; the label density (centres, angles) may change between runs
-        # (each scene records its own).
-        for key in ("seed", "objects_per_scene", "objects_dir", "object_scale", "randomize"):
-            if key in old and old[key] != getattr(cfg, key):
-                raise PipelineError(f"{out!r} was generated with {key}={old[key]!r}, not {getattr(cfg, key)!r}; "
-                                    "use another --out or the same settings to resume")
-    todo = [i for i in range(cfg.scenes) if scene_name(i) not in scenes]
-    t0 = time.perf_counter()
-    with tqdm(total=cfg.scenes, initial=cfg.scenes - len(todo), desc="scenes", unit="scene", file=sys.stderr) as bar:
-        def done(info: dict) -> None:
-            scenes[info["scene"]] = info
-            bar.update(1)
-            bar.set_postfix(grasps=info["grasps"])
-            if len(scenes) % 10 == 0:
-                _save_index(index_path, cfg, scenes)
-
-        try:
-            if cfg.workers == 1:
-                for i in todo:
-                    done(label_scene(cfg, i))
-            else:
-                with ProcessPoolExecutor(cfg.workers, mp_context=mp.get_context("spawn")) as pool:
-                    for info in pool.map(_label, [(cfg, i) for i in todo], chunksize=4):
-                        done(info)
-        finally:
-            _save_index(index_path, cfg, scenes)
-    wall = time.perf_counter() - t0
-    report = summarize(scenes, wall if todo else None, cfg.workers, len(todo))
-    with open(os.path.join(out, REPORT), "w") as f:
-        json.dump(report, f, indent=2)
-    return report
-
-
-def summarize(scenes: dict, wall_s: float | None, workers: int, new: int) -> dict:
-    infos = list(scenes.values())
-    n = len(infos)
-    cpu = sum(i["cpu_s"] for i in infos)
-    retests = sum(i["retests"] for i in infos)
-    return {
-        "scenes": n,
-        "grasps_per_scene": sum(i["grasps"] for i in infos) / max(1, n),
-        "trials_per_scene": sum(i["trials"] for i in infos) / max(1, n),
-        "scenes_without_grasps": sum(i["grasps"] == 0 for i in infos),
-        "cpu_s_per_scene": cpu / max(1, n),
-        "scenes_per_s_per_core": n / cpu if cpu else 0.0,
-        "wall_s_this_run": wall_s,
-        "scenes_this_run": new,
-        "workers": workers,
-        "retests": retests,
-        "retest_success_rate": sum(i["retest_successes"] for i in infos) / retests if retests else None,
-    }
-
+__all__ = ["DatasetConfig", "build_parser", "main", "make_dataset", "stereo_like_depth"]
 
 def build_parser() -> ArgumentParser:
     p = ArgumentParser(prog="python -m pipelines.make_dataset", description=__doc__.split("\n")[0])
@@ -292,7 +50,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     cfg = DatasetConfig(out=a.out, scenes=a.scenes, seed=a.seed, objects_per_scene=a.objects_per_scene,
                         workers=a.workers, objects_dir=a.objects_dir, object_scale=a.object_scale,
                         randomize=not a.no_randomize, centres=a.centres, angles=a.angles)
-    r = make_dataset(cfg)
+    bars: list[tqdm] = []
+
+    def on_scene(info: dict, done: int) -> None:
+        bars[0].set_postfix(grasps=info["grasps"])
+        bars[0].update(done - bars[0].n)
+
+    try:
+        r = make_dataset(cfg, on_scene=on_scene, on_start=lambda total, resumed: bars.append(
+            tqdm(total=total, initial=resumed, desc="scenes", unit="scene", file=sys.stderr)))
+    finally:
+        for bar in bars:
+            bar.close()
     rate = r["retest_success_rate"]
     print(f"{r['scenes']} scenes in {a.out}: {r['grasps_per_scene']:.1f} grasps/scene from "
           f"{r['trials_per_scene']:.1f} trials/scene, {r['scenes_per_s_per_core']:.2f} scenes/s/core, "

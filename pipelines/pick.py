@@ -15,17 +15,15 @@ import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from pipelines._cli import ArgumentParser, PipelineError, ensure_writable_dir, run_cli
-from pipelines.episode import RoundConfig, RoundResult, log_file_name, run_round
-from pipelines.planners import PLANNERS
-from scenes.scene import scene_names
+from pipelines._cli import ArgumentParser, PipelineError, add_config_flags, config_kwargs, ensure_writable_dir, run_cli
+from pipelines.picking import DEFAULT_PLANNER, RoundConfig, RoundResult, log_file_name, run_round
 
-DEFAULT_PLANNER = "ranet"
+__all__ = ["DEFAULT_PLANNER", "PickConfig", "build_parser", "main", "pick"]
 
 
 @dataclass
 class PickConfig(RoundConfig):
-    """One closed-loop round (see :class:`pipelines.episode.RoundConfig` for the other fields)."""
+    """One closed-loop round (see :class:`pipelines.picking.RoundConfig` for the other fields)."""
 
     log_dir: str | None = "logs"  # folder for the round's MCAP log; None: no log
     viewer: bool = False  # show the round in the MuJoCo viewer (needs a display)
@@ -35,8 +33,6 @@ class PickConfig(RoundConfig):
         if self.viewer and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
             raise PipelineError("--viewer needs a display, and none is set (DISPLAY is empty): run without "
                                 "--viewer and watch the MCAP log instead (python -m pipelines.replay LOG --video)")
-        if self.objects_dir is not None and not os.path.isdir(self.objects_dir):
-            raise PipelineError(f"objects dir {self.objects_dir!r} does not exist")
 
 
 def pick(cfg: PickConfig, out=None) -> RoundResult:
@@ -56,33 +52,17 @@ def pick(cfg: PickConfig, out=None) -> RoundResult:
 
 def build_parser() -> argparse.ArgumentParser:
     p = ArgumentParser(prog="python -m pipelines.pick", description=__doc__.split("\n")[0])
-    add_round_args(p)
+    add_config_flags(p, RoundConfig)
     p.add_argument("--log-dir", default="logs", help="folder for the round's MCAP log (default: logs)")
     p.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
     p.add_argument("--viewer", action="store_true", help="show the round in the MuJoCo viewer (needs a display)")
     return p
 
 
-def add_round_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scene", default="clutter", help=f"one of: {', '.join(scene_names())}")
-    p.add_argument("--planner", default=DEFAULT_PLANNER, help=f"one of: {', '.join(PLANNERS)}")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--objects", type=int, default=None, help="number of objects (default: the scene's)")
-    p.add_argument("--objects-dir", default=None, help="folder of .obj/.stl meshes to use as objects")
-    p.add_argument("--object-scale", type=float, default=1.0, help="scale applied to user meshes")
-    p.add_argument("--checkpoint", default=None, help="RANET checkpoint (run folder or model.safetensors)")
-
-
-def round_kwargs(args: argparse.Namespace) -> dict:
-    if args.planner not in PLANNERS:
-        raise PipelineError(f"unknown planner {args.planner!r}; valid planners: {', '.join(PLANNERS)}")
-    return dict(scene=args.scene, planner=args.planner, seed=args.seed, objects=args.objects,
-                objects_dir=args.objects_dir, object_scale=args.object_scale, checkpoint=args.checkpoint)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    pick(PickConfig(**round_kwargs(args), log_dir=None if args.no_log else args.log_dir, viewer=args.viewer))
+    pick(PickConfig(**config_kwargs(args, RoundConfig), log_dir=None if args.no_log else args.log_dir,
+                    viewer=args.viewer))
     return 0
 
 

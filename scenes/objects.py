@@ -430,6 +430,25 @@ def generate_object(rng: np.random.Generator, shape: str | None = None, name: st
     raise SceneError(f"could not generate a graspable {shape!r} in 50 tries")  # pragma: no cover
 
 
+def stable_orientation(obj: ObjectSpec) -> np.ndarray:
+    """Quaternion (w, x, y, z) in which ``obj`` rests stably on the table, standing on its bottom.
+
+    Generated objects are built to rest on their bottom in the identity orientation, which is returned for
+    them. For ``"mesh"`` objects (whose file orientation is kept) the face of the convex hull nearest the hull's
+    solid centroid is turned to face down (:func:`scenes.meshes.stable_face_normal`): a convex body always rests
+    stably on that face. Compose a yaw on the left to turn the object about the vertical.
+    """
+    if obj.shape != "mesh":
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    pts = [g.vertices @ g.rotation.T + np.asarray(g.pos) for g in obj.geoms if g.type == "mesh"]
+    pts.append(obj.points_local)  # covers primitive parts of mixed objects too
+    hull_v, _, _, centroid = convex_hull(np.vstack(pts), f"object {obj.name!r}")
+    normal, _ = stable_face_normal(hull_v, centroid)
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, _align(normal, np.array([0.0, 0.0, -1.0])).reshape(9))
+    return q
+
+
 # --------------------------------------------------------------------------------------------------------------
 # Mesh folders
 

@@ -3,6 +3,10 @@
 A scene is built with ``MjSpec``: the arm's spec from :mod:`robot` is the base, and this module adds the floor,
 table, camera, lights and objects to its worldbody, compiles it, puts the arm in its ``home`` keyframe and lets
 the objects fall and settle. Everything random comes from the ``numpy.random.Generator`` passed in.
+
+Registered scenes (:data:`SCENES`): ``single`` and ``clutter`` (dropped in a column), ``pile`` (dropped into
+a box that is then removed: a dense heap) and ``packed`` (standing side by side), the last two as in the
+VGN/GIGA evaluations; see :data:`LAYOUTS`.
 """
 
 from __future__ import annotations
@@ -27,11 +31,36 @@ CAMERA_FOVY_DEG = 2.0 * math.degrees(math.atan(VIEW_HALF_M / (CAMERA_POS[2] - TA
 FLOOR_Z = -0.75  # [m]
 PARK_POS = (0.0, 1.2, FLOOR_Z + 0.15)  # [m] where removed objects are parked, out of every view
 
-# Registry: scene name -> default number of objects and the spawn pattern.
+LAYOUTS = ("spread", "column", "box", "packed")
+"""How a scene places its objects (the registry's ``layout`` key):
+
+- ``spread``: a column above the workspace centre (xy within +-5 cm), upright with random yaw, dropped.
+- ``column``: a column (xy within +-8 cm) in random orientations, dropped: a loose clutter.
+- ``box``: dropped in random orientations into a square box of thin walls (:data:`PILE_BOX_INNER_M` inner
+  side) centred on the workspace; the box is then removed and the heap settles again (VGN/GIGA "pile").
+- ``packed``: standing in their stable resting pose with random yaw, side by side in compact rows around the
+  workspace centre, 1-3 cm between the axis-aligned footprints (VGN "packed").
+"""
+
+# Registry: scene name -> default number of objects ("objects"), random orientations ("pile"), placement
+# ("layout", one of LAYOUTS; entries without it fall back to "column" if "pile" else "spread") and "doc".
 SCENES: dict[str, dict] = {
-    "single": {"objects": 1, "pile": False, "doc": "one object near the workspace centre"},
-    "clutter": {"objects": 5, "pile": True, "doc": "objects dropped into a pile in the 30x30 cm workspace"},
+    "single": {"objects": 1, "pile": False, "layout": "spread", "doc": "one object near the workspace centre"},
+    "clutter": {"objects": 5, "pile": True, "layout": "column",
+                "doc": "objects dropped into a pile in the 30x30 cm workspace"},
+    "pile": {"objects": 5, "pile": True, "layout": "box",
+             "doc": "a dense heap: objects dropped into an 18 cm box that is then removed (VGN/GIGA pile)"},
+    "packed": {"objects": 5, "pile": False, "layout": "packed",
+               "doc": "objects standing upright side by side, 1-3 cm apart, in compact rows (VGN packed)"},
 }
+
+PILE_BOX_INNER_M = 0.18  # [m] inner side of the square box of the "box" layout (widened for larger objects)
+PILE_WALL_THICKNESS_M = 0.02  # [m]
+PILE_WALLS_BODY = "pile_walls"  # mocap body holding the four wall geoms pile_wall0..pile_wall3
+# Where the removed walls wait [m]: below the floor, so the floor and the table hide them from the overhead
+# camera; a mocap body never collides with world geoms, and no object can get below the floor.
+PILE_WALLS_PARK_POS = (WORKSPACE_CENTER[0], WORKSPACE_CENTER[1], FLOOR_Z - 1.0)
+PACKED_GAP_M = (0.01, 0.03)  # [m] range of the gaps between neighbouring footprints of the "packed" layout
 
 
 @dataclass
@@ -181,6 +210,106 @@ def _yaw_quat(rng: np.random.Generator) -> np.ndarray:
     return np.array([math.cos(a / 2), 0.0, 0.0, math.sin(a / 2)])
 
 
+def scene_layout(name: str) -> str:
+    """Layout (one of :data:`LAYOUTS`) of registered scene ``name``."""
+    entry = SCENES[check_scene_name(name)]
+    layout = entry.get("layout", "column" if entry["pile"] else "spread")
+    if layout not in LAYOUTS:
+        raise SceneError(f"scene {name!r} has unknown layout {layout!r}; valid layouts: {', '.join(LAYOUTS)}")
+    return layout
+
+
+def box_drop_poses(rng: np.random.Generator, objects) -> tuple[list[tuple[np.ndarray, np.ndarray]], float, float]:
+    """Drop poses inside the pile box: a column, each object's bounding sphere inside the walls, random
+    orientations. Returns ``(poses, inner_half_side [m], column_top_z [m])``."""
+    cx, cy = WORKSPACE_CENTER
+    half = max(PILE_BOX_INNER_M / 2, max(float(o.bounding_radius) for o in objects) + 0.005)
+    poses = []
+    z = TABLE_TOP_Z
+    for obj in objects:
+        r = float(obj.bounding_radius)
+        m = max(half - r - 0.002, 0.0)
+        xy = rng.uniform(-m, m, size=2)
+        z += r + 0.005
+        poses.append((np.array([cx + xy[0], cy + xy[1], z]), _random_quat(rng)))
+        z += r
+    return poses, half, z
+
+
+def add_pile_walls(spec, inner_half: float, height: float) -> None:
+    """Add the pile box: mocap body :data:`PILE_WALLS_BODY` with four thin walls around the workspace centre.
+
+    Its default position is :data:`PILE_WALLS_PARK_POS` (removed); :func:`build_scene` moves it into place
+    through ``data.mocap_pos`` for the first settling only. The walls touch objects (contype 1) but not the
+    arm (contype 2): contype 0, conaffinity 1.
+    """
+    import mujoco
+
+    body = spec.worldbody.add_body(name=PILE_WALLS_BODY, pos=PILE_WALLS_PARK_POS, mocap=True)
+    t = PILE_WALL_THICKNESS_M / 2
+    off = inner_half + t
+    for k, (dx, dy, sx, sy) in enumerate([(off, 0, t, off + t), (-off, 0, t, off + t),
+                                          (0, off, off + t, t), (0, -off, off + t, t)]):
+        body.add_geom(
+            name=f"pile_wall{k}", type=mujoco.mjtGeom.mjGEOM_BOX, size=(sx, sy, height / 2),
+            pos=(dx, dy, height / 2), rgba=(0.8, 0.8, 0.85, 0.3), contype=0, conaffinity=1, condim=3,
+            friction=(0.5, 0.005, 0.0001),
+        )
+
+
+def packed_poses(rng: np.random.Generator, objects) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Poses for objects standing side by side: stable resting orientation turned by a random yaw, in rows.
+
+    Rows run along world y and follow each other along world x; ``ceil(sqrt(n))`` objects per row. Neighbouring
+    axis-aligned footprints (exact extents from the object's support function) are
+    :data:`PACKED_GAP_M` apart; the block is centred on the workspace centre; objects start 2 mm above the
+    table.
+    """
+    import mujoco
+
+    from scenes.objects import stable_orientation
+
+    quats, lo, hi = [], [], []  # lo/hi: (x, y) extents [m] of each footprint about the body origin
+    ex, ey = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+    for obj in objects:
+        q = np.zeros(4)
+        mujoco.mju_mulQuat(q, _yaw_quat(rng), stable_orientation(obj))
+        R = np.zeros(9)
+        mujoco.mju_quat2Mat(R, q)
+        R = R.reshape(3, 3)
+        quats.append(q)
+        lo.append((-obj.support(R.T @ -ex), -obj.support(R.T @ -ey)))
+        hi.append((obj.support(R.T @ ex), obj.support(R.T @ ey)))
+    n = len(objects)
+    per_row = math.ceil(math.sqrt(n))
+    rows = [list(range(i, min(i + per_row, n))) for i in range(0, n, per_row)]
+    xy = np.zeros((n, 2))
+    x_cursor = 0.0
+    for r, row in enumerate(rows):
+        if r:
+            x_cursor += rng.uniform(*PACKED_GAP_M)
+        row_lo = min(lo[k][0] for k in row)
+        row_hi = max(hi[k][0] for k in row)
+        x_row = x_cursor - row_lo
+        y_cursor = 0.0
+        for j, k in enumerate(row):
+            if j:
+                y_cursor += rng.uniform(*PACKED_GAP_M)
+            xy[k, 1] = y_cursor - lo[k][1]
+            y_cursor = xy[k, 1] + hi[k][1]
+            # slide within the row's band so that rows stay apart
+            xy[k, 0] = x_row + rng.uniform(row_lo - lo[k][0], row_hi - hi[k][0])
+        xy[row, 1] -= y_cursor / 2
+        x_cursor = x_row + row_hi
+    xy[:, 0] -= x_cursor / 2
+    cx, cy = WORKSPACE_CENTER
+    return [
+        (np.array([cx + xy[k, 0], cy + xy[k, 1], TABLE_TOP_Z + obj.resting_bottom_offset(quats[k]) + 0.002]),
+         quats[k])
+        for k, obj in enumerate(objects)
+    ]
+
+
 def build_scene(
     name: str = "single",
     rng: np.random.Generator | int | None = None,
@@ -196,7 +325,7 @@ def build_scene(
     """Build, compile and settle a registered scene.
 
     Args:
-        name: a registered scene (see :data:`SCENES`).
+        name: a registered scene (see :data:`SCENES`); its ``layout`` says how objects are placed.
         rng: Generator or seed; every random choice comes from it.
         n_objects: number of objects (default: the scene's).
         objects: explicit ObjectSpecs to place (overrides generation).
@@ -215,6 +344,7 @@ def build_scene(
     seed = rng if isinstance(rng, int) else None
     rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     entry = SCENES[name]
+    layout = scene_layout(name)
     if n_objects is None:
         n_objects = entry["objects"] if objects is None else len(objects)
     if isinstance(n_objects, bool) or not isinstance(n_objects, int | np.integer) or n_objects < 1:
@@ -234,7 +364,16 @@ def build_scene(
         spec = (base_spec or load_arm_spec)()
         add_environment(spec)
         placed = []
-        for i, (obj, (pos, quat)) in enumerate(zip(chosen, spawn_poses(rng, chosen, entry["pile"]), strict=True)):
+        walls_pos = None
+        if layout == "box":
+            poses, inner_half, top_z = box_drop_poses(rng, chosen)
+            add_pile_walls(spec, inner_half, top_z - TABLE_TOP_Z + 0.02)
+            walls_pos = (WORKSPACE_CENTER[0], WORKSPACE_CENTER[1], TABLE_TOP_Z)
+        elif layout == "packed":
+            poses = packed_poses(rng, chosen)
+        else:
+            poses = spawn_poses(rng, chosen, entry["pile"])
+        for i, (obj, (pos, quat)) in enumerate(zip(chosen, poses, strict=True)):
             objlib.add_object(spec, obj, f"obj{i}", pos, quat)
             placed.append(SceneObject(obj, f"obj{i}"))
         if randomize is not None:
@@ -251,6 +390,12 @@ def build_scene(
             o.body_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, o.body_name)
             o.qpos_adr = int(model.jnt_qposadr[model.body_jntadr[o.body_id]])
         scene = Scene(name, model, data, placed, seed)
+        if walls_pos is not None:  # settle inside the box, then take the box away and let the heap settle
+            walls = model.body_mocapid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, PILE_WALLS_BODY)]
+            data.mocap_pos[walls] = walls_pos
+            mujoco.mj_forward(model, data)
+            _settle(scene, settle_s)
+            data.mocap_pos[walls] = PILE_WALLS_PARK_POS
         mujoco.mj_forward(model, data)
         _settle(scene, settle_s)
         if all(scene.on_table(o) for o in placed):

@@ -46,7 +46,7 @@ def files(tmp_path_factory):
 
 
 @pytest.mark.parametrize("module, args, needle", [
-    ("pipelines.pick", ["--scene", "moon"], r"unknown scene 'moon'.*clutter, single"),
+    ("pipelines.pick", ["--scene", "moon"], r"unknown scene 'moon'.*clutter, packed, pile, single"),
     ("pipelines.pick", ["--planner", "psychic"], r"unknown planner 'psychic'.*ranet, ranet-raw, oracle, naive"),
     ("pipelines.pick", ["--objects", "0"], r"positive"),
     ("pipelines.pick", ["--objects", "-2"], r"positive"),
@@ -91,7 +91,8 @@ def test_checkpoint_with_wrong_shapes_is_a_clear_error(tmp_path):
 
 @pytest.mark.parametrize("kind", ["nan", "zeros", "holes"])
 def test_bad_depth_values_are_filled_not_crashed(kind):
-    from pipelines.planners import NaivePlanner, fill_depth
+    from pipelines.picking import NaivePlanner
+    from pipelines.picking import fill_depth_or_raise as fill_depth
     from scenes.camera import Camera
     from scenes.scene import CAMERA_NAME, IMAGE_SIZE, build_scene
 
@@ -108,7 +109,7 @@ def test_bad_depth_values_are_filled_not_crashed(kind):
     assert np.abs(filled - frame.depth).max() < 0.2
     from dataclasses import replace
 
-    grasps = NaivePlanner().plan(replace(frame, depth=d), scene, rng)
+    grasps = NaivePlanner().plan(replace(frame, depth=d), scene, rng).grasps
     assert grasps
 
 
@@ -123,7 +124,7 @@ def test_depth_of_the_wrong_shape_is_a_clear_error():
 
 
 def test_sigint_during_pick_leaves_a_closed_readable_log(tmp_path):
-    from pipelines.episode_log import read_log
+    from pipelines.recording import read_log
 
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     env["MUJOCO_GL"] = "egl"
@@ -146,7 +147,7 @@ def test_sigint_during_pick_leaves_a_closed_readable_log(tmp_path):
 
 
 def test_simulation_instability_ends_the_attempt_with_its_reason():
-    from pipelines.episode import Round, RoundConfig
+    from pipelines.picking import Round, RoundConfig
 
     rnd = Round(RoundConfig(scene="single", planner="oracle", seed=1))
     try:
@@ -169,7 +170,7 @@ def test_simulation_instability_ends_the_attempt_with_its_reason():
 
 
 def test_same_seed_gives_identical_final_states():
-    from pipelines.episode import Round, RoundConfig
+    from pipelines.picking import Round, RoundConfig
 
     finals = []
     for _ in range(2):

@@ -8,7 +8,7 @@ import pytest
 
 from pipelines import evaluate as evaluate_mod
 from pipelines import pick as pick_mod
-from pipelines.episode import RoundConfig, run_round
+from pipelines.picking import RoundConfig, run_round
 from scenes.objects import generate_object
 from scenes.scene import build_scene
 
@@ -55,7 +55,7 @@ def test_evaluate_two_rounds_writes_valid_json(tmp_path):
 @pytest.mark.parametrize(
     "args, needle",
     [
-        (["--scene", "kitchen"], "valid scenes: clutter, single"),
+        (["--scene", "kitchen"], "valid scenes: clutter, packed, pile, single"),
         (["--objects", "0"], "positive"),
         (["--objects", "-3"], "positive"),
         (["--planner", "magic"], "valid planners"),
@@ -106,7 +106,7 @@ def test_refine_grasp_aligns_with_the_narrow_side_of_a_rotated_box():
 
     import cv2
 
-    from pipelines.planners import refine_grasp
+    from pipelines.picking import refine_grasp
 
     above = np.zeros((120, 120), np.uint8)
     box = cv2.boxPoints(((60.0, 60.0), (50.0, 30.0), 25.0))  # 50 x 30 px, rotated 25 deg on screen

@@ -19,7 +19,7 @@ from scenes.scene import CAMERA_NAME, IMAGE_SIZE, SCENES, TABLE_TOP_Z, build_sce
 
 @pytest.mark.parametrize("name", sorted(SCENES))
 def test_every_scene_compiles_and_steps_one_second_without_warnings(name):
-    scene = build_scene(name, rng=np.random.default_rng(0), n_objects=2 if name == "clutter" else None)
+    scene = build_scene(name, rng=np.random.default_rng(0), n_objects=None if name == "single" else 2)
     m, d = scene.model, scene.data
     for _ in range(int(1.0 / m.opt.timestep)):
         mujoco.mj_step(m, d)
@@ -31,7 +31,7 @@ def test_every_scene_compiles_and_steps_one_second_without_warnings(name):
 
 
 def test_unknown_scene_lists_valid_names():
-    with pytest.raises(SceneError, match="valid scenes: clutter, single"):
+    with pytest.raises(SceneError, match="valid scenes: clutter, packed, pile, single"):
         build_scene("kitchen")
 
 
@@ -84,7 +84,7 @@ def test_deprojecting_object_centre_pixel_lands_near_truth():
 
 
 def test_arm_in_observe_pose_is_out_of_view_and_image_axes_match_convention():
-    from pipelines.episode import OBSERVE_Q
+    from pipelines.picking import OBSERVE_Q
     from robot.controller import ArmController
     from robot.model import ARM_BODIES
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from pipelines.episode_log import EpisodeRecorder, mj_quat_to_xyzw, read_log
+from pipelines.recording import EpisodeRecorder, mj_quat_to_xyzw, read_log
 from scenes.camera import RgbdFrame, camera_pose, intrinsics_from_fovy
 
 TINY_XML = """
@@ -194,8 +194,8 @@ def record_demo_crash(path):
 
 CRASH_SCRIPT = """
 import os, sys, mujoco
-from pipelines.episode_log import EpisodeRecorder
-from tests.pipelines.test_episode_log import TINY_XML
+from pipelines.recording import EpisodeRecorder
+from tests.pipelines.recording.test_episode_log import TINY_XML
 m = mujoco.MjModel.from_xml_string(TINY_XML); d = mujoco.MjData(m)
 rec = EpisodeRecorder(sys.argv[1], m, d, {"seed": 0})
 for _ in range(40):

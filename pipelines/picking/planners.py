@@ -1,25 +1,29 @@
 """Grasp planners that share one harness: ``oracle`` (true object poses: the ceiling), ``naive`` (highest point,
 random angle: the floor) and ``ranet`` (the network).
 
-Every planner maps an observation to world-frame top-down grasps, best first.
+Every planner maps an observation to a :class:`PlanResult`: world-frame top-down grasps, best first, plus
+what it saw (the network's maps) and why candidates were dropped. A planner of your own is any object with
+``name`` and ``plan(frame, scene, rng) -> PlanResult``, given as ``--planner package.module:factory``.
 """
 
 from __future__ import annotations
 
+import importlib
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipelines._cli import PipelineError
-from robot.model import GRIPPER_MAX_WIDTH_M
+from pipelines.picking.errors import PickingError
+from pipelines.picking.protocol import (
+    FINGER_CLEARANCE_M,
+    GRIPPER_MAX_OPENING_M,
+    MAX_OBJECT_WIDTH_M,
+    opening_for,
+    tcp_height_for,
+)
 from scenes.camera import RgbdFrame, deproject, deproject_image, image_angle_to_world_yaw, mask_extent, wrap_half_pi
 from scenes.scene import TABLE_TOP_Z, WORKSPACE_CENTER, WORKSPACE_SIZE, Scene
-
-GRIPPER_MAX_OPENING_M = GRIPPER_MAX_WIDTH_M  # [m] the gripper's full stroke
-FINGER_CLEARANCE_M = 0.012  # [m] extra opening beyond the object on each side (total margin: twice this)
-GRASP_DEPTH_M = 0.022  # [m] how far the TCP (the pads' centre) goes below the object's top
-MIN_TCP_Z_M = TABLE_TOP_Z + 0.014  # [m] the TCP never lower: the pads reach 1 cm below it, IK keeps 3 mm
 
 
 @dataclass(frozen=True)
@@ -32,10 +36,31 @@ class GraspPose:
     quality: float  # planner's score, higher is better
     image: dict = field(default_factory=dict)  # optional image-space info: u, v, angle, width_px
 
+    def to_dict(self) -> dict:
+        """The JSON form used by episode files and logs: position, yaw, width_m, quality and the image fields."""
+        return {"position": [float(x) for x in self.position], "yaw": float(self.yaw), "width_m": float(self.width_m),
+                "quality": float(self.quality), **{k: float(v) for k, v in self.image.items()}}
 
-def tcp_height_for(top_z: float) -> float:
-    """Fingertip height [m] for an object whose top at the grasp is at ``top_z`` [m]."""
-    return max(top_z - GRASP_DEPTH_M, MIN_TCP_Z_M)
+
+@dataclass(frozen=True)
+class PlanMaps:
+    """The filtered pixel-wise maps a network planner saw (image size of the observation)."""
+
+    quality: np.ndarray
+    angle: np.ndarray  # [rad]
+    width_px: np.ndarray  # [px]
+
+
+@dataclass
+class PlanResult:
+    """What a planner returns for one observation."""
+
+    grasps: list[GraspPose]  # best first
+    maps: PlanMaps | None = None  # the network's maps, if the planner has any
+    rejected: dict[str, int] = field(default_factory=dict)  # candidates dropped by the planner, per reason
+
+    def __len__(self) -> int:
+        return len(self.grasps)
 
 
 class OraclePlanner:
@@ -43,13 +68,14 @@ class OraclePlanner:
 
     name = "oracle"
 
-    def __init__(self, n_yaw: int = 18, band_m: float = 0.012, max_opening_m: float = 0.07, per_object: int = 4):
+    def __init__(self, n_yaw: int = 18, band_m: float = 0.012, max_opening_m: float = MAX_OBJECT_WIDTH_M,
+                 per_object: int = 4):
         self.yaws = np.linspace(-math.pi / 2, math.pi / 2, n_yaw, endpoint=False) + math.pi / n_yaw
         self.band = band_m
         self.max_opening = max_opening_m
         self.per_object = per_object
 
-    def plan(self, frame: RgbdFrame, scene: Scene, rng: np.random.Generator) -> list[GraspPose]:
+    def plan(self, frame: RgbdFrame, scene: Scene, rng: np.random.Generator) -> PlanResult:
         remaining = scene.remaining()
         clouds = {}
         for o in scene.objects:
@@ -64,7 +90,7 @@ class OraclePlanner:
             grasps.extend(self._grasps_for_object(pts, others))
         # Top of the pile first: highest objects are the least likely to be pinned by others.
         grasps.sort(key=lambda g: -g.quality)
-        return grasps
+        return PlanResult(grasps)
 
     def _grasps_for_object(self, pts: np.ndarray, others: list[np.ndarray]) -> list[GraspPose]:
         """The object's best few grasps, at distinct centres or angles."""
@@ -113,7 +139,7 @@ class OraclePlanner:
         in_seg = band & (along >= lo - 1e-6) & (along <= hi + 1e-6)
         top_z = float(pts[in_seg, 2].max())
         z = tcp_height_for(top_z)
-        opening = min(width + 2 * FINGER_CLEARANCE_M, GRIPPER_MAX_OPENING_M)
+        opening = opening_for(width)
         # Fingers sweep |along - mid| in [opening/2 - 0.01, opening/2 + 0.012]: nothing else may be there.
         finger_lo, finger_hi = opening / 2 - 0.002, opening / 2 + 0.014
         for cloud in [pts[~in_seg]] + others:
@@ -132,9 +158,8 @@ class NaivePlanner:
 
     name = "naive"
 
-    def plan(self, frame: RgbdFrame, scene: Scene, rng: np.random.Generator) -> list[GraspPose]:
-        depth = fill_depth(frame.depth)
-        H, W = depth.shape
+    def plan(self, frame: RgbdFrame, scene: Scene, rng: np.random.Generator) -> PlanResult:
+        depth = fill_depth_or_raise(frame.depth)
         ws = workspace_mask(frame)
         d = np.where(ws, depth, np.inf)
         grasps = []
@@ -149,7 +174,7 @@ class NaivePlanner:
             grasps.append(GraspPose(np.array([p[0], p[1], tcp_height_for(p[2])]), yaw, GRIPPER_MAX_OPENING_M,
                                     float(p[2]), {"u": int(u), "v": int(v)}))
             d[max(0, v - 15) : v + 16, max(0, u - 15) : u + 16] = np.inf
-        return grasps
+        return PlanResult(grasps)
 
 
 class RanetPlanner:
@@ -168,13 +193,12 @@ class RanetPlanner:
         self.max_grasps = max_grasps
         self.refine = refine  # align each grasp with the object's narrowest local extent in the depth image
         self.name = "ranet" if refine else "ranet-raw"
-        self.last_maps = None  # filtered maps of the last observation (quality, angle, width_px)
 
-    def plan(self, frame: RgbdFrame, scene: Scene, rng: np.random.Generator) -> list[GraspPose]:
-        depth = fill_depth(frame.depth)
+    def plan(self, frame: RgbdFrame, scene: Scene, rng: np.random.Generator) -> PlanResult:
+        depth = fill_depth_or_raise(frame.depth)
         maps = self.detector.predict_maps(frame.rgb, depth)
-        self.last_maps = maps.filtered
-        out = []
+        f = maps.filtered
+        out, below = [], 0
         H, W = depth.shape
         above = deproject_image(depth, frame.K, frame.T_world_cam)[..., 2] > TABLE_TOP_Z + 0.004
         for g in self.detector.grasps_in_image(maps, self.max_grasps):
@@ -188,7 +212,9 @@ class RanetPlanner:
                 pose = self._world_grasp(frame, depth, u, v, angle, width_px, float(g.quality))
                 if pose is not None:
                     out.append(pose)
-        return out
+                else:
+                    below += 1
+        return PlanResult(out, PlanMaps(f.quality, f.angle, f.width_px), {"below table": below} if below else {})
 
     @staticmethod
     def _world_grasp(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, angle: float, width_px: float,
@@ -235,14 +261,18 @@ def refine_grasp(above: np.ndarray, u: float, v: float, angle: float, width_px: 
     return u + shift * du, v + shift * dv, a, max(width_px, extent + margin_px)
 
 
-def fill_depth(depth: np.ndarray) -> np.ndarray:
-    """Missing depth (NaN, inf, <= 0) filled with the nearest valid pixel; no valid pixel is an error."""
-    from ranet.data import fill_depth as _fill
+def fill_depth_or_raise(depth: np.ndarray) -> np.ndarray:
+    """Missing depth (NaN, inf, <= 0) filled with the nearest valid pixel; no valid pixel is an error.
+
+    (:func:`ranet.data.fill_depth` returns zeros for an image without a valid pixel instead: a planner must not
+    plan on such an image.)
+    """
+    from ranet.data import fill_depth
 
     d = np.asarray(depth, dtype=np.float32)
     if not np.any(np.isfinite(d) & (d > 0)):
-        raise PipelineError("depth image has no valid pixel")
-    return _fill(d)
+        raise PickingError("depth image has no valid pixel")
+    return fill_depth(d)
 
 
 def workspace_mask(frame: RgbdFrame, margin_m: float = 0.0) -> np.ndarray:
@@ -256,7 +286,17 @@ def workspace_mask(frame: RgbdFrame, margin_m: float = 0.0) -> np.ndarray:
 PLANNERS = ("ranet", "ranet-raw", "oracle", "naive")  # ranet-raw: the network's grasps as they are, unrefined
 
 
-def make_planner(name: str, checkpoint=None):
+def check_planner_name(name: str) -> str:
+    """``name`` if it is a registered planner or a ``module:factory`` path, else a :class:`PickingError`."""
+    if name in PLANNERS or (isinstance(name, str) and name.count(":") == 1 and all(name.split(":"))):
+        return name
+    raise PickingError(f"unknown planner {name!r}; valid planners: {', '.join(PLANNERS)} (or module:factory)")
+
+
+def make_planner(name: str, checkpoint=None, round_cfg=None):
+    """The planner called ``name``; ``module:factory`` imports ``factory`` and calls ``factory(round_cfg)``
+    (the round's :class:`~pipelines.picking.RoundConfig`: seed, checkpoint, scene...)."""
+    check_planner_name(name)
     if name == "oracle":
         return OraclePlanner()
     if name == "naive":
@@ -265,4 +305,9 @@ def make_planner(name: str, checkpoint=None):
         return RanetPlanner(checkpoint)
     if name == "ranet-raw":
         return RanetPlanner(checkpoint, refine=False)
-    raise PipelineError(f"unknown planner {name!r}; valid planners: {', '.join(PLANNERS)}")
+    module, attr = name.split(":")
+    try:
+        factory = getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError) as exc:
+        raise PickingError(f"cannot load planner {name!r}: {exc}") from None
+    return factory(round_cfg)

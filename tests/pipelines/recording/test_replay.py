@@ -7,8 +7,8 @@ import cv2
 import pytest
 
 from pipelines import replay as replay_mod
-from pipelines.episode_log import read_log
-from tests.pipelines.test_episode_log import record_demo
+from pipelines.recording import read_log
+from tests.pipelines.recording.test_episode_log import record_demo
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess:

@@ -6,9 +6,11 @@ import os
 
 import pytest
 
-from pipelines import compare as cmp
-from pipelines._cli import PipelineError, run_cli
+from pipelines import compare as compare_cli
+from pipelines import study as cmp
+from pipelines._cli import run_cli
 from pipelines.make_dataset import DatasetConfig, make_dataset
+from pipelines.study import StudyError as PipelineError
 
 
 @pytest.fixture(scope="module")
@@ -57,11 +59,11 @@ def test_user_mistakes_are_one_line_errors(tmp_path, capsys):
         cmp.CompareConfig(dataset=str(tmp_path), variants=["nope"])
     with pytest.raises(PipelineError, match="unknown schedule"):
         cmp.CompareConfig(dataset=str(tmp_path), schedule="slow")
-    rc = run_cli(cmp.main, ["--dataset", str(tmp_path / "missing"), "--out", str(tmp_path / "o"), "--schedule",
+    rc = run_cli(compare_cli.main, ["--dataset", str(tmp_path / "missing"), "--out", str(tmp_path / "o"), "--schedule",
                             "tiny"])
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and "does not exist" in err
-    rc = run_cli(cmp.main, ["--dataset", str(tmp_path), "--out", str(tmp_path / "o"), "--seeds", "0,x"])
+    rc = run_cli(compare_cli.main, ["--dataset", str(tmp_path), "--out", str(tmp_path / "o"), "--seeds", "0,x"])
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and "--seeds" in err
     with pytest.raises(PipelineError, match="distinct"):

@@ -1,24 +1,4 @@
-"""MCAP episode logs: one file per round, in Foxglove schemas, with enough in them for exact replay.
-
-Topics (see ``docs/logs.md``)::
-
-    /camera/rgb, /camera/depth          foxglove.RawImage (rgb8, 32FC1 metres)
-    /camera/calibration                 foxglove.CameraCalibration
-    /ranet/quality|angle|width          foxglove.RawImage (32FC1)
-    /grasps/candidates                  foxglove.ImageAnnotations (rotated rectangles + labels)
-    /grasp/chosen                       foxglove.PoseInFrame
-    /tf                                 foxglove.FrameTransforms (every body, every camera's optical frame)
-    /joint_states                       JSON: names, positions, velocities of the 1-DoF joints
-    /events                             JSON: one per attempt (result, reason, timings, ...)
-    /sim/step                           binary (see STEP_LAYOUT): controls of every mj_step (+ state)
-    /sim/reset                          JSON: a full state wherever something other than mj_step changed it
-
-plus the attachments ``model.mjb`` (the compiled model) and ``initial_state.f64`` and the metadata
-records ``episode`` (seed, scene, planner, checkpoint hash, versions) and ``replay`` (state layout).
-
-Log times are simulation time on top of the wall-clock start of the recording, so the Foxglove timeline
-is the simulated one. The only wxyz -> xyzw quaternion conversion of the project is :func:`mj_quat_to_xyzw`.
-"""
+"""The MCAP writer of episode logs (:class:`EpisodeRecorder`): one round, one file (see :mod:`.schema`)."""
 
 from __future__ import annotations
 
@@ -27,81 +7,41 @@ import base64
 import dataclasses
 import hashlib
 import importlib.metadata
-import io
 import json
-import math
 import os
 import signal
-import struct
-import sys
 import threading
 import time
 import weakref
-from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipelines._cli import PipelineError
-
-FORMAT = "ranet-grasp-episode"
-FORMAT_VERSION = 1
-MODEL_ATTACHMENT = "model.mjb"
-INITIAL_STATE_ATTACHMENT = "initial_state.f64"
-STEP_TOPIC = "/sim/step"
-RESET_TOPIC = "/sim/reset"
-STEP_ENCODING = "x-ranet-sim-step"
-STEP_SCHEMA = "ranet.SimStep"
-# One /sim/step message, little-endian: header (step index uint64, sim time f64 [s], flags uint16), then
-# ctrl f64[nu]; if flags & 1: state f64[mj_stateSize(STEP_STATE_SIG)]; if flags & 2: the other user
-# inputs f64[mj_stateSize(INPUT_SIG)] (only logged when they change).
-STEP_HEADER = struct.Struct("<QdH")
-STEP_LAYOUT = "<QdH step,time,flags | f64[nu] ctrl | flags&1: f64[n_state] state | flags&2: f64[n_input] inputs"
-FLAG_STATE = 1
-FLAG_INPUTS = 2
-TF_RATE_HZ = 50.0
-CHUNK_SIZE = 256 * 1024  # [bytes] smaller chunks: a truncated file loses less
-FLUSH_EVERY_S = 1.0  # [s of sim time] finish the current chunk at least this often (and at frames, attempts)
-
-_JSON_OBJECT = {"type": "object"}
-if sys.byteorder != "little":  # the binary records are written straight from native float64 arrays
-    raise ImportError("pipelines.episode_log writes little-endian records; this machine is big-endian")
-
-
-def _mj():
-    import mujoco
-
-    return mujoco
-
-
-def _sigs():
-    s = _mj().mjtState
-    step_sig = int(s.mjSTATE_PHYSICS)  # qpos, qvel, act, history, plastic (time is in the header)
-    input_sig = int(s.mjSTATE_USER) & ~int(s.mjSTATE_CTRL)  # applied forces, eq_active, mocap, userdata
-    full_sig = int(s.mjSTATE_INTEGRATION)  # everything, warm start included: exact restarts
-    cont_sig = int(s.mjSTATE_FULLPHYSICS) | int(s.mjSTATE_WARMSTART)  # what only mj_step may change
-    return step_sig, input_sig, full_sig, cont_sig
-
-
-def mj_quat_to_xyzw(q_wxyz) -> np.ndarray:
-    """MuJoCo quaternion(s) (..., 4) as (w, x, y, z) -> Foxglove (x, y, z, w). The one place this happens."""
-    return np.asarray(q_wxyz, dtype=float)[..., [1, 2, 3, 0]]
-
-
-def _sub_slices(model, full_sig: int) -> dict[int, slice]:
-    """Offsets of each single-component signature inside a state vector of signature ``full_sig``."""
-    mj = _mj()
-    out, off = {}, 0
-    for i in range(int(mj.mjtState.mjNSTATE)):
-        bit = 1 << i
-        if full_sig & bit:
-            n = mj.mj_stateSize(model, bit)
-            out[bit] = slice(off, off + n)
-            off += n
-    return out
-
-
-def _index(slices: list[slice]) -> np.ndarray:
-    return np.concatenate([np.arange(s.start, s.stop) for s in slices]) if slices else np.zeros(0, dtype=int)
+from pipelines.recording.errors import LogError
+from pipelines.recording.schema import (
+    _JSON_OBJECT,
+    CHUNK_SIZE,
+    FLAG_INPUTS,
+    FLAG_STATE,
+    FLUSH_EVERY_S,
+    FORMAT,
+    FORMAT_VERSION,
+    INITIAL_STATE_ATTACHMENT,
+    MODEL_ATTACHMENT,
+    RESET_TOPIC,
+    STEP_ENCODING,
+    STEP_HEADER,
+    STEP_LAYOUT,
+    STEP_SCHEMA,
+    STEP_TOPIC,
+    TF_RATE_HZ,
+    _grasp_rectangle,
+    _index,
+    _mj,
+    _sigs,
+    _sub_slices,
+    mj_quat_to_xyzw,
+)
+from robot.ik import top_down_quat
 
 
 def package_versions() -> dict[str, str]:
@@ -119,7 +59,7 @@ def package_versions() -> dict[str, str]:
 
 
 def _pyproject_version() -> str | None:
-    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "pyproject.toml")
+    path = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "pyproject.toml")
     try:
         import tomllib
 
@@ -144,24 +84,6 @@ def round_metadata(cfg) -> dict:
     if ckpt and os.path.isfile(ckpt):
         d["checkpoint_sha256"] = file_sha256(ckpt)
     return d
-
-
-def _grasp_rectangle(u: float, v: float, angle: float, width_px: float, height_px: float) -> list[tuple[float, float]]:
-    """Corners of a grasp rectangle in the image: width along the closing direction (cos a, -sin a)."""
-    cu, cv = math.cos(angle), -math.sin(angle)  # closing direction in (u, v)
-    pu, pv = -cv, cu  # jaw direction
-    hw, hh = width_px / 2.0, height_px / 2.0
-    return [(u + sw * hw * cu + sh * hh * pu, v + sw * hw * cv + sh * hh * pv)
-            for sw, sh in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
-
-
-def _topdown_quat_wxyz(yaw: float) -> np.ndarray:
-    """tcp orientation (w, x, y, z) of a top-down grasp: z down, closing direction y at ``yaw``."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    mat = np.array([[-s, c, 0.0], [c, s, 0.0], [0.0, 0.0, -1.0]])
-    q = np.empty(4)
-    _mj().mju_mat2Quat(q, mat.ravel())
-    return q
 
 
 _OPEN: weakref.WeakSet = weakref.WeakSet()
@@ -196,7 +118,7 @@ class EpisodeRecorder:
 
         mj = _mj()
         if int(state_every) < 1:
-            raise PipelineError(f"state_every must be a positive integer, got {state_every}")
+            raise LogError(f"state_every must be a positive integer, got {state_every}")
         self.path = os.fspath(path)
         self.model, self.data = model, data
         self.camera = camera
@@ -245,7 +167,7 @@ class EpisodeRecorder:
             self._writer = foxglove.open_mcap(self.path, allow_overwrite=allow_overwrite, context=self._ctx,
                                               writer_options=opts)
         except Exception as exc:  # the SDK raises its own error types for I/O problems
-            raise PipelineError(f"cannot write log {self.path!r}: {exc}") from None
+            raise LogError(f"cannot write log {self.path!r}: {exc}") from None
         _OPEN.add(self)
         now = time.time_ns()
 
@@ -482,7 +404,7 @@ class EpisodeRecorder:
         for key, arr in (("quality", quality), ("angle", angle), ("width", width)):
             a = np.ascontiguousarray(arr, dtype="<f4")
             if a.ndim != 2:
-                raise PipelineError(f"map {key!r} must be 2-D (H x W), got shape {a.shape}")
+                raise LogError(f"map {key!r} must be 2-D (H x W), got shape {a.shape}")
             h, w = a.shape
             self._ch_maps[key].log(RawImage(timestamp=stamp, frame_id=f"{self.camera}_optical", width=w, height=h,
                                             encoding="32FC1", step=4 * w, data=a.tobytes()), log_time=t_ns)
@@ -553,7 +475,7 @@ class EpisodeRecorder:
         grasp = ev.get("grasp")
         if grasp and "position" in grasp:
             p = [float(x) for x in grasp["position"]]
-            x, y, z, w = mj_quat_to_xyzw(_topdown_quat_wxyz(float(grasp.get("yaw", 0.0)))).tolist()
+            x, y, z, w = mj_quat_to_xyzw(top_down_quat(float(grasp.get("yaw", 0.0)))).tolist()
             self._ch_chosen.log(PoseInFrame(timestamp=self._stamp(t_ns), frame_id="world",
                                             pose=Pose(position=Vector3(x=p[0], y=p[1], z=p[2]),
                                                       orientation=Quaternion(x=x, y=y, z=z, w=w))), log_time=t_ns)
@@ -598,141 +520,3 @@ def _json_default(o):
     if isinstance(o, np.generic):
         return o.item()
     return str(o)
-
-
-# ---------------------------------------------------------------------------------------------------------
-# Reading
-
-
-@dataclass
-class StepRecord:
-    step: int
-    time: float
-    ctrl: np.ndarray
-    state: np.ndarray | None = None
-    inputs: np.ndarray | None = None
-
-
-@dataclass
-class ResetRecord:
-    step: int
-    time: float
-    reason: str
-    state: np.ndarray  # full (mjSTATE_INTEGRATION) state
-
-    @property
-    def auto(self) -> bool:
-        return self.reason.startswith("auto")
-
-
-@dataclass
-class EpisodeLog:
-    """What :func:`read_log` recovers from one file."""
-
-    path: str
-    metadata: dict
-    replay: dict
-    model_mjb: bytes | None
-    initial_state: np.ndarray | None
-    steps: list[StepRecord] = field(default_factory=list)
-    resets: list[ResetRecord] = field(default_factory=list)
-    events: list[dict] = field(default_factory=list)
-    end: dict | None = None
-    topics: dict = field(default_factory=dict)  # topic -> message count
-    truncated: str | None = None  # why reading stopped early, None for a complete file
-
-    def load_model(self):
-        mj = _mj()
-        if self.model_mjb is None:
-            raise PipelineError(f"{self.path}: the log holds no {MODEL_ATTACHMENT} attachment (cannot rebuild)")
-        return mj.MjModel.from_binary_path(MODEL_ATTACHMENT, {MODEL_ATTACHMENT: self.model_mjb})
-
-
-def read_log(path) -> EpisodeLog:
-    """Read an episode log, tolerating a truncated tail (``EpisodeLog.truncated`` says why it stopped)."""
-    from mcap.exceptions import McapError
-    from mcap.records import Attachment, Channel, Footer, Message, Metadata
-    from mcap.stream_reader import StreamReader
-
-    path = os.fspath(path)
-    if not os.path.isfile(path):
-        raise PipelineError(f"log {path!r} does not exist")
-    with open(path, "rb") as f:
-        raw = f.read()
-    if not raw:
-        raise PipelineError(f"{path}: empty file, not an MCAP log")
-    if not raw.startswith(b"\x89MCAP"):
-        raise PipelineError(f"{path}: not an MCAP file")
-    meta, replay, end = {}, {}, None
-    mjb = init = None
-    channels: dict[int, str] = {}
-    topics: dict[str, int] = {}
-    steps: list[StepRecord] = []
-    resets: list[ResetRecord] = []
-    events: list[dict] = []
-    truncated = None
-    footer = False
-    n_in = n_state = nu = None
-    try:
-        for rec in StreamReader(io.BytesIO(raw), skip_magic=False).records:
-            if isinstance(rec, Message):
-                topic = channels.get(rec.channel_id)
-                topics[topic] = topics.get(topic, 0) + 1
-                if topic == STEP_TOPIC:
-                    steps.append(_decode_step(rec.data, nu, n_state, n_in))
-                elif topic == RESET_TOPIC:
-                    d = json.loads(rec.data)
-                    resets.append(ResetRecord(int(d["step"]), float(d["time"]), str(d["reason"]),
-                                              np.frombuffer(base64.b64decode(d["state_b64"]), dtype="<f8").copy()))
-                elif topic == "/events":
-                    events.append(json.loads(rec.data))
-            elif isinstance(rec, Channel):
-                channels[rec.id] = rec.topic
-                if rec.topic == STEP_TOPIC:
-                    nu, n_state = int(rec.metadata["nu"]), int(rec.metadata["n_state"])
-                    n_in = int(rec.metadata["n_input"])
-            elif isinstance(rec, Metadata):
-                if rec.name == "episode":
-                    meta = dict(rec.metadata)
-                elif rec.name == "replay":
-                    replay = dict(rec.metadata)
-                elif rec.name == "episode_end":
-                    end = dict(rec.metadata)
-            elif isinstance(rec, Attachment):
-                if rec.name == MODEL_ATTACHMENT:
-                    mjb = bytes(rec.data)
-                elif rec.name == INITIAL_STATE_ATTACHMENT:
-                    init = np.frombuffer(rec.data, dtype="<f8").copy()
-            elif isinstance(rec, Footer):
-                footer = True
-    except (McapError, struct.error, ValueError, KeyError, EOFError, json.JSONDecodeError) as exc:
-        truncated = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
-    except Exception as exc:  # zstd errors of a cut chunk have library-specific types
-        truncated = f"{type(exc).__name__}: {exc}"
-    if truncated is None and not footer:
-        truncated = "no footer"
-    if not replay or replay.get("format") != FORMAT:
-        raise PipelineError(f"{path}: an MCAP file, but not a ranet-grasp episode log (no '{FORMAT}' replay metadata)")
-    meta = {k: _maybe_json(v) for k, v in meta.items()}
-    return EpisodeLog(path, meta, replay, mjb, init, steps, resets, events, end, topics, truncated)
-
-
-def _maybe_json(v: str):
-    try:
-        return json.loads(v)
-    except (json.JSONDecodeError, TypeError):
-        return v
-
-
-def _decode_step(buf: bytes, nu: int, n_state: int, n_in: int) -> StepRecord:
-    k, t, flags = STEP_HEADER.unpack_from(buf, 0)
-    arr = np.frombuffer(buf, dtype="<f8", offset=STEP_HEADER.size)
-    ctrl, off = arr[:nu], nu
-    state = inputs = None
-    if flags & FLAG_STATE:
-        state, off = arr[off:off + n_state], off + n_state
-    if flags & FLAG_INPUTS:
-        inputs, off = arr[off:off + n_in], off + n_in
-    if off != arr.size:
-        raise ValueError(f"/sim/step message {k} has {arr.size} values, expected {off}")
-    return StepRecord(int(k), float(t), ctrl, state, inputs)

@@ -1,4 +1,4 @@
-"""One closed-loop round, shared by ``pipelines.pick`` and ``pipelines.evaluate``.
+"""One closed-loop round, shared by ``pipelines.pick`` and ``pipelines.evaluate``: how one pick attempt works.
 
 observe -> plan grasps (best first) -> IK for pre-grasp / grasp / lift -> ruckig trajectories -> execute in
 MuJoCo -> verify (object lifted >= 10 cm and held between the pads) -> park the object -> re-observe.
@@ -12,59 +12,40 @@ import dataclasses
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipelines._cli import PipelineError
-from pipelines.planners import GRIPPER_MAX_OPENING_M, GraspPose, make_planner
+from pipelines.picking.config import RoundConfig, log_file_name
+from pipelines.picking.planners import GraspPose, PlanResult, make_planner
+from pipelines.picking.protocol import LIFT_HEIGHT_M, LIFT_SUCCESS_M, PRE_GRASP_HEIGHT_M, Failure, openings_to_try
 from robot.ik import top_down_quat
 from scenes.camera import Camera, RgbdFrame
-from scenes.scene import CAMERA_NAME, IMAGE_SIZE, SCENES, Scene, build_scene, check_scene_name
+from scenes.scene import CAMERA_NAME, IMAGE_SIZE, Scene, build_scene
 
-PRE_GRASP_HEIGHT_M = 0.12  # [m] above the grasp, approach from here
-LIFT_HEIGHT_M = 0.15  # [m] lift above the grasp
-LIFT_SUCCESS_M = 0.10  # [m] the object must rise at least this much
+__all__ = ["OBSERVE_Q", "Attempt", "NoGrasp", "Round", "RoundConfig", "RoundResult", "log_file_name", "run_round"]
+
 OBSERVE_Q = (-math.pi / 2, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4)  # out of view
-
-
-@dataclass
-class RoundConfig:
-    scene: str = "clutter"  # registered scene name
-    planner: str = "ranet"  # ranet | ranet-raw | oracle | naive (pipelines.planners.PLANNERS)
-    seed: int = 0  # the round's seed: scene, objects and planner randomness
-    objects: int | None = None  # number of objects (default: the scene's)
-    objects_dir: str | None = None  # folder of .obj/.stl meshes to use as objects
-    object_scale: float = 1.0  # scale of the user meshes
-    checkpoint: str | None = None  # RANET checkpoint (default: the shipped one)
-    max_failures_in_a_row: int = 2
-    max_attempts: int | None = None  # default: 2 x objects + 2
-    speed_fraction: float = 0.6  # fraction of the Panda's velocity/acceleration/jerk limits
-
-    def __post_init__(self):
-        check_scene_name(self.scene)
-        if self.objects is not None and (isinstance(self.objects, bool) or int(self.objects) < 1):
-            raise PipelineError(f"--objects must be a positive integer, got {self.objects}")
-        if self.object_scale <= 0:
-            raise PipelineError(f"--object-scale must be positive, got {self.object_scale}")
-        if not 0 < self.speed_fraction <= 1:
-            raise PipelineError(f"speed fraction must be in (0, 1], got {self.speed_fraction}")
-
-    @property
-    def n_objects(self) -> int:
-        return int(self.objects) if self.objects is not None else SCENES[self.scene]["objects"]
 
 
 @dataclass
 class Attempt:
     index: int
     success: bool
-    reason: str  # '' on success, else: unreachable | collision | missed | slipped | unstable
+    reason: Failure | str  # '' on success, else a Failure
     object: str | None = None  # body name of the object held (or targeted)
     shape: str | None = None
-    grasp: dict | None = None  # chosen GraspPose as a dict
+    grasp: GraspPose | None = None  # the grasp executed (with the opening actually commanded)
     candidates_tried: int = 0
     timings: dict = field(default_factory=dict)  # [s] render, inference, ik, plan, sim, total
+
+    def to_dict(self) -> dict:
+        """The JSON form of episodes.jsonl and the logs' /events (the grasp as :meth:`GraspPose.to_dict`)."""
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        d["reason"] = str(self.reason)
+        d["grasp"] = None if self.grasp is None else self.grasp.to_dict()
+        d["timings"] = dict(self.timings)
+        return d
 
     def line(self) -> str:
         res = "success" if self.success else f"failure ({self.reason})"
@@ -95,7 +76,9 @@ class RoundResult:
         return sum(a.success for a in self.attempts)
 
     def to_dict(self) -> dict:
-        d = asdict(self)
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        d["attempts"] = [a.to_dict() for a in self.attempts]
+        d["shapes"] = list(self.shapes)
         d["successes"] = self.successes
         return d
 
@@ -109,14 +92,18 @@ class RoundResult:
         )
 
 
-def _pose_dict(g: GraspPose) -> dict:
-    return {"position": [float(x) for x in g.position], "yaw": float(g.yaw), "width_m": float(g.width_m),
-            "quality": float(g.quality), **{k: float(v) for k, v in g.image.items()}}
+@dataclass(frozen=True)
+class NoGrasp:
+    """An observation that gave no executable grasp: the round stops."""
 
+    planned: int  # grasps the planner returned
+    rejected: dict[str, int]  # why each was dropped (planner's and feasibility checks' reasons)
 
-def _openings(width_m: float) -> list[float]:
-    """Openings [m] to try for a grasp, narrowest first: as planned, 1.5 cm wider, fully open."""
-    return sorted({float(width_m), min(float(width_m) + 0.015, GRIPPER_MAX_OPENING_M), GRIPPER_MAX_OPENING_M})
+    def reason(self) -> str:
+        if not self.planned:
+            return "no grasp left"
+        return f"no feasible grasp ({self.planned} candidates: " + ", ".join(
+            f"{n} {k}" for k, n in sorted(self.rejected.items())) + ")"
 
 
 class Round:
@@ -135,9 +122,8 @@ class Round:
         self.camera = Camera(self.scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
         self.arm = ArmController(self.scene.model, self.scene.data)
         self.ik = IKSolver()
-        self.planner = planner if planner is not None else make_planner(cfg.planner, cfg.checkpoint)
+        self.planner = planner if planner is not None else make_planner(cfg.planner, cfg.checkpoint, cfg)
         self.recorder = recorder
-        self.infeasible = ""  # why the last observation gave no executable grasp
         self.viewer = None  # a mujoco.viewer handle, synced while the physics steps
         self._steps = 0
         self.arm.set_q(np.asarray(OBSERVE_Q))  # out of the camera's view
@@ -190,8 +176,8 @@ class Round:
                 stop = "table clear"
                 break
             att = self.attempt(len(attempts))
-            if att is None:
-                stop = f"no feasible grasp ({self.infeasible})" if self.infeasible else "no grasp left"
+            if isinstance(att, NoGrasp):
+                stop = att.reason()
                 break
             attempts.append(att)
             if self.recorder is not None:
@@ -199,7 +185,7 @@ class Round:
             if on_attempt:
                 on_attempt(att)
             fails = 0 if att.success else fails + 1
-            if att.reason == "unstable":
+            if att.reason == Failure.UNSTABLE:
                 stop = "simulation unstable"
                 break
             if fails >= cfg.max_failures_in_a_row:
@@ -213,26 +199,26 @@ class Round:
                            time.perf_counter() - wall0, float(self.scene.data.time) - sim0,
                            [o.spec.shape for o in self.scene.objects])
 
-    def attempt(self, index: int) -> Attempt | None:
-        """One observe-plan-execute-verify cycle; None when no candidate grasp is reachable and collision-free."""
+    def attempt(self, index: int) -> Attempt | NoGrasp:
+        """One observe-plan-execute-verify cycle; :class:`NoGrasp` when no candidate is reachable and collision-free."""
         t = {"render": 0.0, "inference": 0.0, "ik": 0.0, "plan": 0.0, "sim": 0.0}
         t_start = time.perf_counter()
         t0 = time.perf_counter()
         frame = self.observe()
         t["render"] += time.perf_counter() - t0
         t0 = time.perf_counter()
-        candidates = self.planner.plan(frame, self.scene, self.rng)
+        plan: PlanResult = self.planner.plan(frame, self.scene, self.rng)
         t["inference"] += time.perf_counter() - t0
+        candidates = plan.grasps
         if not candidates:
-            return None
+            return NoGrasp(0, dict(plan.rejected))
         if self.recorder is not None:
-            maps = getattr(self.planner, "last_maps", None)
-            if maps is not None:
-                self.recorder.maps(maps.quality, maps.angle, maps.width_px)
+            if plan.maps is not None:
+                self.recorder.maps(plan.maps.quality, plan.maps.angle, plan.maps.width_px)
             self.recorder.candidates(candidates)
         q_obs = self.arm.q()
         chosen = None
-        rejected: dict[str, int] = {}
+        rejected: dict[str, int] = dict(plan.rejected)
         tried = 0
         for g in candidates:
             tried += 1
@@ -243,20 +229,19 @@ class Round:
             lift = self.ik.solve(g.position + [0, 0, LIFT_HEIGHT_M], quat, q_init=grasp.q) if grasp.success else grasp
             t["ik"] += time.perf_counter() - t0
             if not (pre.success and grasp.success and lift.success):
-                rejected["unreachable"] = rejected.get("unreachable", 0) + 1
+                rejected[Failure.UNREACHABLE.value] = rejected.get(Failure.UNREACHABLE.value, 0) + 1
                 continue
             # A predicted opening a few mm too narrow puts the open fingers into the object: widen before giving up.
-            opening = next((w for w in _openings(g.width_m) if not self.arm.in_collision(grasp.q, w)), None)
+            opening = next((w for w in openings_to_try(g.width_m) if not self.arm.in_collision(grasp.q, w)), None)
             if opening is None:
-                rejected["collision"] = rejected.get("collision", 0) + 1
+                rejected[Failure.COLLISION.value] = rejected.get(Failure.COLLISION.value, 0) + 1
                 continue
             chosen = (dataclasses.replace(g, width_m=opening), pre.q, grasp.q, lift.q)
             break
         if chosen is None:
-            self.infeasible = f"{tried} candidates: " + ", ".join(f"{n} {k}" for k, n in sorted(rejected.items()))
-            return None
+            return NoGrasp(len(candidates), rejected)
         g, q_pre, q_grasp, q_lift = chosen
-        att = Attempt(index, False, "", grasp=_pose_dict(g), candidates_tried=tried, timings=t)
+        att = Attempt(index, False, "", grasp=g, candidates_tried=tried, timings=t)
         self._gripper(self.arm.move_gripper, t, g.width_m, 0.5)
         ok = self._move(q_pre, t)
         ok = ok and self._move(q_grasp, t)
@@ -267,13 +252,13 @@ class Round:
         if ok:
             self._gripper(self.arm.hold, t, 0.3)
         if not ok or not self.arm.stable():
-            att.reason = "unstable"
+            att.reason = Failure.UNSTABLE
             t["total"] = time.perf_counter() - t_start
             att.timings = t
             return att
         held = self._held_object()
         if held is None:
-            att.reason = "missed"
+            att.reason = Failure.MISSED
         else:
             att.object, att.shape = held.body_name, held.spec.shape
             rise = float(self.scene.data.xpos[held.body_id][2]) - heights[held.body_name]
@@ -283,7 +268,7 @@ class Round:
                 if self.recorder is not None:
                     self.recorder.state_reset(self.scene.data)
             else:
-                att.reason = "slipped"
+                att.reason = Failure.SLIPPED
         self._gripper(self.arm.open_gripper, t)
         self._move(q_obs, t)
         t["total"] = time.perf_counter() - t_start
@@ -318,14 +303,10 @@ def run_round(
 
             rnd.viewer = stack.enter_context(mujoco.viewer.launch_passive(rnd.scene.model, rnd.scene.data))
         if log_path is not None:
-            from pipelines.episode_log import EpisodeRecorder, round_metadata
+            from pipelines.recording.writer import EpisodeRecorder, round_metadata
 
             rnd.recorder = stack.enter_context(
                 EpisodeRecorder(log_path, rnd.scene.model, rnd.scene.data, round_metadata(cfg))
             )
         return rnd.run(on_attempt=on_attempt)
 
-
-def log_file_name(cfg: RoundConfig) -> str:
-    """Default MCAP file name of a round: ``<scene>_<planner>_seed<seed>.mcap``."""
-    return f"{cfg.scene}_{cfg.planner}_seed{cfg.seed}.mcap"

@@ -6,15 +6,25 @@ from dataclasses import replace
 
 import pytest
 
-from pipelines import evaluate as ev
-from pipelines.episode import RoundConfig
+from pipelines import batch as ev
+from pipelines import evaluate as evaluate_cli
+from pipelines.picking import RoundConfig
+from tests.pipelines.batch import faulty_planner
 
 HAS_RAY = importlib.util.find_spec("ray") is not None
 
 
-def _cfg(tmp_path, seed=10, rounds=2, **kw) -> ev.EvaluateConfig:
-    return ev.EvaluateConfig(out=str(tmp_path), round=RoundConfig(scene="single", planner="oracle", seed=seed),
+def _cfg(tmp_path, seed=10, rounds=2, planner="oracle", **kw) -> ev.EvaluateConfig:
+    return ev.EvaluateConfig(out=str(tmp_path), round=RoundConfig(scene="single", planner=planner, seed=seed),
                              rounds=rounds, **kw)
+
+
+def _faults(monkeypatch, tmp_path, spec: str) -> str:
+    marks = tmp_path / "fault_marks"
+    marks.mkdir()
+    monkeypatch.setenv(faulty_planner.FAULT_ENV, spec)
+    monkeypatch.setenv(faulty_planner.MARKS_ENV, str(marks))
+    return faulty_planner.PLANNER
 
 
 def _lines(tmp_path) -> list[dict]:
@@ -54,15 +64,15 @@ def test_resume_refuses_another_planners_file(tmp_path):
     ev.evaluate(_cfg(tmp_path, seed=12, rounds=1))
     other = ev.EvaluateConfig(out=str(tmp_path), round=RoundConfig(scene="single", planner="naive", seed=12),
                               rounds=1, resume=True)
-    with pytest.raises(ev.PipelineError, match="same scene and planner"):
+    with pytest.raises(ev.BatchError, match="same scene and planner"):
         ev.evaluate(other)
 
 
 def test_crash_and_kill_faults_are_retried_and_every_finished_line_is_kept(tmp_path, monkeypatch):
     # seed 20 crashes on every try -> error entry; seed 21's worker is SIGKILLed once -> retried, succeeds
-    monkeypatch.setenv(ev.FAULT_ENV, "crash:20,kill:21:1")
-    s = ev.evaluate(_cfg(tmp_path, seed=20, rounds=3, workers=2))
-    by_seed = {e["seed"]: e for e in _lines(tmp_path)}
+    planner = _faults(monkeypatch, tmp_path, "crash:20,kill:21:1")
+    s = ev.evaluate(_cfg(tmp_path / "out", seed=20, rounds=3, workers=2, planner=planner))
+    by_seed = {e["seed"]: e for e in _lines(tmp_path / "out")}
     assert sorted(by_seed) == [20, 21, 22]  # one line per round, nothing lost
     assert by_seed[20]["attempts"] == [] and "injected crash fault" in by_seed[20]["error"]
     assert by_seed[20]["tries"] == ev.MAX_TRIES and "\n" not in by_seed[20]["error"]
@@ -70,16 +80,17 @@ def test_crash_and_kill_faults_are_retried_and_every_finished_line_is_kept(tmp_p
     assert "error" not in by_seed[22] and by_seed[22]["attempts"]
     assert s["errors"] == 1 and s["error_seeds"] == [20] and s["rounds"] == 3
     assert s["attempts"] == len(by_seed[21]["attempts"]) + len(by_seed[22]["attempts"])
-    # the retried round gives the same result as a clean in-process run of its seed
-    monkeypatch.delenv(ev.FAULT_ENV)
-    ev.evaluate(_cfg(tmp_path / "clean", seed=21, rounds=1))
+    # the retried round gives the same result as a clean in-process run of its seed (same planner, no fault)
+    monkeypatch.delenv(faulty_planner.FAULT_ENV)
+    ev.evaluate(_cfg(tmp_path / "clean", seed=21, rounds=1, planner=planner))
     assert _strip_wall(_lines(tmp_path / "clean")[0]) == _strip_wall(by_seed[21])
 
 
 def test_crash_in_process_is_retried_once(tmp_path, monkeypatch):
-    monkeypatch.setenv(ev.FAULT_ENV, "crash:30:1,kill:31:1")  # kill acts as a crash in this process
-    s = ev.evaluate(_cfg(tmp_path, seed=30, rounds=2, workers=1))
-    assert [("error" in e, bool(e["attempts"])) for e in _lines(tmp_path)] == [(False, True), (False, True)]
+    planner = _faults(monkeypatch, tmp_path, "crash:30:1,kill:31:1")  # kill acts as a crash in this process
+    s = ev.evaluate(_cfg(tmp_path / "out", seed=30, rounds=2, workers=1, planner=planner))
+    assert [("error" in e, bool(e["attempts"])) for e in _lines(tmp_path / "out")] == [(False, True), (False, True)]
+    assert len(list((tmp_path / "fault_marks").iterdir())) == 2  # each fault fired once
     assert s["errors"] == 0
 
 
@@ -119,13 +130,13 @@ def test_unknown_shape_bar_when_the_target_is_ambiguous():
 def test_planner_default_follows_pick():
     from pipelines.pick import DEFAULT_PLANNER
 
-    args = ev.build_parser().parse_args(["--out", "x"])
+    args = evaluate_cli.build_parser().parse_args(["--out", "x"])
     assert args.planner == DEFAULT_PLANNER and args.backend == "local" and not args.resume and not args.log
 
 
 @pytest.mark.skipif(HAS_RAY, reason="ray is installed")
 def test_ray_backend_without_ray_exits_2_with_one_line(tmp_path, capsys):
-    rc = ev.run_cli(ev.main, ["--planner", "oracle", "--rounds", "1", "--backend", "ray",
+    rc = evaluate_cli.run_cli(evaluate_cli.main, ["--planner", "oracle", "--rounds", "1", "--backend", "ray",
                               "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "pip install -e '.[cluster]'" in err[0]

@@ -6,8 +6,8 @@ import cv2
 import numpy as np
 import pytest
 
-from pipelines.grasp_trials import GraspTrials, build_trial_scene, render_observation, sample_candidates
 from pipelines.make_dataset import DatasetConfig, make_dataset, stereo_like_depth
+from pipelines.picking.trials import GraspTrials, build_trial_scene, render_observation, sample_candidates
 from ranet.data import jacquard_angle_to_image, open_dataset, split_entries
 
 
@@ -76,7 +76,7 @@ def test_same_seed_writes_identical_files_and_resume_skips(small_dataset, tmp_pa
 
 
 def test_resume_with_other_settings_is_refused(small_dataset):
-    from pipelines._cli import PipelineError
+    from pipelines.dataset import DatasetError as PipelineError
 
     out, _ = small_dataset
     with pytest.raises(PipelineError, match="seed"):
@@ -110,7 +110,7 @@ def test_stereo_depth_has_noise_and_holes_but_keeps_the_scene():
 @pytest.mark.parametrize("kw, needle", [({"scenes": 0}, "--scenes"), ({"objects_per_scene": 0}, "objects-per-scene"),
                                         ({"objects_dir": "/no/such/dir"}, "does not exist")])
 def test_bad_config_is_a_user_error(tmp_path, kw, needle):
-    from pipelines._cli import PipelineError
+    from pipelines.dataset import DatasetError as PipelineError
 
     with pytest.raises(PipelineError, match=needle):
         _small(tmp_path, **kw)

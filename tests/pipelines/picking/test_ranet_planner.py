@@ -42,7 +42,7 @@ def test_bf16_and_fp32_choose_the_same_best_grasp():
 
 
 def test_ranet_round_on_one_object_succeeds(tmp_path):
-    from pipelines.episode import RoundConfig, run_round
+    from pipelines.picking import RoundConfig, run_round
 
     res = run_round(RoundConfig(scene="single", planner="ranet", seed=777), log_path=str(tmp_path / "r.mcap"))
     assert res.attempts and res.attempts[0].success, res.attempts
@@ -50,7 +50,7 @@ def test_ranet_round_on_one_object_succeeds(tmp_path):
 
 
 def test_raw_ranet_planner_commands_the_network_grasps_and_refined_adds_aligned_ones():
-    from pipelines.planners import make_planner
+    from pipelines.picking import make_planner
     from scenes.objects import generate_object
 
     scene = build_scene("single", 0, objects=[generate_object(np.random.default_rng(5), shape="box")])
@@ -59,8 +59,8 @@ def test_raw_ranet_planner_commands_the_network_grasps_and_refined_adds_aligned_
     cam.close()
     raw_planner, refined_planner = make_planner("ranet-raw"), make_planner("ranet")
     assert (raw_planner.name, refined_planner.name) == ("ranet-raw", "ranet")
-    raw = raw_planner.plan(frame, scene, np.random.default_rng(0))
-    refined = refined_planner.plan(frame, scene, np.random.default_rng(0))
+    raw = raw_planner.plan(frame, scene, np.random.default_rng(0)).grasps
+    refined = refined_planner.plan(frame, scene, np.random.default_rng(0)).grasps
 
     def key(g):
         return round(g.image["u"], 3), round(g.image["v"], 3), round(g.image["angle"], 4)

@@ -15,15 +15,22 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from pipelines.planners import FINGER_CLEARANCE_M, GRIPPER_MAX_OPENING_M, tcp_height_for
+from pipelines.picking.protocol import (
+    GRIPPER_MAX_OPENING_M,
+    LIFT_HEIGHT_M,
+    LIFT_SUCCESS_M,
+    MAX_OBJECT_WIDTH_M,
+    TRIAL_DESCENT_M,
+    Failure,
+    opening_for,
+    tcp_height_for,
+)
 from robot.controller import GRIPPER_SPEED_M_S
 from robot.floating import FloatingGripper, load_floating_gripper_spec
 from scenes.camera import Camera, RgbdFrame, deproject_image, image_angle_to_world_yaw, mask_extent, wrap_half_pi
 from scenes.scene import CAMERA_NAME, IMAGE_SIZE, Scene, build_scene
 
 PAD_WIDTH_M = 0.02  # [m] jaw size of the finger pads, written as Jacquard's "jaw"
-OPENING_MARGIN_M = 2 * FINGER_CLEARANCE_M  # [m] opening beyond the object's width (both sides together)
-MAX_OBJECT_WIDTH_M = 0.07  # [m] widest part the gripper (80 mm) can take with margin
 PARK_Z_M = 1.5  # [m] the floating gripper waits here, behind the camera (out of view)
 
 
@@ -45,7 +52,7 @@ class Candidate:
 @dataclass(frozen=True)
 class TrialResult:
     success: bool
-    reason: str  # '' | collision | missed | slipped | wrong-object | unstable
+    reason: Failure | str  # '' on success, else a Failure
     rise_m: float
 
 
@@ -55,9 +62,9 @@ class TrialTiming:
     close_s: float = 0.25
     lift_s: float = 0.25
     hold_s: float = 0.15
-    pre_height_m: float = 0.06
-    lift_m: float = 0.15
-    success_rise_m: float = 0.10
+    pre_height_m: float = TRIAL_DESCENT_M  # [m] the protocol's values (pipelines.picking.protocol)
+    lift_m: float = LIFT_HEIGHT_M
+    success_rise_m: float = LIFT_SUCCESS_M
 
 
 def build_trial_scene(rng: np.random.Generator, n_objects: int, objects=None, objects_dir=None,
@@ -105,7 +112,7 @@ class GraspTrials:
         for _ in range(self._steps(0.04)):
             mujoco.mj_step(m, d)
         if g.collides(exclude_bodies={target_body}):
-            return TrialResult(False, "collision", 0.0)
+            return TrialResult(False, Failure.COLLISION, 0.0)
         n = self._steps(tm.close_s)
         for k in range(n):  # the command slews at the arm's gripper speed, as ArmController does
             g.set_opening(opening_m - GRIPPER_SPEED_M_S * (k + 1) * m.opt.timestep)
@@ -117,13 +124,14 @@ class GraspTrials:
         for _ in range(self._steps(tm.hold_s)):
             mujoco.mj_step(m, d)
         if not np.all(np.isfinite(d.qpos)):
-            return TrialResult(False, "unstable", 0.0)
+            return TrialResult(False, Failure.UNSTABLE, 0.0)
         rise = float(d.xpos[target_body][2]) - z0
         held = g.touching()
         if target_body not in held:
-            return TrialResult(False, "wrong-object" if held else ("slipped" if rise > 0.01 else "missed"), rise)
+            return TrialResult(False, Failure.WRONG_OBJECT if held else (
+                Failure.SLIPPED if rise > 0.01 else Failure.MISSED), rise)
         if rise < tm.success_rise_m:
-            return TrialResult(False, "slipped", rise)
+            return TrialResult(False, Failure.SLIPPED, rise)
         return TrialResult(True, "", rise)
 
     def robust_trial(self, c: Candidate, rng: np.random.Generator, jitter_m: float = 0.0015,
@@ -190,7 +198,7 @@ def sample_candidates(frame: RgbdFrame, scene: Scene, rng: np.random.Generator, 
                 width_m = width_px * m_per_px
                 if width_m > MAX_OBJECT_WIDTH_M:
                     continue
-                opening_m = min(width_m + OPENING_MARGIN_M, GRIPPER_MAX_OPENING_M)
+                opening_m = opening_for(width_m)
                 # Top of the object along the jaw's line.
                 n_line = max(2, int(width_px))
                 line = [(int(round(um + t * du)), int(round(vm + t * dv)))

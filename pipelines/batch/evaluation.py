@@ -1,0 +1,93 @@
+"""Headless batch evaluation: many seeded rounds, crash-safe episode file, summary and plot.
+
+Rounds are seeded ``seed + i`` so any one can be rerun alone with ``pipelines.pick --seed``. Each finished
+round is appended to ``OUT/episodes.jsonl`` at once (fsync'd, so a crash loses nothing already written);
+``OUT/summary.json`` holds the totals and ``OUT/success.png`` plots the grasp success rate per object shape and
+per attempt index. ``resume`` skips the seeds that already have a line in ``OUT/episodes.jsonl``.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+from pipelines.batch.episodes import EPISODES_FILE, append_episode, prepare_resume, select_episodes
+from pipelines.batch.errors import BatchError
+from pipelines.batch.plots import plot_success
+from pipelines.batch.runner import BACKENDS, RAY_HINT, Batch, Job, run_jobs
+from pipelines.batch.stats import summarize
+from pipelines.common.files import ensure_writable_dir, write_json_atomic
+from pipelines.common.flags import flag
+from pipelines.picking import RoundConfig, log_file_name, make_planner
+
+SUMMARY_FILE = "summary.json"
+PLOT_FILE = "success.png"
+LOG_DIR = "logs"  # under OUT, with log=True
+
+
+@dataclass
+class EvaluateConfig:
+    """A batch of rounds. Fields with ``flag(...)`` are ``pipelines.evaluate``'s own flags."""
+
+    out: str = field(metadata=flag("output folder", metavar="OUT"))
+    round: RoundConfig = field(default_factory=RoundConfig)  # template round; its seed is the first round's seed
+    rounds: int = field(default=10, metadata=flag("number of rounds, seeded seed + i"))
+    workers: int = field(default=1, metadata=flag("processes (local) or concurrent Ray tasks"))
+    resume: bool = field(default=False, metadata=flag("skip the seeds already in OUT/episodes.jsonl"))
+    log: bool = field(default=False, metadata=flag("keep every round's MCAP log under OUT/logs/"))
+    backend: str = field(default="local", metadata=flag(
+        "local process pool, or Ray tasks (pip install -e '.[cluster]')", choices=BACKENDS))
+
+    def __post_init__(self):
+        if self.rounds < 1:
+            raise BatchError(f"--rounds must be >= 1, got {self.rounds}")
+        if self.workers < 1:
+            raise BatchError(f"--workers must be >= 1, got {self.workers}")
+        if self.backend not in BACKENDS:
+            raise BatchError(f"unknown backend {self.backend!r}; valid backends: {', '.join(BACKENDS)}")
+        if self.backend == "ray" and importlib.util.find_spec("ray") is None:
+            raise BatchError(RAY_HINT)
+
+    @property
+    def seeds(self) -> list[int]:
+        return [self.round.seed + i for i in range(self.rounds)]
+
+
+def evaluate(cfg: EvaluateConfig, on_round: Callable[[dict, list[dict]], None] | None = None,
+             warn: Callable[[str], None] | None = None, on_start: Callable[[int, int], None] | None = None) -> dict:
+    """Run (or resume) the batch; returns the summary (also written to ``OUT/summary.json``).
+
+    ``on_start(rounds, resumed)`` is called once the inputs are checked, before the first round;
+    ``on_round(episode, finished)`` after each round is written (``finished``: this batch's episodes so far,
+    resumed ones included); ``warn(message)`` receives retries and skipped lines.
+    """
+    warn = warn or (lambda _msg: None)
+    out = ensure_writable_dir(cfg.out)
+    make_planner(cfg.round.planner, cfg.round.checkpoint, cfg.round)  # a bad checkpoint fails here, first
+    log_dir = ensure_writable_dir(os.path.join(os.path.abspath(out), LOG_DIR)) if cfg.log else None
+    path = os.path.join(out, EPISODES_FILE)
+    existing = prepare_resume(cfg, path, warn) if cfg.resume else []
+    done = {e["seed"] for e in select_episodes(existing, cfg.seeds)}
+    configs = [replace(cfg.round, seed=s) for s in cfg.seeds if s not in done]
+    episodes: list[dict] = list(existing)
+    if on_start is not None:
+        on_start(cfg.rounds, len(done))
+    t0 = time.perf_counter()
+    with open(path, "a" if cfg.resume else "w") as f:
+
+        def record(ep: dict) -> None:
+            episodes.append(ep)
+            append_episode(f, ep)
+            if on_round is not None:
+                on_round(ep, select_episodes(episodes, cfg.seeds))
+
+        jobs = deque(Job(rc, os.path.join(log_dir, log_file_name(rc)) if log_dir else None) for rc in configs)
+        run_jobs(Batch(jobs, record, warn), cfg.workers, cfg.backend)
+    summary = summarize(cfg, select_episodes(episodes, cfg.seeds), time.perf_counter() - t0, resumed=len(done))
+    write_json_atomic(os.path.join(out, SUMMARY_FILE), summary)
+    plot_success(summary, os.path.join(out, PLOT_FILE))
+    return summary

@@ -1,0 +1,250 @@
+"""Simulated grasp dataset in the Jacquard layout, labelled by grasp trials in MuJoCo.
+
+Each scene: procedural objects (or user meshes) dropped on the table and settled, rendered with exactly the
+pick pipeline's camera, resolution and intrinsics, under domain randomisation (lights, table colour and texture,
+small camera pose jitter, object colours; stereo-like depth noise with holes). Candidate grasps on each
+object's mask are tested with a free-floating copy of the arm's gripper; the ones that hold are written as
+Jacquard grasps. Per scene ``DIR/<scene>_0_{RGB.png, perfect_depth.tiff, stereo_depth.tiff, mask.png,
+grasps.txt}``; ``DIR/index.json`` maps scenes to object ids (object-wise splits) and ``DIR/report.json`` has the
+throughput and the repeatability of the labels.
+
+Examples::
+
+    python -m pipelines.make_dataset --out data/sim --scenes 3000 --seed 0 --workers 2
+    python -m pipelines.make_dataset --out data/sim_test --scenes 300 --seed 1000 --workers 2
+    python -m pipelines.make_dataset --out data/mine --scenes 50 --objects-dir my_meshes/ --object-scale 0.001
+
+Re-running the same command resumes: scenes already in ``index.json`` are skipped. The same seed writes
+identical files.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing as mp
+import os
+import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from pipelines.common.files import ensure_writable_dir, write_json_atomic
+from pipelines.dataset.errors import DatasetError
+from scenes.noise import stereo_like_depth
+
+INDEX = "index.json"
+REPORT = "report.json"
+
+
+@dataclass
+class DatasetConfig:
+    out: str  # output folder (Jacquard layout)
+    scenes: int = 100  # number of scenes
+    seed: int = 0  # scene i uses Generator([seed, i]); re-tests use Generator([seed, i, 1])
+    objects_per_scene: int = 3  # objects dropped per scene
+    workers: int = 1  # processes
+    objects_dir: str | None = None  # folder of .obj/.stl meshes instead of procedural objects
+    object_scale: float = 1.0  # scale of the user meshes
+    centres: int = 4  # candidate centres per object (the mask centroid plus random mask pixels)
+    angles: int = 4  # candidate angles per centre
+    retests: int = 2  # kept grasps per scene re-tested with a pose jitter from another seed
+    randomize: bool = True  # domain randomisation
+
+    def __post_init__(self):
+        if self.scenes < 1:
+            raise DatasetError(f"--scenes must be >= 1, got {self.scenes}")
+        if self.objects_per_scene < 1:
+            raise DatasetError(f"--objects-per-scene must be >= 1, got {self.objects_per_scene}")
+        if self.workers < 1:
+            raise DatasetError(f"--workers must be >= 1, got {self.workers}")
+        if self.centres < 1 or self.angles < 1:
+            raise DatasetError(f"--centres and --angles must be >= 1, got {self.centres}, {self.angles}")
+        if self.objects_dir is not None and not os.path.isdir(self.objects_dir):
+            raise DatasetError(f"objects dir {self.objects_dir!r} does not exist")
+
+
+def scene_name(index: int) -> str:
+    return f"s{index:06d}"
+
+
+def randomize_scene(spec, rng: np.random.Generator) -> None:
+    """Domain randomisation on an MjSpec: lights, headlight, table colour/texture, camera pose jitter."""
+    import mujoco
+
+    from scenes.scene import CAMERA_NAME
+
+    for light in spec.lights:
+        light.pos = np.asarray(light.pos) + rng.uniform(-0.3, 0.3, size=3)
+        light.diffuse = np.full(3, rng.uniform(0.2, 0.55))
+    spec.visual.headlight.ambient = np.full(3, rng.uniform(0.05, 0.25))
+    spec.visual.headlight.diffuse = np.full(3, rng.uniform(0.1, 0.35))
+    base = rng.uniform(0.2, 0.8, size=3)
+    spec.add_texture(name="table_tex", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                     builtin=int(rng.choice([mujoco.mjtBuiltin.mjBUILTIN_FLAT, mujoco.mjtBuiltin.mjBUILTIN_CHECKER])),
+                     rgb1=base, rgb2=np.clip(base + rng.uniform(-0.12, 0.12, size=3), 0, 1),
+                     mark=mujoco.mjtMark.mjMARK_RANDOM, random=float(rng.uniform(0.0, 0.08)),
+                     markrgb=np.clip(base * rng.uniform(0.6, 1.4), 0, 1), width=256, height=256)
+    mat = spec.add_material(name="table_mat", texrepeat=rng.uniform(2, 10, size=2))
+    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "table_tex"
+    top = spec.geom("table_top")
+    top.material = "table_mat"
+    top.rgba = (1, 1, 1, 1)
+    cam = spec.camera(CAMERA_NAME)
+    cam.pos = np.asarray(cam.pos) + rng.normal(0, 0.004, size=3)
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    ang = math.radians(rng.uniform(0, 1.5))
+    dq = np.array([math.cos(ang / 2), *(math.sin(ang / 2) * axis)])
+    q = np.zeros(4)
+    mujoco.mju_mulQuat(q, dq, np.asarray(cam.quat, dtype=float))
+    cam.quat = q
+
+
+def _write_image(path: str, img) -> None:
+    import cv2
+
+    tmp = path + ".tmp" + os.path.splitext(path)[1]
+    if not cv2.imwrite(tmp, img):
+        raise DatasetError(f"cannot write {path!r}")
+    os.replace(tmp, path)
+
+
+def label_scene(cfg: DatasetConfig, index: int) -> dict:
+    """Build, render, trial and write one scene; returns its index entry."""
+    import cv2
+
+    from pipelines.picking.trials import GraspTrials, build_trial_scene, jitter, render_observation, sample_candidates
+    from ranet.data import image_angle_to_jacquard
+
+    t0 = time.process_time()
+    rng = np.random.default_rng([cfg.seed, index])
+    scene = build_trial_scene(rng, cfg.objects_per_scene, objects_dir=cfg.objects_dir,
+                              object_scale=cfg.object_scale, randomize=randomize_scene if cfg.randomize else None)
+    frame = render_observation(scene)
+    cands = sample_candidates(frame, scene, rng, n_centres=cfg.centres, n_angles=cfg.angles)
+    trials = GraspTrials(scene)
+    kept = [c for c in cands if trials.robust_trial(c, rng)]
+    # Repeatability: re-test a few kept grasps with a new pose jitter (up to 1.5 mm, 3 deg) from another seed.
+    rrng = np.random.default_rng([cfg.seed, index, 1])
+    retest_ok = 0
+    sample = rrng.choice(len(kept), size=min(cfg.retests, len(kept)), replace=False) if kept else []
+    for i in sample:
+        c = kept[int(i)]
+        pos, yaw = jitter(c, rrng)
+        retest_ok += trials.trial(pos, yaw, c.opening_m, c.body).success
+    name = scene_name(index)
+    stem = os.path.join(cfg.out, f"{name}_0")
+    seg = frame.segmentation
+    obj_bodies = [o.body_id for o in scene.objects]
+    mask = np.isin(seg, obj_bodies).astype(np.uint8) * 255
+    _write_image(stem + "_RGB.png", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
+    _write_image(stem + "_perfect_depth.tiff", frame.depth.astype(np.float32))
+    _write_image(stem + "_stereo_depth.tiff", stereo_like_depth(frame.depth, rng))
+    _write_image(stem + "_mask.png", mask)
+    lines = [
+        f"{c.u:.2f};{c.v:.2f};{image_angle_to_jacquard(c.angle):.2f};{c.opening_px:.2f};{c.jaw_px:.2f}"
+        for c in kept
+    ]
+    tmp = stem + "_grasps.txt.tmp"
+    with open(tmp, "w") as f:
+        f.write("\n".join(lines) + ("\n" if lines else ""))
+    os.replace(tmp, stem + "_grasps.txt")
+    body_to_obj = {o.body_id: f"{name}_{o.body_name}" if cfg.objects_dir is None else o.spec.name
+                   for o in scene.objects}
+    return {
+        "scene": name,
+        "object_ids": [body_to_obj[o.body_id] for o in scene.objects],
+        "shapes": [o.spec.shape for o in scene.objects],
+        "grasp_objects": [body_to_obj[c.body] for c in kept],
+        "candidates": len(cands),
+        "centres": cfg.centres,
+        "angles": cfg.angles,
+        "trials": trials.trials - len(sample),
+        "grasps": len(kept),
+        "retests": len(sample),
+        "retest_successes": int(retest_ok),
+        "cpu_s": time.process_time() - t0,
+    }
+
+
+def _label(args) -> dict:
+    cfg, index = args
+    return label_scene(cfg, index)
+
+
+def _save_index(path: str, cfg: DatasetConfig, scenes: dict) -> None:
+    write_json_atomic(path, {"config": asdict(cfg), "scenes": dict(sorted(scenes.items()))}, indent=None)
+
+
+def make_dataset(cfg: DatasetConfig, on_scene: Callable[[dict, int], None] | None = None,
+                 on_start: Callable[[int, int], None] | None = None) -> dict:
+    """Generate (or resume) the dataset; returns the report.
+
+    ``on_start(scenes, resumed)`` is called once the inputs are checked; ``on_scene(info, done)`` after each
+    scene (``done``: scenes labelled so far, resumed ones included).
+    """
+    out = ensure_writable_dir(cfg.out)
+    index_path = os.path.join(out, INDEX)
+    scenes: dict[str, dict] = {}
+    if os.path.isfile(index_path):
+        try:
+            with open(index_path) as f:
+                prev = json.load(f)
+            scenes = prev["scenes"]
+        except (ValueError, KeyError, TypeError):
+            raise DatasetError(f"{index_path!r} is corrupt; delete it to regenerate the dataset") from None
+        old = prev.get("config", {})
+        # What defines the scenes must match; the label density (centres, angles) may change between runs
+        # (each scene records its own).
+        for key in ("seed", "objects_per_scene", "objects_dir", "object_scale", "randomize"):
+            if key in old and old[key] != getattr(cfg, key):
+                raise DatasetError(f"{out!r} was generated with {key}={old[key]!r}, not {getattr(cfg, key)!r}; "
+                                    "use another --out or the same settings to resume")
+    todo = [i for i in range(cfg.scenes) if scene_name(i) not in scenes]
+    if on_start is not None:
+        on_start(cfg.scenes, cfg.scenes - len(todo))
+    t0 = time.perf_counter()
+    def done(info: dict) -> None:
+        scenes[info["scene"]] = info
+        if on_scene is not None:
+            on_scene(info, len(scenes))
+        if len(scenes) % 10 == 0:
+            _save_index(index_path, cfg, scenes)
+
+    try:
+        if cfg.workers == 1:
+            for i in todo:
+                done(label_scene(cfg, i))
+        else:
+            with ProcessPoolExecutor(cfg.workers, mp_context=mp.get_context("spawn")) as pool:
+                for info in pool.map(_label, [(cfg, i) for i in todo], chunksize=4):
+                    done(info)
+    finally:
+        _save_index(index_path, cfg, scenes)
+    wall = time.perf_counter() - t0
+    report = summarize(scenes, wall if todo else None, cfg.workers, len(todo))
+    write_json_atomic(os.path.join(out, REPORT), report)
+    return report
+
+
+def summarize(scenes: dict, wall_s: float | None, workers: int, new: int) -> dict:
+    infos = list(scenes.values())
+    n = len(infos)
+    cpu = sum(i["cpu_s"] for i in infos)
+    retests = sum(i["retests"] for i in infos)
+    return {
+        "scenes": n,
+        "grasps_per_scene": sum(i["grasps"] for i in infos) / max(1, n),
+        "trials_per_scene": sum(i["trials"] for i in infos) / max(1, n),
+        "scenes_without_grasps": sum(i["grasps"] == 0 for i in infos),
+        "cpu_s_per_scene": cpu / max(1, n),
+        "scenes_per_s_per_core": n / cpu if cpu else 0.0,
+        "wall_s_this_run": wall_s,
+        "scenes_this_run": new,
+        "workers": workers,
+        "retests": retests,
+        "retest_success_rate": sum(i["retest_successes"] for i in infos) / retests if retests else None,
+    }

@@ -1,0 +1,53 @@
+"""The options of one closed-loop round, declared once: ``pick`` and ``evaluate`` build their flags from them."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+from pipelines.common.flags import flag
+from pipelines.picking.errors import PickingError
+from pipelines.picking.planners import PLANNERS, check_planner_name
+from scenes.scene import SCENES, check_scene_name, scene_names
+
+DEFAULT_PLANNER = "ranet"
+
+
+@dataclass
+class RoundConfig:
+    """One round: which scene, which planner, which seed. Fields with ``flag(...)`` are command-line flags."""
+
+    scene: str = field(default="clutter", metadata=flag("registered scene", choices=scene_names))
+    planner: str = field(default=DEFAULT_PLANNER, metadata=flag(
+        "grasp planner, or module:factory for your own", choices=lambda: PLANNERS))
+    seed: int = field(default=0, metadata=flag("the round's seed: scene, objects and planner randomness"))
+    objects: int | None = field(default=None, metadata=flag("number of objects (default: the scene's)", type=int))
+    objects_dir: str | None = field(default=None, metadata=flag("folder of .obj/.stl meshes to use as objects"))
+    object_scale: float = field(default=1.0, metadata=flag("scale applied to user meshes"))
+    checkpoint: str | None = field(default=None, metadata=flag(
+        "RANET checkpoint (run folder or model.safetensors; default: the shipped one)"))
+    max_failures_in_a_row: int = 2  # the round stops after this many failed attempts in a row
+    max_attempts: int | None = None  # default: 2 x objects + 2
+    speed_fraction: float = 0.6  # fraction of the Panda's velocity/acceleration/jerk limits
+
+    def __post_init__(self):
+        check_scene_name(self.scene)
+        check_planner_name(self.planner)
+        if self.objects is not None and (isinstance(self.objects, bool) or int(self.objects) < 1):
+            raise PickingError(f"--objects must be a positive integer, got {self.objects}")
+        if self.object_scale <= 0:
+            raise PickingError(f"--object-scale must be positive, got {self.object_scale}")
+        if not 0 < self.speed_fraction <= 1:
+            raise PickingError(f"speed fraction must be in (0, 1], got {self.speed_fraction}")
+        if self.objects_dir is not None and not os.path.isdir(self.objects_dir):
+            raise PickingError(f"objects dir {self.objects_dir!r} does not exist")
+
+    @property
+    def n_objects(self) -> int:
+        return int(self.objects) if self.objects is not None else SCENES[self.scene]["objects"]
+
+
+def log_file_name(cfg: RoundConfig) -> str:
+    """Default MCAP file name of a round: ``<scene>_<planner>_seed<seed>.mcap``."""
+    planner = cfg.planner.replace(":", "_").replace(".", "_").replace(os.sep, "_")
+    return f"{cfg.scene}_{planner}_seed{cfg.seed}.mcap"

@@ -1,0 +1,203 @@
+"""Replaying episode logs: bit-exact re-simulation (:func:`verify`), re-rendered video, a text summary."""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipelines.common.files import ensure_writable_dir
+from pipelines.recording.errors import LogError
+from pipelines.recording.reader import EpisodeLog
+
+DEFAULT_CAMERA = "overhead"
+
+
+@dataclass
+class VerifyResult:
+    steps: int = 0  # steps re-simulated
+    compared: int = 0  # logged states compared
+    max_abs_diff: float = 0.0
+    first_mismatch_step: int | None = None
+    resets: int = 0  # logged full states restored (initial one included)
+    unverified_steps: list[int] = field(default_factory=list)  # steps followed by an untracked state change
+    ok: bool = True
+
+    def line(self) -> str:
+        res = "OK" if self.ok else "MISMATCH"
+        s = (f"verify: {res}: {self.steps} steps re-simulated, {self.compared} logged states compared,"
+             f" max abs difference {self.max_abs_diff:.3g}, {self.resets} logged states restored")
+        if self.first_mismatch_step is not None:
+            s += f", first mismatch at step {self.first_mismatch_step}"
+        if self.unverified_steps:
+            s += f", {len(self.unverified_steps)} step(s) not checkable (untracked state change)"
+        return s
+
+
+@dataclass
+class ReplayResult:
+    log: EpisodeLog
+    verify: VerifyResult | None = None
+    video_frames: int = 0
+
+
+def _resets_by_step(log: EpisodeLog) -> dict[int, list]:
+    out: dict[int, list] = {}
+    for r in log.resets:
+        out.setdefault(r.step, []).append(r)
+    return out
+
+
+def _initial(log: EpisodeLog, mj, m, d, full_sig: int) -> list:
+    """Restore the state before the first step; return the resets applied at step 0."""
+    at0 = [r for r in log.resets if r.step == 0]
+    if not at0 and log.initial_state is None:
+        raise LogError(f"{log.path}: the log holds no initial state")
+    if not at0:
+        mj.mj_setState(m, d, log.initial_state, full_sig)
+    for r in at0:
+        mj.mj_setState(m, d, r.state, full_sig)
+    return at0
+
+
+def _sigs(log: EpisodeLog) -> tuple[int, int, int]:
+    rp = log.replay
+    return int(rp["step_state_sig"]), int(rp["input_sig"]), int(rp["full_state_sig"])
+
+
+def verify(log: EpisodeLog, tolerance: float = 0.0) -> VerifyResult:
+    """Re-simulate ``log`` from its initial state with its controls and compare the logged states."""
+    import mujoco as mj
+
+    m = log.load_model()
+    d = mj.MjData(m)
+    step_sig, input_sig, full_sig = _sigs(log)
+    res = VerifyResult()
+    res.resets = len(_initial(log, mj, m, d, full_sig))
+    resets = _resets_by_step(log)
+    buf = np.zeros(mj.mj_stateSize(m, step_sig))
+    expected = 1
+    for rec in log.steps:
+        if rec.step != expected:
+            raise LogError(f"{log.path}: step {expected} is missing from the log (found step {rec.step})")
+        expected += 1
+        if rec.ctrl.size != m.nu:
+            raise LogError(f"{log.path}: step {rec.step} has {rec.ctrl.size} controls, the model {m.nu}")
+        d.ctrl[:] = rec.ctrl
+        if rec.inputs is not None:
+            mj.mj_setState(m, d, rec.inputs, input_sig)
+        mj.mj_step(m, d)
+        res.steps += 1
+        here = resets.get(rec.step, [])
+        untracked = any(r.auto for r in here)
+        if untracked:
+            res.unverified_steps.append(rec.step)
+        elif rec.state is not None:
+            mj.mj_getState(m, d, buf, step_sig)
+            diff = float(np.max(np.abs(buf - rec.state))) if buf.size else 0.0
+            diff = max(diff, abs(float(d.time) - rec.time))
+            if not math.isfinite(diff):
+                diff = math.inf
+            res.compared += 1
+            if diff > res.max_abs_diff:
+                res.max_abs_diff = diff
+            if diff > tolerance and res.first_mismatch_step is None:
+                res.first_mismatch_step = rec.step
+        for r in here:
+            mj.mj_setState(m, d, r.state, full_sig)
+            res.resets += 1
+    res.ok = res.first_mismatch_step is None
+    return res
+
+
+def render_video(log: EpisodeLog, out: str, camera: str = DEFAULT_CAMERA, fps: float = 25.0, width: int = 640,
+                 height: int = 480) -> int:
+    """Re-render the logged states from ``camera`` into ``out`` (mp4v); returns the number of frames."""
+    import cv2
+    import mujoco as mj
+
+    from scenes.camera import camera_id
+
+    if not fps > 0:
+        raise LogError(f"--fps must be positive, got {fps}")
+    m = log.load_model()
+    if m.ncam == 0:
+        raise LogError(f"{log.path}: the model has no cameras to render from")
+    cam = camera_id(m, camera)
+    w = min(int(width), int(m.vis.global_.offwidth))
+    h = min(int(height), int(m.vis.global_.offheight))
+    w, h = w - w % 2, h - h % 2
+    if w < 2 or h < 2:
+        raise LogError(f"video size {width}x{height} is too small")
+    ensure_writable_dir(os.path.dirname(os.path.abspath(out)))
+    d = mj.MjData(m)
+    step_sig, input_sig, full_sig = _sigs(log)
+    _initial(log, mj, m, d, full_sig)
+    resets = _resets_by_step(log)
+    writer = cv2.VideoWriter(out, cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (w, h))
+    if not writer.isOpened():
+        raise LogError(f"cannot write video {out!r} (OpenCV could not open an mp4v writer)")
+    renderer = mj.Renderer(m, h, w)
+    n = 0
+    period = 1.0 / float(fps)
+
+    def emit():
+        nonlocal n
+        mj.mj_forward(m, d)
+        renderer.update_scene(d, camera=cam)
+        writer.write(cv2.cvtColor(renderer.render(), cv2.COLOR_RGB2BGR))
+        n += 1
+
+    try:
+        next_t = float(d.time)
+        emit()
+        next_t += period
+        for rec in log.steps:
+            if rec.inputs is not None:
+                mj.mj_setState(m, d, rec.inputs, input_sig)
+            if rec.state is not None:
+                mj.mj_setState(m, d, rec.state, step_sig)
+            d.time = rec.time
+            for r in resets.get(rec.step, []):
+                mj.mj_setState(m, d, r.state, full_sig)
+            while float(d.time) >= next_t - 1e-9:
+                emit()
+                next_t += period
+    finally:
+        renderer.close()
+        writer.release()
+    return n
+
+
+def summary_lines(log: EpisodeLog) -> list[str]:
+    md = log.metadata
+    size = os.path.getsize(log.path)
+    status = "complete" if log.truncated is None else f"TRUNCATED ({log.truncated})"
+    lines = [f"log: {log.path} ({size / 1e6:.2f} MB, {status})"]
+    keys = ("scene", "planner", "seed", "objects", "checkpoint", "checkpoint_sha256")
+    lines.append("round: " + " ".join(f"{k}={md[k]}" for k in keys if md.get(k) is not None))
+    if isinstance(md.get("versions"), dict):
+        lines.append("versions: " + " ".join(f"{k}={v}" for k, v in md["versions"].items()))
+    sim_t = log.steps[-1].time if log.steps else 0.0
+    auto = sum(r.auto for r in log.resets)
+    lines.append(f"steps: {len(log.steps)} (sim {sim_t:.2f} s), frames: {log.topics.get('/camera/rgb', 0)},"
+                 f" state resets: {len(log.resets)} ({auto} untracked), attempts: {len(log.events)}")
+    totals: dict[str, float] = {}
+    for ev in log.events:
+        t = ev.get("timings") or {}
+        for k, v in t.items():
+            totals[k] = totals.get(k, 0.0) + float(v)
+        res = "success" if ev.get("success") else f"failure ({ev.get('reason') or '?'})"
+        timing = ", ".join(f"{k} {float(v):.2f}" for k, v in t.items() if k != "total")
+        lines.append(f"attempt {ev.get('index', '?')}: {res:<22} object={ev.get('object') or '-'}"
+                     f" shape={ev.get('shape') or '-'} tried={ev.get('candidates_tried', 0)}"
+                     f" t={float(t.get('total', 0.0)):.2f}s ({timing})")
+    n_ok = sum(bool(ev.get("success")) for ev in log.events)
+    if log.events:
+        lines.append(f"result: {n_ok}/{len(log.events)} grasps succeeded")
+        lines.append("timings [s]: " + ", ".join(f"{k} {v:.2f}" for k, v in totals.items()))
+    if log.end is not None:
+        lines.append(f"recorder: {log.end.get('status', '?')}")
+    return lines

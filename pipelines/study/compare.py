@@ -1,0 +1,346 @@
+"""Re-run the RANET paper's comparisons on our simulated benchmark, by rectangle metric *and* closed loop.
+
+Trains every variant of the paper's Table 1 (HC / MAC / CA ablation, GG-CNN-like baseline), RANET with D / RGB /
+RGB-D input and the GR-ConvNet-like baseline on the same dataset, split and seed (plus a second training seed
+for the full RANET-RGBD row), then scores each run by the rectangle metric on the held-out split (and on an
+optional freshly generated dataset), by closed-loop grasp success (``single`` and ``clutter`` scenes, fresh
+seeds, planner ``ranet`` with that checkpoint) and by latency (fp32, bf16).
+
+Examples::
+
+    python -m pipelines.compare --dataset data/sim --out docs/results                       # quick schedule
+    python -m pipelines.compare --dataset data/sim --fresh-dataset data/sim_test --out docs/results --workers 2
+    python -m pipelines.compare --dataset data/sim --out runs/compare_full --schedule full  # a GPU-class machine
+    python -m pipelines.compare --dataset data/sim --out /tmp/cmp --schedule tiny --variants ranet_rgbd,ggcnn2
+
+Writes ``OUT/results.md``, ``OUT/results.json``, ``OUT/accuracy_vs_latency.png``, ``OUT/rect_vs_closed_loop.png``
+and one run folder per distinct training ``OUT/runs/<variant>_seed<k>`` (the training run, ``eval_single/``,
+``eval_clutter/`` and ``scores.json``). Re-running the same command resumes: finished trainings are not redone
+(unfinished ones resume from their last epoch) and finished scores are read back from ``scores.json``.
+"""
+
+from __future__ import annotations
+
+import os
+import shlex
+import time
+from dataclasses import asdict, dataclass, field
+
+from pipelines.common.files import ensure_writable_dir, read_json, relative_path, write_json_atomic
+from pipelines.common.timing import median_ms
+from pipelines.study.errors import StudyError
+from pipelines.study.report import METRICS, conclusions, correlations, spread, write_markdown, write_plots
+from pipelines.study.variants import (  # noqa: F401 - re-exported for users of the study
+    CLUTTER_SEED,
+    FULL_ROW,
+    PLOT_CLOSED_LOOP,
+    PLOT_LATENCY,
+    PUBLISHED,
+    RESULTS_JSON,
+    RESULTS_MD,
+    SCORES_FILE,
+    SINGLE_SEED,
+    TABLE1,
+    TABLE2,
+    VARIANTS,
+)
+
+# Training keys that must match for a run folder to be reused (the rest are bookkeeping or may grow).
+_RUN_BOOKKEEPING = ("out", "resume", "progress", "num_threads", "epochs")
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """How long to train and how much to evaluate; one of :data:`SCHEDULES`."""
+
+    epochs: int
+    batch_size: int
+    lr: float
+    lr_schedule: str  # "constant" or "cosine" (ranet.train)
+    max_train_images: int | None  # None: every training image
+    base_width: int
+    size: int  # network input side [px]
+    single_rounds: int  # closed-loop rounds on the single-object scene, per run
+    clutter_rounds: int  # closed-loop rounds on the clutter scene (0: skipped), per run
+    latency_runs: int  # timed forward passes per precision
+    latency_warmup: int
+    doc: str
+
+
+SCHEDULES: dict[str, Schedule] = {
+    "full": Schedule(epochs=50, batch_size=64, lr=1e-3, lr_schedule="cosine", max_train_images=None, base_width=24,
+                     size=224,
+                     single_rounds=100, clutter_rounds=20, latency_runs=50, latency_warmup=10,
+                     doc="the paper's training schedule (batch 64, 50 epochs), all training images; for a "
+                         "machine with a GPU or many cores"),
+    "quick": Schedule(epochs=4, batch_size=8, lr=1e-3, lr_schedule="cosine", max_train_images=1000, base_width=24,
+                      size=224, single_rounds=100, clutter_rounds=20, latency_runs=20, latency_warmup=5,
+                      doc="fits one working session on a 2-core CPU: the first 1000 training images, 4 epochs, "
+                          "batch 8, cosine lr; 100 single + 20 clutter rounds per run. Far shorter than the paper's "
+                          "schedule: the networks are under-trained and small differences are noise"),
+    "tiny": Schedule(epochs=1, batch_size=4, lr=1e-3, lr_schedule="constant", max_train_images=4, base_width=8,
+                     size=64,
+                     single_rounds=1, clutter_rounds=1, latency_runs=2, latency_warmup=1,
+                     doc="plumbing test only (4 images, 1 epoch, width 8, 64 px): the figures mean nothing"),
+}
+
+
+@dataclass
+class CompareConfig:
+    dataset: str  # Jacquard-layout dataset folder (e.g. from pipelines.make_dataset)
+    out: str = "docs/results"  # results folder (run folders under OUT/runs)
+    schedule: str = "quick"  # "quick", "full" or "tiny" (see SCHEDULES)
+    fresh_dataset: str | None = None  # optional second dataset, scored on all its images
+    workers: int = 1  # processes for the closed-loop rounds
+    variants: list[str] | None = None  # restrict to these names of VARIANTS (None: all)
+    seeds: tuple[int, ...] = (0, 1)  # training seeds of the full RANET-RGBD row (other rows: the first)
+    split: str = "image"  # held-out split (training's validation split, same seed)
+    progress: bool = True  # training progress bars
+    command: str | None = None  # the command line recorded in the outputs (default: rebuilt from the config)
+
+    def __post_init__(self) -> None:
+        if self.schedule not in SCHEDULES:
+            raise StudyError(f"unknown schedule {self.schedule!r}; choose one of {', '.join(SCHEDULES)}")
+        if self.workers < 1:
+            raise StudyError(f"--workers must be >= 1, got {self.workers}")
+        if self.variants is not None:
+            unknown = [v for v in self.variants if v not in VARIANTS]
+            if unknown or not self.variants:
+                raise StudyError(f"unknown variant(s) {', '.join(unknown) or '(none given)'}; "
+                                    f"choose from {', '.join(VARIANTS)}")
+        if not self.seeds or len(set(self.seeds)) != len(self.seeds):
+            raise StudyError(f"seeds must be distinct and at least one, got {self.seeds}")
+        if self.split not in ("image", "object"):
+            raise StudyError(f"held-out split must be 'image' or 'object', got {self.split!r}")
+
+    @property
+    def plan(self) -> Schedule:
+        return SCHEDULES[self.schedule]
+
+
+@dataclass
+class _Run:
+    """One distinct training (config + seed) and the variants that share it."""
+
+    name: str  # folder name under OUT/runs
+    overrides: dict
+    seed: int
+    variants: list[str] = field(default_factory=list)
+
+
+# -- planning ---------------------------------------------------------------------------------------------------
+def _canonical(overrides: dict) -> tuple:
+    base = {"arch": "ranet", "input": "rgbd", "hc": True, "mac": True, "ca": True}
+    return tuple(sorted({**base, **overrides}.items()))
+
+
+def plan_runs(cfg: CompareConfig) -> list[_Run]:
+    """The distinct trainings for the selected variants, in :data:`VARIANTS` order."""
+    names = [n for n in VARIANTS if cfg.variants is None or n in cfg.variants]
+    by_key: dict[tuple, _Run] = {}
+    for name in VARIANTS:  # canonical name = first variant with that config, whether selected or not
+        for seed in cfg.seeds:
+            key = (_canonical(VARIANTS[name]), seed)
+            if key not in by_key and (seed == cfg.seeds[0] or _canonical(VARIANTS[name]) ==
+                                      _canonical(VARIANTS[FULL_ROW])):
+                by_key[key] = _Run(f"{name}_seed{seed}", VARIANTS[name], seed)
+    runs: dict[str, _Run] = {}
+    for name in names:
+        for seed in cfg.seeds:
+            run = by_key.get((_canonical(VARIANTS[name]), seed))
+            if run is not None:
+                runs.setdefault(run.name, run)
+    for run in runs.values():  # every variant with this config gets its figures, selected or not
+        run.variants = [n for n in VARIANTS if _canonical(VARIANTS[n]) == _canonical(run.overrides)]
+    return list(runs.values())
+
+
+def _train_config(cfg: CompareConfig, run: _Run):
+    from ranet.train import TrainConfig
+
+    p = cfg.plan
+    return TrainConfig(dataset=relative_path(cfg.dataset), out=os.path.join(cfg.out, "runs", run.name),
+                       split=cfg.split, epochs=p.epochs, batch_size=p.batch_size, lr=p.lr, lr_schedule=p.lr_schedule,
+                       base_width=p.base_width,
+                       size=p.size, max_train_images=p.max_train_images, seed=run.seed, progress=cfg.progress,
+                       **run.overrides)
+
+
+def _train_command(tc) -> str:
+    parts = ["python -m pipelines.train", "--dataset", tc.dataset, "--out", tc.out, "--split", tc.split,
+             "--input", tc.input, "--arch", tc.arch, "--epochs", tc.epochs, "--batch-size", tc.batch_size,
+             "--lr", tc.lr, "--lr-schedule", tc.lr_schedule,
+             "--base-width", tc.base_width, "--size", tc.size, "--seed", tc.seed]
+    if tc.max_train_images:
+        parts += ["--max-train-images", tc.max_train_images]
+    parts += [f"--no-{m}" for m in ("hc", "mac", "ca") if not getattr(tc, m)]
+    return " ".join(shlex.quote(str(x)) if i else str(x) for i, x in enumerate(parts))
+
+
+# -- training ---------------------------------------------------------------------------------------------------
+def ensure_trained(tc) -> tuple[dict, str]:
+    """Train ``tc`` unless its run folder already holds every epoch; returns (metrics, "cached"|"resumed"|"trained")."""
+    from ranet.train import train
+
+    metrics = read_json(os.path.join(tc.out, "metrics.json"))
+    if metrics is not None:
+        saved, wanted = dict(metrics.get("config", {})), asdict(tc)
+        diff = [k for k in wanted if k not in _RUN_BOOKKEEPING and saved.get(k) != wanted[k]]
+        if diff:
+            raise StudyError(f"run folder {tc.out!r} was trained with other settings ({', '.join(diff)}); "
+                                "use another --out for another schedule or dataset")
+        done = len(metrics.get("epochs", []))
+        if done >= tc.epochs and os.path.isfile(os.path.join(tc.out, "model.safetensors")):
+            return metrics, "cached"
+        if os.path.isfile(os.path.join(tc.out, "last.safetensors")):
+            tc.resume = True
+            return train(tc), "resumed"
+    return train(tc), "trained"
+
+
+def _fingerprint(metrics: dict) -> dict:
+    """What the scores of a run depend on: a retrained or extended run invalidates them."""
+    return {"epochs": len(metrics["epochs"]), "best_epoch": metrics["best_epoch"],
+            "best_val_accuracy": metrics["best_val_accuracy"]}
+
+
+# -- scoring ----------------------------------------------------------------------------------------------------
+def _rect(run_dir: str, dataset: str, split: str, seed: int) -> dict:
+    from pipelines.study.detection import DetectConfig, score
+
+    r = score(DetectConfig(checkpoint=run_dir, dataset=dataset, split=split, seed=seed))
+    return {"accuracy": r["accuracy"], "correct": r["correct"], "images": r["images"], "split": split,
+            "seed": seed, "dataset": r["dataset"],
+            "command": f"python -m pipelines.detect --dataset {shlex.quote(r['dataset'])} --split {split} "
+                       f"--seed {seed} --checkpoint {shlex.quote(relative_path(run_dir))}"}
+
+
+def _closed_loop(run_dir: str, scene: str, rounds: int, seed: int, workers: int, resume: bool,
+                 planner: str = "ranet") -> dict:
+    from pipelines.batch import EvaluateConfig, evaluate
+    from pipelines.picking import RoundConfig
+
+    out = os.path.join(run_dir, f"eval_{scene}" + ("_raw" if planner == "ranet-raw" else ""))
+    ckpt = relative_path(run_dir)
+    s = evaluate(EvaluateConfig(out=out, round=RoundConfig(scene=scene, planner=planner, seed=seed,
+                                                           checkpoint=ckpt),
+                                rounds=rounds, workers=workers, resume=resume))
+    return {"grasp_success_rate": s["grasp_success_rate"], "declutter_rate": s["declutter_rate"],
+            "attempts": s["attempts"], "successes": s["successes"], "objects": s["objects"], "rounds": s["rounds"],
+            "errors": s["errors"], "seed": seed, "seeds": f"{seed}..{seed + rounds - 1}",
+            "planner": planner,
+            "command": f"python -m pipelines.evaluate --scene {scene} --planner {planner} --checkpoint "
+                       f"{shlex.quote(ckpt)} --rounds {rounds} --seed {seed} --workers {workers} "
+                       f"--out {shlex.quote(relative_path(out))} --resume"}
+
+
+def _latency(run_dir: str, runs: int, warmup: int) -> dict:
+    import torch
+
+    from ranet.detector import GraspDetector
+
+    out = {"runs": runs, "torch_threads": torch.get_num_threads()}
+    for precision in ("fp32", "bf16"):
+        det = GraspDetector(run_dir, precision=precision)
+        size = det.normalization.size
+        x = torch.randn(1, det.config.in_channels, size, size, generator=torch.Generator().manual_seed(1))
+        out[f"{precision}_ms"], out[f"{precision}_p90_ms"] = median_ms(lambda d=det, t=x: d.forward(t), runs, warmup)
+    out["size"] = size
+    return out
+
+
+def score_run(cfg: CompareConfig, run: _Run, metrics: dict, counts: dict) -> dict:
+    """Every score of one run, each read from ``scores.json`` when already computed for this checkpoint."""
+    run_dir = os.path.join(cfg.out, "runs", run.name)
+    path = os.path.join(run_dir, SCORES_FILE)
+    fp = _fingerprint(metrics)
+    saved = read_json(path) or {}
+    same_checkpoint = saved.get("checkpoint") == fp
+    stages = saved.get("stages", {}) if same_checkpoint else {}
+    p = cfg.plan
+    wanted = {
+        "heldout": ({"dataset": relative_path(cfg.dataset), "split": cfg.split, "seed": run.seed},
+                    lambda: _rect(run_dir, cfg.dataset, cfg.split, run.seed)),
+        "single": ({"rounds": p.single_rounds, "seed": SINGLE_SEED},
+                   lambda: _closed_loop(run_dir, "single", p.single_rounds, SINGLE_SEED, cfg.workers,
+                                        same_checkpoint)),
+        "latency": ({"runs": p.latency_runs}, lambda: _latency(run_dir, p.latency_runs, p.latency_warmup)),
+    }
+    if cfg.fresh_dataset:
+        wanted["fresh"] = ({"dataset": relative_path(cfg.fresh_dataset), "split": "all"},
+                           lambda: _rect(run_dir, cfg.fresh_dataset, "all", 0))
+    if p.clutter_rounds:
+        wanted["clutter"] = ({"rounds": p.clutter_rounds, "seed": CLUTTER_SEED},
+                             lambda: _closed_loop(run_dir, "clutter", p.clutter_rounds, CLUTTER_SEED, cfg.workers,
+                                                  same_checkpoint))
+        # the same clutter scenes with the network's grasps as they are (no depth refinement by the planner)
+        wanted["clutter_raw"] = ({"rounds": p.clutter_rounds, "seed": CLUTTER_SEED, "planner": "ranet-raw"},
+                                 lambda: _closed_loop(run_dir, "clutter", p.clutter_rounds, CLUTTER_SEED, cfg.workers,
+                                                      same_checkpoint, planner="ranet-raw"))
+    result = {}
+    for stage, (key, compute) in wanted.items():
+        old = stages.get(stage)
+        if old is not None and old.get("key") == key:
+            result[stage] = old["value"]
+            counts["scores_cached"] += 1
+        else:
+            result[stage] = compute()
+            stages[stage] = {"key": key, "value": result[stage]}
+            counts["scores_computed"] += 1
+            write_json_atomic(path, {"checkpoint": fp, "stages": stages})  # after each stage: a crash loses one
+    write_json_atomic(path, {"checkpoint": fp, "stages": stages})
+    return result
+
+
+def _command(cfg: CompareConfig) -> str:
+    parts = ["python -m pipelines.compare", "--dataset", cfg.dataset, "--out", cfg.out, "--schedule", cfg.schedule]
+    if cfg.fresh_dataset:
+        parts += ["--fresh-dataset", cfg.fresh_dataset]
+    if cfg.workers != 1:
+        parts += ["--workers", cfg.workers]
+    if cfg.variants:
+        parts += ["--variants", ",".join(cfg.variants)]
+    if cfg.seeds != CompareConfig.seeds:
+        parts += ["--seeds", ",".join(str(x) for x in cfg.seeds)]
+    return " ".join(shlex.quote(str(x)) if i else str(x) for i, x in enumerate(parts))
+
+
+# -- the comparison ---------------------------------------------------------------------------------------------
+def compare(cfg: CompareConfig) -> dict:
+    """Train (or resume), score and tabulate every selected variant; returns what ``results.json`` holds."""
+    if not os.path.isdir(cfg.dataset):
+        raise StudyError(f"dataset folder {cfg.dataset!r} does not exist")
+    if cfg.fresh_dataset is not None and not os.path.isdir(cfg.fresh_dataset):
+        raise StudyError(f"fresh dataset folder {cfg.fresh_dataset!r} does not exist")
+    out = ensure_writable_dir(cfg.out)
+    ensure_writable_dir(os.path.join(out, "runs"))
+    t0 = time.perf_counter()
+    counts = {"trained": [], "resumed": [], "cached_runs": [], "scores_computed": 0, "scores_cached": 0}
+    runs = {}
+    for run in plan_runs(cfg):
+        tc = _train_config(cfg, run)
+        metrics, how = ensure_trained(tc)
+        counts["cached_runs" if how == "cached" else how].append(run.name)
+        runs[run.name] = {"variants": run.variants, "seed": run.seed, "overrides": run.overrides,
+                          "training": how, "train_command": _train_command(tc),
+                          "best_epoch": metrics["best_epoch"], "best_val_accuracy": metrics["best_val_accuracy"],
+                          "train_images": metrics.get("train_images"), "val_images": metrics.get("val_images"),
+                          "train_time_s": round(sum(e.get("time_s", 0.0) for e in metrics["epochs"]), 1),
+                          "scores": score_run(cfg, run, metrics, counts)}
+    variants: dict[str, dict[str, str]] = {}
+    for name, r in runs.items():
+        for v in r["variants"]:
+            variants.setdefault(v, {})[str(r["seed"])] = name
+    results = {"schedule": cfg.schedule, "schedule_params": asdict(cfg.plan), "command": cfg.command or _command(cfg),
+               "dataset": relative_path(cfg.dataset),
+               "fresh_dataset": relative_path(cfg.fresh_dataset) if cfg.fresh_dataset else None,
+               "split": cfg.split, "seeds": list(cfg.seeds), "single_seed": SINGLE_SEED, "clutter_seed": CLUTTER_SEED,
+               "published": PUBLISHED, "variants": variants, "runs": runs, "counts": counts}
+    results["spread"] = {label: spread(results, stage, key) for stage, key, label, _ in METRICS}
+    results["conclusions"] = conclusions(results)
+    results["correlations"] = correlations(results)
+    results["wall_s"] = round(time.perf_counter() - t0, 1)
+    write_json_atomic(os.path.join(out, RESULTS_JSON), results)
+    write_markdown(results, os.path.join(out, RESULTS_MD))
+    write_plots(results, out)
+    return results
