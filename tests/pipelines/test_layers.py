@@ -1,0 +1,113 @@
+"""The two layers of ``pipelines``: library sub-packages (no CLI, no argparse, no print) and thin entry points."""
+
+import ast
+import importlib
+import pathlib
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[2] / "pipelines"
+SUBPACKAGES = ("picking", "recording", "batch", "dataset", "study", "common")
+LIBRARY_FILES = sorted(p for sub in SUBPACKAGES for p in (ROOT / sub).glob("*.py"))
+ENTRY_POINTS = sorted(p for p in ROOT.glob("*.py") if not p.name.startswith("_") and p.name != "errors.py")
+
+
+def _tree(path: pathlib.Path) -> ast.AST:
+    return ast.parse(path.read_text(), filename=str(path))
+
+
+@pytest.mark.parametrize("path", LIBRARY_FILES, ids=lambda p: f"{p.parent.name}/{p.name}")
+def test_library_modules_never_import_the_cli_parse_or_print(path):
+    for node in ast.walk(_tree(path)):
+        if isinstance(node, ast.ImportFrom):
+            assert node.module not in ("pipelines._cli", "argparse") and not (
+                node.module == "pipelines" and any(a.name == "_cli" for a in node.names)), (path, node.module)
+        elif isinstance(node, ast.Import):
+            assert all(a.name not in ("pipelines._cli", "argparse") for a in node.names), path
+        elif isinstance(node, ast.Call) and isinstance(node.func, ast.Name):
+            assert node.func.id != "print", f"{path}:{node.lineno} prints"
+
+
+@pytest.mark.parametrize("path", ENTRY_POINTS, ids=lambda p: p.name)
+def test_entry_points_are_thin(path):
+    assert len(path.read_text().splitlines()) <= 200, path
+
+
+@pytest.mark.parametrize("sub", SUBPACKAGES)
+def test_every_public_name_imports(sub):
+    mod = importlib.import_module(f"pipelines.{sub}")
+    for name in mod.__all__:
+        assert getattr(mod, name) is not None, (sub, name)
+
+
+def test_each_subpackage_error_derives_from_the_pipelines_base():
+    from pipelines._cli import USER_ERRORS
+    from pipelines.batch import BatchError
+    from pipelines.dataset import DatasetError
+    from pipelines.errors import PipelineError
+    from pipelines.picking import PickingError
+    from pipelines.recording import LogError
+    from pipelines.study import StudyError
+
+    for err in (BatchError, DatasetError, PickingError, LogError, StudyError):
+        assert issubclass(err, PipelineError) and err is not PipelineError
+        assert issubclass(err, USER_ERRORS)
+
+
+def test_pick_and_evaluate_take_the_same_round_flags_from_one_declaration():
+    from pipelines import evaluate, pick
+    from pipelines.picking import RoundConfig
+
+    def round_dests(parser):
+        return {a.dest for a in parser._actions} & {f for f in RoundConfig.__dataclass_fields__}
+
+    declared = {n for n, f in RoundConfig.__dataclass_fields__.items() if "flag" in f.metadata}
+    assert round_dests(pick.build_parser()) == round_dests(evaluate.build_parser()) == declared
+    a = pick.build_parser().parse_args(["--scene", "pile", "--objects", "3", "--seed", "7"])
+    b = evaluate.build_parser().parse_args(["--scene", "pile", "--objects", "3", "--seed", "7", "--out", "x"])
+    assert {k: getattr(a, k) for k in declared} == {k: getattr(b, k) for k in declared}
+    assert evaluate.build_parser().parse_args(["--out", "x"]).scene == "single"  # evaluate's own default
+
+
+def test_one_grasp_protocol_for_the_loop_and_the_trials():
+    from pipelines.picking import protocol
+    from pipelines.picking.trials import TrialTiming
+    from robot import GRIPPER_MAX_WIDTH_M
+
+    t = TrialTiming()
+    assert (t.lift_m, t.success_rise_m) == (protocol.LIFT_HEIGHT_M, protocol.LIFT_SUCCESS_M)
+    assert protocol.GRIPPER_MAX_OPENING_M == GRIPPER_MAX_WIDTH_M
+    assert protocol.opening_for(0.03) == pytest.approx(0.03 + 2 * protocol.FINGER_CLEARANCE_M)
+    assert protocol.opening_for(0.079) == protocol.GRIPPER_MAX_OPENING_M  # never beyond the stroke
+    assert protocol.openings_to_try(0.05) == [0.05, 0.065, protocol.GRIPPER_MAX_OPENING_M]
+    assert protocol.tcp_height_for(0.0) == protocol.MIN_TCP_Z_M
+
+
+def test_failure_vocabulary_is_one_enum_that_reads_as_its_value():
+    import json
+
+    from pipelines.picking import Failure
+
+    assert Failure.MISSED == "missed" and f"{Failure.MISSED}" == "missed" and str(Failure.COLLISION) == "collision"
+    assert json.loads(json.dumps({"reason": Failure.SLIPPED})) == {"reason": "slipped"}
+    assert {f.value for f in Failure} == {"unreachable", "collision", "missed", "slipped", "wrong-object", "unstable"}
+
+
+def test_custom_planner_by_import_path_and_a_bad_one_names_the_choices():
+    from pipelines.picking import OraclePlanner, PickingError, RoundConfig, make_planner
+
+    cfg = RoundConfig(scene="single", planner="tests.pipelines.batch.faulty_planner:make", seed=3)
+    planner = make_planner(cfg.planner, None, cfg)
+    assert isinstance(planner, OraclePlanner) and planner.seed == 3
+    with pytest.raises(PickingError, match="valid planners: ranet, ranet-raw, oracle, naive"):
+        RoundConfig(planner="magic")
+    with pytest.raises(PickingError, match="cannot load planner"):
+        make_planner("tests.no_such_module:make")
+
+
+def test_committed_results_name_no_absolute_path():
+    docs = ROOT.parent / "docs"
+    for path in list(docs.rglob("*.json")) + list(docs.rglob("*.md")):
+        text = path.read_text()
+        for prefix in ('"/home/', '"/work/', '"/tmp/', '"/root/', "`/work/", " /work/"):
+            assert prefix not in text, (path, prefix)
