@@ -1,7 +1,9 @@
 """Headless batch evaluation of grasp success rate.
 
-Rounds are seeded ``seed + i`` so any one can be rerun alone with ``pipelines.pick --seed``. Each finished
-round is appended to ``OUT/episodes.jsonl`` at once (fsync'd, so a crash loses nothing already written);
+Rounds are seeded ``seed + i`` so any one can be rerun alone with ``pipelines.pick --seed``.
+``--seed-blocks K`` runs K blocks of ``--rounds`` consecutive seeds (the field's protocol: 100 rounds x 5 seeds);
+the summary pools every round with Wilson 95 % intervals and adds each block and the mean +- std over blocks.
+Each finished round is appended to ``OUT/episodes.jsonl`` at once (fsync'd, so a crash loses nothing already written);
 ``OUT/summary.json`` holds the totals and ``OUT/success.png`` plots the grasp success rate per object shape and
 per attempt index.
 
@@ -14,6 +16,8 @@ Examples::
     python -m pipelines.evaluate --scene single --planner oracle --rounds 100 --workers 2 --out runs/eval_single
     python -m pipelines.evaluate --scene clutter --planner oracle --rounds 20 --seed 1000 --out runs/eval_clutter
     python -m pipelines.evaluate --scene single --rounds 100 --workers 2 --out runs/eval_single --resume
+    python -m pipelines.evaluate --scene pile --objects 5 --planner oracle --rounds 100 --seed-blocks 5 \
+        --seed 1000000 --workers 2 --out runs/eval_pile_blocks      # 500 rounds, mean +- std over 5 blocks
     python -m pipelines.evaluate --scene single --rounds 5 --log --out runs/eval_logged   # MCAPs in OUT/logs/
     pip install -e '.[cluster]' && python -m pipelines.evaluate --backend ray --workers 8 --out runs/eval_ray
 """
@@ -70,13 +74,26 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error("the following arguments are required: --out")
     cfg = EvaluateConfig(round=RoundConfig(**config_kwargs(args, RoundConfig)), **config_kwargs(args, EvaluateConfig))
     s = run(cfg)
-    errors = f", {s['errors']} errors (seeds {s['error_seeds']})" if s["errors"] else ""
-    print(
-        f"{s['scene']} / {s['planner']}: {s['successes']}/{s['attempts']} grasps "
-        f"({100 * s['grasp_success_rate']:.1f}%), declutter {100 * s['declutter_rate']:.1f}%, "
-        f"{s['rounds']} rounds{errors} in {s['wall_s']:.1f}s -> {os.path.join(args.out, SUMMARY_FILE)}"
-    )
+    print(summary_line(s, os.path.join(args.out, SUMMARY_FILE)))
     return 0
+
+
+def _pct(rate: float, ci: Sequence[float]) -> str:
+    return f"{100 * rate:.1f}% [{100 * ci[0]:.1f}, {100 * ci[1]:.1f}]"
+
+
+def summary_line(s: dict, path: str) -> str:
+    """The final line: counts, rates with their Wilson 95 % intervals, mean +- std over blocks (K > 1)."""
+    errors = f", {s['errors']} errors (seeds {s['error_seeds']})" if s["errors"] else ""
+    blocks = ""
+    if s.get("seed_blocks", 1) > 1:
+        (gm, gs), (dm, ds) = s["block_mean_std"]["grasp_success_rate"], s["block_mean_std"]["declutter_rate"]
+        blocks = (f"; mean ± std over {s['seed_blocks']} blocks: grasp success {100 * gm:.1f} ± "
+                  f"{100 * gs:.1f}%, declutter {100 * dm:.1f} ± {100 * ds:.1f}%")
+    return (f"{s['scene']} / {s['planner']}: {s['successes']}/{s['attempts']} grasps, grasp success "
+            f"{_pct(s['grasp_success_rate'], s['grasp_success_ci95'])}, declutter "
+            f"{_pct(s['declutter_rate'], s['declutter_ci95'])}{blocks}, {s['rounds']} rounds{errors} "
+            f"in {s['wall_s']:.1f}s -> {path}")
 
 
 if __name__ == "__main__":

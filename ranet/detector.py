@@ -130,8 +130,11 @@ class GraspDetector:
         maps = self.predict_maps(rgb, depth)
         return self.grasps_in_image(maps, max_grasps)
 
-    def grasps_in_image(self, maps: DetectorMaps, max_grasps: int = 5) -> list[Grasp2D]:
+    def grasps_in_image(self, maps: DetectorMaps, max_grasps: int = 5,
+                        postprocess: PostprocessConfig | None = None) -> list[Grasp2D]:
+        """Grasps at the peaks of ``maps`` (with this detector's post-processing unless ``postprocess`` is given),
+        best first, in the original image's pixel coordinates."""
         s = maps.transform[0, 0]
         ox, oy = maps.transform[0, 2], maps.transform[1, 2]
         return [g.scaled(1.0 / s, (-ox / s, -oy / s))
-                for g in grasps_from_maps(maps.filtered, self.postprocess, max_grasps)]
+                for g in grasps_from_maps(maps.filtered, postprocess or self.postprocess, max_grasps)]

@@ -47,7 +47,7 @@ def files(tmp_path_factory):
 
 @pytest.mark.parametrize("module, args, needle", [
     ("pipelines.pick", ["--scene", "moon"], r"unknown scene 'moon'.*clutter, packed, pile, single"),
-    ("pipelines.pick", ["--planner", "psychic"], r"unknown planner 'psychic'.*ranet, ranet-raw, oracle, naive"),
+    ("pipelines.pick", ["--planner", "psychic"], r"unknown planner 'psychic'.*ranet, ranet-raw, oracle, sim-oracle, naive"),
     ("pipelines.pick", ["--objects", "0"], r"positive"),
     ("pipelines.pick", ["--objects", "-2"], r"positive"),
     ("pipelines.evaluate", ["--scene", "moon", "--out", "{tmp}/ev"], r"valid scenes"),

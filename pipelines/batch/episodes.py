@@ -53,6 +53,10 @@ def prepare_resume(cfg, path: str, warn: Callable[[str], None]) -> list[dict]:
             raise BatchError(
                 f"{path} holds rounds of scene={ep.get('scene')} planner={ep.get('planner')}; --resume needs the "
                 f"same scene and planner (here {cfg.round.scene} / {cfg.round.planner}), or use another --out")
+        noise = ep.get("depth_noise", "none")
+        if noise != getattr(cfg.round, "depth_noise", "none"):
+            raise BatchError(f"{path} holds rounds with depth noise {noise!r}; --resume needs the same --depth-noise "
+                             f"(here {cfg.round.depth_noise!r}), or use another --out")
     with open(path, "rb") as f:
         clean = f.read() == b"".join(r + b"\n" for r in raws)
     if not clean:

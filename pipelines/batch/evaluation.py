@@ -1,6 +1,8 @@
 """Headless batch evaluation: many seeded rounds, crash-safe episode file, summary and plot.
 
-Rounds are seeded ``seed + i`` so any one can be rerun alone with ``pipelines.pick --seed``. Each finished
+Rounds are seeded ``seed + i`` so any one can be rerun alone with ``pipelines.pick --seed``. With
+``seed_blocks`` K > 1 the batch is K blocks of ``rounds`` consecutive seeds (the field's "100 rounds x 5 seeds"):
+the summary pools every round (Wilson 95 % intervals) and adds each block's figures and their mean +- std. Each finished
 round is appended to ``OUT/episodes.jsonl`` at once (fsync'd, so a crash loses nothing already written);
 ``OUT/summary.json`` holds the totals and ``OUT/success.png`` plots the grasp success rate per object shape and
 per attempt index. ``resume`` skips the seeds that already have a line in ``OUT/episodes.jsonl``.
@@ -35,7 +37,10 @@ class EvaluateConfig:
 
     out: str = field(metadata=flag("output folder", metavar="OUT"))
     round: RoundConfig = field(default_factory=RoundConfig)  # template round; its seed is the first round's seed
-    rounds: int = field(default=10, metadata=flag("number of rounds, seeded seed + i"))
+    rounds: int = field(default=10, metadata=flag("number of rounds (per seed block), seeded seed + i"))
+    seed_blocks: int = field(default=1, metadata=flag(
+        "K blocks of --rounds consecutive seeds each (K x rounds rounds); the summary adds per-block figures "
+        "and their mean +- std", metavar="K"))
     workers: int = field(default=1, metadata=flag("processes (local) or concurrent Ray tasks"))
     resume: bool = field(default=False, metadata=flag("skip the seeds already in OUT/episodes.jsonl"))
     log: bool = field(default=False, metadata=flag("keep every round's MCAP log under OUT/logs/"))
@@ -45,6 +50,8 @@ class EvaluateConfig:
     def __post_init__(self):
         if self.rounds < 1:
             raise BatchError(f"--rounds must be >= 1, got {self.rounds}")
+        if isinstance(self.seed_blocks, bool) or not isinstance(self.seed_blocks, int) or self.seed_blocks < 1:
+            raise BatchError(f"--seed-blocks must be an integer >= 1, got {self.seed_blocks!r}")
         if self.workers < 1:
             raise BatchError(f"--workers must be >= 1, got {self.workers}")
         if self.backend not in BACKENDS:
@@ -54,16 +61,23 @@ class EvaluateConfig:
 
     @property
     def seeds(self) -> list[int]:
-        return [self.round.seed + i for i in range(self.rounds)]
+        """Every round's seed, all blocks: ``seed ... seed + seed_blocks * rounds - 1``."""
+        return [self.round.seed + i for i in range(self.rounds * self.seed_blocks)]
+
+    @property
+    def blocks(self) -> list[list[int]]:
+        """The seeds of each block: block b has ``seed + b * rounds ... seed + (b + 1) * rounds - 1``."""
+        seeds = self.seeds
+        return [seeds[b * self.rounds:(b + 1) * self.rounds] for b in range(self.seed_blocks)]
 
 
 def evaluate(cfg: EvaluateConfig, on_round: Callable[[dict, list[dict]], None] | None = None,
              warn: Callable[[str], None] | None = None, on_start: Callable[[int, int], None] | None = None) -> dict:
     """Run (or resume) the batch; returns the summary (also written to ``OUT/summary.json``).
 
-    ``on_start(rounds, resumed)`` is called once the inputs are checked, before the first round;
-    ``on_round(episode, finished)`` after each round is written (``finished``: this batch's episodes so far,
-    resumed ones included); ``warn(message)`` receives retries and skipped lines.
+    ``on_start(rounds, resumed)`` (``rounds``: every block's) is called once the inputs are checked, before the
+    first round; ``on_round(episode, finished)`` after each round is written (``finished``: this batch's episodes
+    so far, resumed ones included); ``warn(message)`` receives retries and skipped lines.
     """
     warn = warn or (lambda _msg: None)
     out = ensure_writable_dir(cfg.out)
@@ -75,7 +89,7 @@ def evaluate(cfg: EvaluateConfig, on_round: Callable[[dict, list[dict]], None] |
     configs = [replace(cfg.round, seed=s) for s in cfg.seeds if s not in done]
     episodes: list[dict] = list(existing)
     if on_start is not None:
-        on_start(cfg.rounds, len(done))
+        on_start(len(cfg.seeds), len(done))
     t0 = time.perf_counter()
     with open(path, "a" if cfg.resume else "w") as f:
 

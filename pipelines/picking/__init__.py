@@ -7,6 +7,8 @@ the grasp protocol and the simulated grasp trials that label the dataset with th
 
 from pipelines.picking.config import DEFAULT_PLANNER, RoundConfig, log_file_name
 from pipelines.picking.errors import PickingError
+from pipelines.picking.execute import GraspExecutor, Motion, Outcome
+from pipelines.picking.memory import FailedGrasp
 from pipelines.picking.planners import (
     PLANNERS,
     GraspPose,
@@ -22,8 +24,10 @@ from pipelines.picking.planners import (
 )
 from pipelines.picking.protocol import Failure
 from pipelines.picking.round import OBSERVE_Q, Attempt, NoGrasp, Round, RoundResult, run_round
+from pipelines.picking.sim_oracle import SimOraclePlanner
 
 __all__ = ["DEFAULT_PLANNER", "OBSERVE_Q", "PLANNERS", "Attempt", "Failure", "GraspPose", "NaivePlanner", "NoGrasp",
            "OraclePlanner", "PickingError", "PlanMaps", "PlanResult", "RanetPlanner", "Round", "RoundConfig",
-           "RoundResult", "check_planner_name", "fill_depth_or_raise", "log_file_name", "make_planner",
+           "RoundResult", "SimOraclePlanner", "GraspExecutor", "Motion", "Outcome", "FailedGrasp",
+           "check_planner_name", "fill_depth_or_raise", "log_file_name", "make_planner",
            "refine_grasp", "run_round"]

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from pipelines.common.flags import flag
 from pipelines.picking.errors import PickingError
 from pipelines.picking.planners import PLANNERS, check_planner_name
+from scenes.noise import DEPTH_NOISE
 from scenes.scene import SCENES, check_scene_name, scene_names
 
 DEFAULT_PLANNER = "ranet"
@@ -26,6 +27,9 @@ class RoundConfig:
     object_scale: float = field(default=1.0, metadata=flag("scale applied to user meshes"))
     checkpoint: str | None = field(default=None, metadata=flag(
         "RANET checkpoint (run folder or model.safetensors; default: the shipped one)"))
+    depth_noise: str = field(default="none", metadata=flag(
+        "sensor noise on the depth the planner sees (gaussian: sigma 2 mm; stereo: the dataset's stereo-like depth)",
+        choices=lambda: DEPTH_NOISE))
     max_failures_in_a_row: int = 2  # the round stops after this many failed attempts in a row
     max_attempts: int | None = None  # default: 2 x objects + 2
     speed_fraction: float = 0.6  # fraction of the Panda's velocity/acceleration/jerk limits
@@ -33,6 +37,8 @@ class RoundConfig:
     def __post_init__(self):
         check_scene_name(self.scene)
         check_planner_name(self.planner)
+        if self.depth_noise not in DEPTH_NOISE:
+            raise PickingError(f"unknown depth noise {self.depth_noise!r}; valid: {', '.join(DEPTH_NOISE)}")
         if self.objects is not None and (isinstance(self.objects, bool) or int(self.objects) < 1):
             raise PickingError(f"--objects must be a positive integer, got {self.objects}")
         if self.object_scale <= 0:
@@ -50,4 +56,5 @@ class RoundConfig:
 def log_file_name(cfg: RoundConfig) -> str:
     """Default MCAP file name of a round: ``<scene>_<planner>_seed<seed>.mcap``."""
     planner = cfg.planner.replace(":", "_").replace(".", "_").replace(os.sep, "_")
-    return f"{cfg.scene}_{planner}_seed{cfg.seed}.mcap"
+    noise = "" if cfg.depth_noise == "none" else f"_{cfg.depth_noise}"
+    return f"{cfg.scene}_{planner}{noise}_seed{cfg.seed}.mcap"

@@ -22,7 +22,16 @@ from pipelines.picking.protocol import (
     opening_for,
     tcp_height_for,
 )
-from scenes.camera import RgbdFrame, deproject, deproject_image, image_angle_to_world_yaw, mask_extent, wrap_half_pi
+from scenes.camera import (
+    RgbdFrame,
+    deproject,
+    deproject_image,
+    image_angle_to_world_yaw,
+    mask_extent,
+    project,
+    world_yaw_to_image_angle,
+    wrap_half_pi,
+)
 from scenes.scene import TABLE_TOP_Z, WORKSPACE_CENTER, WORKSPACE_SIZE, Scene
 
 
@@ -58,6 +67,7 @@ class PlanResult:
     grasps: list[GraspPose]  # best first
     maps: PlanMaps | None = None  # the network's maps, if the planner has any
     rejected: dict[str, int] = field(default_factory=dict)  # candidates dropped by the planner, per reason
+    verified: bool = False  # the grasps were checked by a look-ahead: the round does not second-guess them
 
     def __len__(self) -> int:
         return len(self.grasps)
@@ -181,8 +191,19 @@ class RanetPlanner:
     """RANET grasps (image) deprojected to top-down world grasps.
 
     The width map is trained on the opening the gripper used in the simulated trial (see
-    :mod:`pipelines.grasp_trials`), so it is commanded as is, without extra clearance.
+    :mod:`pipelines.picking.trials`), so it is commanded as is, without extra clearance.
+
+    Candidates, in the order the round tries them: for every quality peak the refined grasp and the network's
+    own; then, as fall-backs when those collide or cannot be reached, each peak at ``FALLBACK_ANGLES_RAD``
+    from its angle and with ``FALLBACK_WIDEN_M`` more opening; and when fewer than ``MIN_PEAKS`` peaks pass the
+    detector's threshold, the weaker peaks down to ``FALLBACK_THRESHOLD``. ``ranet-raw`` has none of these.
     """
+
+    MIN_PEAKS = 3
+    FALLBACK_THRESHOLD = 0.1  # quality of the extra peaks, at least
+    FALLBACK_MIN_DISTANCE_PX = 6
+    FALLBACK_ANGLES_RAD = (math.radians(25.0), -math.radians(25.0))
+    FALLBACK_WIDEN_M = 0.01
 
     name = "ranet"
 
@@ -201,7 +222,17 @@ class RanetPlanner:
         out, below = [], 0
         H, W = depth.shape
         above = deproject_image(depth, frame.K, frame.T_world_cam)[..., 2] > TABLE_TOP_Z + 0.004
-        for g in self.detector.grasps_in_image(maps, self.max_grasps):
+
+        def add(u, v, angle, width_px, quality) -> None:
+            nonlocal below
+            pose = self._world_grasp(frame, depth, u, v, angle, width_px, quality)
+            if pose is not None:
+                out.append(pose)
+            else:
+                below += 1
+
+        peaks = self.detector.grasps_in_image(maps, self.max_grasps)
+        for g in peaks:
             raw = (float(g.center[0]), float(g.center[1]), float(g.angle), float(g.width_px))
             versions = [raw]
             if self.refine:  # the refined grasp first, the network's own as the fall-back
@@ -209,12 +240,33 @@ class RanetPlanner:
                 refined = refine_grasp(above, *raw, margin_px=2 * FINGER_CLEARANCE_M * frame.K[0, 0] / z0)
                 versions = [refined, raw] if refined != raw else [raw]
             for u, v, angle, width_px in versions:
-                pose = self._world_grasp(frame, depth, u, v, angle, width_px, float(g.quality))
-                if pose is not None:
-                    out.append(pose)
-                else:
-                    below += 1
+                add(u, v, angle, width_px, float(g.quality))
+        if self.refine:
+            self._fallbacks(peaks, maps, depth, frame, add)
+            # Grasps whose fingers would land on something (seen in the depth image) go last, in their order.
+            heights = deproject_image(depth, frame.K, frame.T_world_cam)[..., 2]
+            clear = [fingers_clear(heights, frame, g) for g in out]
+            out = [g for g, c in zip(out, clear, strict=True) if c] + [g for g, c in zip(out, clear, strict=True)
+                                                                        if not c]
         return PlanResult(out, PlanMaps(f.quality, f.angle, f.width_px), {"below table": below} if below else {})
+
+    def _fallbacks(self, peaks, maps, depth, frame, add) -> None:
+        """More candidates after the peaks' own: other angles and wider openings, then weaker peaks."""
+        H, W = depth.shape
+        for g in peaks:
+            u, v, angle, width_px = float(g.center[0]), float(g.center[1]), float(g.angle), float(g.width_px)
+            z0 = float(depth[min(max(int(round(v)), 0), H - 1), min(max(int(round(u)), 0), W - 1)])
+            for da in self.FALLBACK_ANGLES_RAD:
+                add(u, v, wrap_half_pi(angle + da), width_px, float(g.quality))
+            add(u, v, angle, width_px + self.FALLBACK_WIDEN_M * frame.K[0, 0] / max(z0, 1e-3), float(g.quality))
+        if len(peaks) < self.MIN_PEAKS:
+            from dataclasses import replace
+
+            weak = replace(self.detector.postprocess, threshold=self.FALLBACK_THRESHOLD,
+                           min_distance=self.FALLBACK_MIN_DISTANCE_PX)
+            for g in self.detector.grasps_in_image(maps, self.max_grasps, postprocess=weak):
+                if all(math.dist(g.center, p.center) > 3.0 for p in peaks):
+                    add(float(g.center[0]), float(g.center[1]), float(g.angle), float(g.width_px), float(g.quality))
 
     @staticmethod
     def _world_grasp(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, angle: float, width_px: float,
@@ -231,6 +283,33 @@ class RanetPlanner:
         yaw = image_angle_to_world_yaw(angle, frame.T_world_cam)
         return GraspPose(np.array([p[0], p[1], tcp_height_for(p[2])]), yaw, opening, quality,
                          {"u": u, "v": v, "angle": angle, "width_px": width_px})
+
+
+FINGER_LANDING_M = (0.003, 0.009)  # [m] beyond the half opening: where the fingertips come down
+JAW_SPAN_M = (-0.008, 0.0, 0.008)  # [m] along the jaw: points across the pads' width
+LANDING_MARGIN_M = 0.002  # [m] a surface this close below the TCP at a landing point blocks the finger
+
+
+def fingers_clear(heights: np.ndarray, frame: RgbdFrame, g: GraspPose) -> bool:
+    """Do both fingers of ``g`` come down on free space? From the depth image only (``heights``: world z [m]
+    of every pixel): the surface where each fingertip lands must lie below the TCP (as the dataset's labels
+    require)."""
+    H, W = heights.shape
+    (u, v), = project(np.asarray(g.position, dtype=float)[None], frame.K, frame.T_world_cam)
+    a = world_yaw_to_image_angle(float(g.yaw), frame.T_world_cam)
+    du, dv = math.cos(a), -math.sin(a)  # closing direction in the image
+    ju, jv = -dv, du  # jaw direction
+    z_tcp = float(g.position[2])
+    m_per_px = (float(frame.T_world_cam[2, 3]) - z_tcp) / float(frame.K[0, 0])
+    for sgn in (1.0, -1.0):
+        for off in FINGER_LANDING_M:
+            r = (g.width_m / 2 + off) / m_per_px
+            for j in JAW_SPAN_M:
+                x = int(round(u + sgn * r * du + j / m_per_px * ju))
+                y = int(round(v + sgn * r * dv + j / m_per_px * jv))
+                if 0 <= x < W and 0 <= y < H and heights[y, x] > z_tcp - LANDING_MARGIN_M:
+                    return False
+    return True
 
 
 def refine_grasp(above: np.ndarray, u: float, v: float, angle: float, width_px: float, margin_px: float,
@@ -283,7 +362,8 @@ def workspace_mask(frame: RgbdFrame, margin_m: float = 0.0) -> np.ndarray:
     return (np.abs(pw[..., 0] - WORKSPACE_CENTER[0]) < half) & (np.abs(pw[..., 1] - WORKSPACE_CENTER[1]) < half)
 
 
-PLANNERS = ("ranet", "ranet-raw", "oracle", "naive")  # ranet-raw: the network's grasps as they are, unrefined
+# ranet-raw: the network's grasps as they are, unrefined; sim-oracle: look-ahead in a copy of the world (ceiling)
+PLANNERS = ("ranet", "ranet-raw", "oracle", "sim-oracle", "naive")
 
 
 def check_planner_name(name: str) -> str:
@@ -305,6 +385,10 @@ def make_planner(name: str, checkpoint=None, round_cfg=None):
         return RanetPlanner(checkpoint)
     if name == "ranet-raw":
         return RanetPlanner(checkpoint, refine=False)
+    if name == "sim-oracle":
+        from pipelines.picking.sim_oracle import SimOraclePlanner
+
+        return SimOraclePlanner(checkpoint)
     module, attr = name.split(":")
     try:
         factory = getattr(importlib.import_module(module), attr)

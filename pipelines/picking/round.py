@@ -17,14 +17,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipelines.picking.config import RoundConfig, log_file_name
+from pipelines.picking.execute import GraspExecutor, new_timings
+from pipelines.picking.memory import FailedGrasp
 from pipelines.picking.planners import GraspPose, PlanResult, make_planner
-from pipelines.picking.protocol import LIFT_HEIGHT_M, LIFT_SUCCESS_M, PRE_GRASP_HEIGHT_M, Failure, openings_to_try
-from robot.ik import top_down_quat
+from pipelines.picking.protocol import Failure
 from scenes.camera import Camera, RgbdFrame
+from scenes.noise import apply_depth_noise
 from scenes.scene import CAMERA_NAME, IMAGE_SIZE, Scene, build_scene
 
-__all__ = ["OBSERVE_Q", "Attempt", "NoGrasp", "Round", "RoundConfig", "RoundResult", "log_file_name", "run_round"]
+__all__ = ["NOISE_STREAM", "OBSERVE_Q", "Attempt", "NoGrasp", "Round", "RoundConfig", "RoundResult", "log_file_name",
+           "run_round"]
 
+NOISE_STREAM = 7  # the depth noise draws from Generator([seed, NOISE_STREAM])
 OBSERVE_Q = (-math.pi / 2, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4)  # out of view
 
 
@@ -37,6 +41,7 @@ class Attempt:
     shape: str | None = None
     grasp: GraspPose | None = None  # the grasp executed (with the opening actually commanded)
     candidates_tried: int = 0
+    diagnosis: str = ""  # a failed grasp's cause (pipelines.picking.execute.MISS_CAUSES), from the simulator
     timings: dict = field(default_factory=dict)  # [s] render, inference, ik, plan, sim, total
 
     def to_dict(self) -> dict:
@@ -70,6 +75,7 @@ class RoundResult:
     wall_s: float
     sim_s: float
     shapes: list[str] = field(default_factory=list)
+    depth_noise: str = "none"  # the sensor noise the planner saw (scenes.noise)
 
     @property
     def successes(self) -> int:
@@ -101,7 +107,8 @@ class NoGrasp:
 
     def reason(self) -> str:
         if not self.planned:
-            return "no grasp left"
+            why = ", ".join(f"{n} {k}" for k, n in sorted(self.rejected.items()))
+            return f"no grasp left ({why})" if why else "no grasp left"
         return f"no feasible grasp ({self.planned} candidates: " + ", ".join(
             f"{n} {k}" for k, n in sorted(self.rejected.items())) + ")"
 
@@ -115,18 +122,26 @@ class Round:
 
         self.cfg = cfg
         self.rng = np.random.default_rng(cfg.seed)
+        self.noise_rng = np.random.default_rng([cfg.seed, NOISE_STREAM])  # its own stream: noise changes nothing else
         self.scene: Scene = scene if scene is not None else build_scene(
             cfg.scene, self.rng, n_objects=cfg.n_objects, objects_dir=cfg.objects_dir,
             object_scale=cfg.object_scale,
         )
         self.camera = Camera(self.scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
         self.arm = ArmController(self.scene.model, self.scene.data)
-        self.ik = IKSolver()
+        self.executor = GraspExecutor(self.scene, self.arm, IKSolver(), cfg.speed_fraction, on_step=self._on_step)
         self.planner = planner if planner is not None else make_planner(cfg.planner, cfg.checkpoint, cfg)
+        if hasattr(self.planner, "bind"):  # a planner that looks ahead in this round's world (sim-oracle)
+            self.planner.bind(self.executor)
         self.recorder = recorder
         self.viewer = None  # a mujoco.viewer handle, synced while the physics steps
+        self.failed: list[FailedGrasp] = []  # this round's failed grasps, not proposed again while nothing moved
         self._steps = 0
         self.arm.set_q(np.asarray(OBSERVE_Q))  # out of the camera's view
+
+    @property
+    def ik(self):
+        return self.executor.ik
 
     # -- helpers ---------------------------------------------------------------------------------------
     def _on_step(self, data) -> None:
@@ -137,27 +152,12 @@ class Round:
             if self._steps % 16 == 0:  # ~30 Hz of simulated time at 2 ms steps
                 self.viewer.sync()
 
-    def _move(self, q_target, t: dict) -> bool:
-        from robot.trajectory import plan_joint_trajectory
-
-        t0 = time.perf_counter()
-        traj = plan_joint_trajectory(self.arm.q(), np.asarray(q_target), speed_fraction=self.cfg.speed_fraction,
-                                     dt=self.scene.model.opt.timestep)
-        t["plan"] += time.perf_counter() - t0
-        t0 = time.perf_counter()
-        res = self.arm.execute(traj, on_step=self._on_step)
-        t["sim"] += time.perf_counter() - t0
-        return bool(res.ok)
-
-    def _gripper(self, fn, t: dict, *args):
-        """Run a controller method that steps physics, accounting its sim and wall time."""
-        t0 = time.perf_counter()
-        out = fn(*args, on_step=self._on_step)
-        t["sim"] += time.perf_counter() - t0
-        return out
-
     def observe(self) -> RgbdFrame:
+        """Render the camera; the depth the planner (and the log) gets carries the configured sensor noise."""
         frame = self.camera.render(self.scene.data)
+        if self.cfg.depth_noise != "none":
+            frame = dataclasses.replace(frame, depth=apply_depth_noise(frame.depth, self.cfg.depth_noise,
+                                                                       self.noise_rng))
         if self.recorder is not None:
             self.recorder.frame(frame, self.scene.data)
         return frame
@@ -197,11 +197,11 @@ class Round:
         removed = sum(o.removed for o in self.scene.objects)
         return RoundResult(cfg.scene, cfg.planner, cfg.seed, len(self.scene.objects), attempts, removed, stop,
                            time.perf_counter() - wall0, float(self.scene.data.time) - sim0,
-                           [o.spec.shape for o in self.scene.objects])
+                           [o.spec.shape for o in self.scene.objects], cfg.depth_noise)
 
     def attempt(self, index: int) -> Attempt | NoGrasp:
         """One observe-plan-execute-verify cycle; :class:`NoGrasp` when no candidate is reachable and collision-free."""
-        t = {"render": 0.0, "inference": 0.0, "ik": 0.0, "plan": 0.0, "sim": 0.0}
+        t = new_timings()
         t_start = time.perf_counter()
         t0 = time.perf_counter()
         frame = self.observe()
@@ -217,70 +217,32 @@ class Round:
                 self.recorder.maps(plan.maps.quality, plan.maps.angle, plan.maps.width_px)
             self.recorder.candidates(candidates)
         q_obs = self.arm.q()
-        chosen = None
         rejected: dict[str, int] = dict(plan.rejected)
-        tried = 0
-        for g in candidates:
-            tried += 1
-            t0 = time.perf_counter()
-            pre, yaw = self.ik.solve_top_down(g.position + [0, 0, PRE_GRASP_HEIGHT_M], g.yaw, q_init=q_obs)
-            quat = top_down_quat(yaw)
-            grasp = self.ik.solve(g.position, quat, q_init=pre.q) if pre.success else pre
-            lift = self.ik.solve(g.position + [0, 0, LIFT_HEIGHT_M], quat, q_init=grasp.q) if grasp.success else grasp
-            t["ik"] += time.perf_counter() - t0
-            if not (pre.success and grasp.success and lift.success):
-                rejected[Failure.UNREACHABLE.value] = rejected.get(Failure.UNREACHABLE.value, 0) + 1
-                continue
-            # A predicted opening a few mm too narrow puts the open fingers into the object: widen before giving up.
-            opening = next((w for w in openings_to_try(g.width_m) if not self.arm.in_collision(grasp.q, w)), None)
-            if opening is None:
-                rejected[Failure.COLLISION.value] = rejected.get(Failure.COLLISION.value, 0) + 1
-                continue
-            chosen = (dataclasses.replace(g, width_m=opening), pre.q, grasp.q, lift.q)
-            break
-        if chosen is None:
+        skip = None if plan.verified else (
+            lambda g: any(f.same_grasp(g) and not f.moved(frame) for f in self.failed))
+        found = next(self.executor.motions(candidates, q_obs, t, rejected, skip), None)
+        if found is None:
             return NoGrasp(len(candidates), rejected)
-        g, q_pre, q_grasp, q_lift = chosen
-        att = Attempt(index, False, "", grasp=g, candidates_tried=tried, timings=t)
-        self._gripper(self.arm.move_gripper, t, g.width_m, 0.5)
-        ok = self._move(q_pre, t)
-        ok = ok and self._move(q_grasp, t)
-        heights = {o.body_name: float(self.scene.data.xpos[o.body_id][2]) for o in self.scene.objects}
-        if ok:
-            self._gripper(self.arm.close_gripper, t)
-            ok = self._move(q_lift, t)
-        if ok:
-            self._gripper(self.arm.hold, t, 0.3)
-        if not ok or not self.arm.stable():
-            att.reason = Failure.UNSTABLE
+        index_in_plan, chosen = found
+        tried = index_in_plan + 1
+        att = Attempt(index, False, "", grasp=chosen.grasp, candidates_tried=tried, timings=t)
+        out = self.executor.execute(chosen, t)
+        att.reason, att.diagnosis = out.reason, out.diagnosis
+        if out.reason == Failure.UNSTABLE:
             t["total"] = time.perf_counter() - t_start
-            att.timings = t
             return att
-        held = self._held_object()
-        if held is None:
-            att.reason = Failure.MISSED
+        if out.held is not None:
+            att.object, att.shape = out.held.body_name, out.held.spec.shape
+        if out.success:
+            att.success = True
+            self.scene.park(out.held)
+            if self.recorder is not None:
+                self.recorder.state_reset(self.scene.data)
         else:
-            att.object, att.shape = held.body_name, held.spec.shape
-            rise = float(self.scene.data.xpos[held.body_id][2]) - heights[held.body_name]
-            if rise >= LIFT_SUCCESS_M:
-                att.success = True
-                self.scene.park(held)
-                if self.recorder is not None:
-                    self.recorder.state_reset(self.scene.data)
-            else:
-                att.reason = Failure.SLIPPED
-        self._gripper(self.arm.open_gripper, t)
-        self._move(q_obs, t)
+            self.failed.append(FailedGrasp.of(chosen.grasp, frame))
+        self.executor.release_and_return(q_obs, t)
         t["total"] = time.perf_counter() - t_start
-        att.timings = t
         return att
-
-    def _held_object(self):
-        for body in self.arm.pad_contacts():
-            obj = self.scene.object_by_body(body)
-            if obj is not None and not obj.removed:
-                return obj
-        return None
 
     def close(self) -> None:
         self.camera.close()

@@ -1,0 +1,238 @@
+"""Executing one top-down grasp with the arm, and judging it, on a scene's MuJoCo data.
+
+:class:`GraspExecutor` finds the joint targets of a grasp (IK for pre-grasp, grasp and lift; an opening that
+does not put the open fingers into anything) and runs it (open, approach, descend, close, lift, hold), then
+says whether an object is held and rose by the protocol's ``LIFT_SUCCESS_M``. The closed loop runs it on the
+real world; the ``sim-oracle`` planner runs it on a :meth:`GraspExecutor.shadow` copy to look ahead, which
+MuJoCo's determinism makes an exact preview of what the real execution will do.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipelines.picking.memory import REPEATED
+from pipelines.picking.planners import GraspPose
+from pipelines.picking.protocol import (
+    GRIPPER_MAX_OPENING_M,
+    LIFT_HEIGHT_M,
+    LIFT_SUCCESS_M,
+    PRE_GRASP_HEIGHT_M,
+    Failure,
+    openings_to_try,
+)
+from robot.ik import top_down_quat
+from scenes.scene import Scene, SceneObject
+
+# Why a grasp that closed failed (harness-side diagnosis from the simulator's state; planners never see it).
+MISS_CAUSES = ("off-object", "pushed-by-approach", "pushed-by-closing", "below-fingertips", "slipped-in-lift",
+               "closed-on-nothing")
+MOVED_M = 0.008  # [m] an object moved by more than this (in x, y) was pushed
+OFF_OBJECT_M = 0.015  # [m] a grasp centre this far (in x, y) from every surface point of every object is off-object
+PAD_REACH_M = 0.01  # [m] the pads reach this far below the TCP
+
+GRIPPER_PREOPEN_S = 0.5  # [s] at most, to open the gripper to the planned width before the approach
+HOLD_S = 0.3  # [s] held in the air before the grasp is judged
+
+
+@dataclass(frozen=True)
+class Motion:
+    """A grasp with the joint targets that execute it and the opening actually commanded."""
+
+    grasp: GraspPose
+    q_pre: np.ndarray
+    q_grasp: np.ndarray
+    q_lift: np.ndarray
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What an executed grasp did."""
+
+    success: bool
+    reason: Failure | str  # '' on success
+    held: SceneObject | None  # the object between the pads after the lift, if any
+    rise_m: float = 0.0  # [m] how far the held object rose
+    diagnosis: str = ""  # for a grasp that closed and failed: one of MISS_CAUSES
+
+
+def new_timings() -> dict:
+    return {"render": 0.0, "inference": 0.0, "ik": 0.0, "plan": 0.0, "sim": 0.0}
+
+
+class GraspExecutor:
+    """Plans and executes grasps on ``scene`` with ``arm`` (an ArmController on the scene's data) and ``ik``."""
+
+    def __init__(self, scene: Scene, arm, ik, speed_fraction: float = 0.6,
+                 on_step: Callable[[object], None] | None = None):
+        self.scene, self.arm, self.ik = scene, arm, ik
+        self.speed_fraction = speed_fraction
+        self.on_step = on_step
+
+    def shadow(self) -> GraspExecutor:
+        """An executor on a copy of the current world (MjData and object bookkeeping); the original is untouched."""
+        import mujoco
+
+        m = self.scene.model
+        d = mujoco.MjData(m)
+        mujoco.mj_copyData(d, m, self.scene.data)
+        scene = dataclasses.replace(self.scene, data=d, objects=[dataclasses.replace(o) for o in self.scene.objects])
+        arm = copy.copy(self.arm)
+        arm.data = d
+        return GraspExecutor(scene, arm, self.ik, self.speed_fraction)
+
+    # -- planning ----------------------------------------------------------------------------------------
+    def _ik(self, g: GraspPose, q_obs: np.ndarray, t: dict | None):
+        t0 = time.perf_counter()
+        pre, yaw = self.ik.solve_top_down(g.position + [0, 0, PRE_GRASP_HEIGHT_M], g.yaw, q_init=q_obs)
+        quat = top_down_quat(yaw)
+        grasp = self.ik.solve(g.position, quat, q_init=pre.q) if pre.success else pre
+        lift = self.ik.solve(g.position + [0, 0, LIFT_HEIGHT_M], quat, q_init=grasp.q) if grasp.success else grasp
+        if t is not None:
+            t["ik"] += time.perf_counter() - t0
+        return (pre.q, grasp.q, lift.q) if (pre.success and grasp.success and lift.success) else None
+
+    def _opening(self, g: GraspPose, q_grasp: np.ndarray, full: bool) -> float | None:
+        """The narrowest opening whose open fingers touch nothing at the grasp: the planned one or a little wider
+        (``full=False``), or only the gripper's full stroke (``full=True``)."""
+        widths = openings_to_try(g.width_m)
+        widths = [w for w in widths if (w >= GRIPPER_MAX_OPENING_M) == full] or ([] if not full else widths[-1:])
+        return next((w for w in widths if not self.arm.in_collision(q_grasp, w)), None)
+
+    def motion(self, g: GraspPose, q_obs: np.ndarray, t: dict | None = None) -> Motion | Failure:
+        """Joint targets for ``g`` from the observation pose, or why there are none (unreachable / collision)."""
+        qs = self._ik(g, q_obs, t)
+        if qs is None:
+            return Failure.UNREACHABLE
+        opening = self._opening(g, qs[1], False)
+        opening = opening if opening is not None else self._opening(g, qs[1], True)
+        if opening is None:
+            return Failure.COLLISION
+        return Motion(dataclasses.replace(g, width_m=opening), *qs)
+
+    def motions(self, candidates: list[GraspPose], q_obs: np.ndarray, t: dict | None = None,
+                rejected: dict | None = None, skip: Callable[[GraspPose], bool] | None = None):
+        """Executable motions of ``candidates`` in the order the closed loop prefers them, as (index, Motion):
+        first every candidate whose planned opening (or ``WIDEN_STEP_M`` more) is free, in the planner's order;
+        then those that only fit with the gripper fully open (a full opening sweeps wide and pushes neighbours).
+        ``rejected`` counts why the others were dropped; ``skip(g)`` drops a candidate before any IK."""
+        rejected = rejected if rejected is not None else {}
+
+        def reject(reason: str) -> None:
+            rejected[reason] = rejected.get(reason, 0) + 1
+
+        wide = []
+        for i, g in enumerate(candidates):
+            if skip is not None and skip(g):
+                reject(REPEATED)
+                continue
+            qs = self._ik(g, q_obs, t)
+            if qs is None:
+                reject(Failure.UNREACHABLE.value)
+                continue
+            opening = self._opening(g, qs[1], False)
+            if opening is None:
+                wide.append((i, g, qs))
+                continue
+            yield i, Motion(dataclasses.replace(g, width_m=opening), *qs)
+        for i, g, qs in wide:
+            opening = self._opening(g, qs[1], True)
+            if opening is None:
+                reject(Failure.COLLISION.value)
+                continue
+            yield i, Motion(dataclasses.replace(g, width_m=opening), *qs)
+
+    # -- execution ---------------------------------------------------------------------------------------
+    def _move(self, q_target, t: dict) -> bool:
+        from robot.trajectory import plan_joint_trajectory
+
+        t0 = time.perf_counter()
+        traj = plan_joint_trajectory(self.arm.q(), np.asarray(q_target), speed_fraction=self.speed_fraction,
+                                     dt=self.scene.model.opt.timestep)
+        t["plan"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        res = self.arm.execute(traj, on_step=self.on_step)
+        t["sim"] += time.perf_counter() - t0
+        return bool(res.ok)
+
+    def gripper(self, fn, t: dict, *args):
+        """Run a controller method that steps physics, accounting its sim and wall time."""
+        t0 = time.perf_counter()
+        out = fn(*args, on_step=self.on_step)
+        t["sim"] += time.perf_counter() - t0
+        return out
+
+    def execute(self, mo: Motion, t: dict | None = None) -> Outcome:
+        """Open, approach, descend, close, lift, hold; then judge. The gripper is left closed in the air."""
+        t = t if t is not None else new_timings()
+        data = self.scene.data
+        target, gap = self._target(mo.grasp)
+        xy0 = data.xpos[target.body_id][:2].copy() if target is not None else None
+        self.gripper(self.arm.move_gripper, t, mo.grasp.width_m, GRIPPER_PREOPEN_S)
+        ok = self._move(mo.q_pre, t)
+        ok = ok and self._move(mo.q_grasp, t)
+        heights = {o.body_name: float(data.xpos[o.body_id][2]) for o in self.scene.objects}
+        xy1 = data.xpos[target.body_id][:2].copy() if target is not None else None
+        held_closed = False
+        if ok:
+            self.gripper(self.arm.close_gripper, t)
+            held_closed = target is not None and target.body_id in self.arm.pad_contacts()
+            xy2 = data.xpos[target.body_id][:2].copy() if target is not None else None
+            ok = self._move(mo.q_lift, t)
+        if ok:
+            self.gripper(self.arm.hold, t, HOLD_S)
+        if not ok or not self.arm.stable():
+            return Outcome(False, Failure.UNSTABLE, None)
+        held = self.held_object()
+        rise = 0.0 if held is None else float(data.xpos[held.body_id][2]) - heights[held.body_name]
+        if held is not None and rise >= LIFT_SUCCESS_M:
+            return Outcome(True, "", held, rise)
+        if target is None or gap > OFF_OBJECT_M:
+            cause = "off-object"
+        elif np.linalg.norm(xy1 - xy0) > MOVED_M:
+            cause = "pushed-by-approach"
+        elif held_closed:
+            cause = "slipped-in-lift"
+        elif np.linalg.norm(xy2 - xy1) > MOVED_M:
+            cause = "pushed-by-closing"
+        elif self._top_z(target, mo.grasp) < float(mo.grasp.position[2]) - PAD_REACH_M:
+            cause = "below-fingertips"
+        else:
+            cause = "closed-on-nothing"
+        return Outcome(False, Failure.MISSED if held is None else Failure.SLIPPED, held, rise, cause)
+
+    def _target(self, g: GraspPose) -> tuple[SceneObject | None, float]:
+        """The object on the table nearest (in x, y) to the grasp centre, and that distance [m]."""
+        best, best_d = None, float("inf")
+        for o in self.scene.remaining():
+            p, R = self.scene.object_pose(o)
+            pts = np.asarray(o.spec.points_local) @ R.T + p
+            dist = float(np.min(np.linalg.norm(pts[:, :2] - np.asarray(g.position[:2]), axis=1)))
+            if dist < best_d:
+                best, best_d = o, dist
+        return best, best_d
+
+    def _top_z(self, o: SceneObject, g: GraspPose) -> float:
+        """Height [m] of the object's highest surface point within 1 cm (x, y) of the grasp centre."""
+        p, R = self.scene.object_pose(o)
+        pts = np.asarray(o.spec.points_local) @ R.T + p
+        near = np.linalg.norm(pts[:, :2] - np.asarray(g.position[:2]), axis=1) < 0.01
+        return float(pts[near, 2].max()) if near.any() else float(pts[:, 2].max())
+
+    def held_object(self) -> SceneObject | None:
+        for body in self.arm.pad_contacts():
+            obj = self.scene.object_by_body(body)
+            if obj is not None and not obj.removed:
+                return obj
+        return None
+
+    def release_and_return(self, q_obs: np.ndarray, t: dict) -> None:
+        """Open the gripper and go back to the observation pose."""
+        self.gripper(self.arm.open_gripper, t)
+        self._move(q_obs, t)
