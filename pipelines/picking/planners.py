@@ -202,8 +202,11 @@ class RanetPlanner:
     MIN_PEAKS = 3
     FALLBACK_THRESHOLD = 0.1  # quality of the extra peaks, at least
     FALLBACK_MIN_DISTANCE_PX = 6
-    FALLBACK_ANGLES_RAD = (math.radians(25.0), -math.radians(25.0))
+    FALLBACK_ANGLES_RAD = (math.radians(30.0), -math.radians(30.0))
     FALLBACK_WIDEN_M = 0.01
+    EXHAUSTIVE = True  # then every angle and jaw shifts of every peak, weak peaks included
+    FALLBACK_STEP_RAD = math.radians(15.0)
+    FALLBACK_SHIFTS_M = (0.008, 0.016, 0.024)
 
     name = "ranet"
 
@@ -251,22 +254,45 @@ class RanetPlanner:
         return PlanResult(out, PlanMaps(f.quality, f.angle, f.width_px), {"below table": below} if below else {})
 
     def _fallbacks(self, peaks, maps, depth, frame, add) -> None:
-        """More candidates after the peaks' own: other angles and wider openings, then weaker peaks."""
+        """More candidates after the peaks' own, for observations where those collide or cannot be reached:
+        each peak at other angles and with a wider opening, weaker peaks, then every peak at every
+        ``FALLBACK_STEP_RAD`` and shifted along the jaw by ``FALLBACK_SHIFT_M``."""
         H, W = depth.shape
-        for g in peaks:
-            u, v, angle, width_px = float(g.center[0]), float(g.center[1]), float(g.angle), float(g.width_px)
-            z0 = float(depth[min(max(int(round(v)), 0), H - 1), min(max(int(round(u)), 0), W - 1)])
-            for da in self.FALLBACK_ANGLES_RAD:
-                add(u, v, wrap_half_pi(angle + da), width_px, float(g.quality))
-            add(u, v, angle, width_px + self.FALLBACK_WIDEN_M * frame.K[0, 0] / max(z0, 1e-3), float(g.quality))
-        if len(peaks) < self.MIN_PEAKS:
-            from dataclasses import replace
 
-            weak = replace(self.detector.postprocess, threshold=self.FALLBACK_THRESHOLD,
-                           min_distance=self.FALLBACK_MIN_DISTANCE_PX)
-            for g in self.detector.grasps_in_image(maps, self.max_grasps, postprocess=weak):
-                if all(math.dist(g.center, p.center) > 3.0 for p in peaks):
-                    add(float(g.center[0]), float(g.center[1]), float(g.angle), float(g.width_px), float(g.quality))
+        def z_at(u, v):
+            return max(float(depth[min(max(int(round(v)), 0), H - 1), min(max(int(round(u)), 0), W - 1)]), 1e-3)
+
+        px = [(float(g.center[0]), float(g.center[1]), float(g.angle), float(g.width_px), float(g.quality))
+              for g in peaks]
+        for u, v, angle, width_px, q in px:
+            for da in self.FALLBACK_ANGLES_RAD:
+                add(u, v, wrap_half_pi(angle + da), width_px, q)
+            add(u, v, angle, width_px + self.FALLBACK_WIDEN_M * frame.K[0, 0] / z_at(u, v), q)
+        from dataclasses import replace
+
+        weak = replace(self.detector.postprocess, threshold=self.FALLBACK_THRESHOLD,
+                       min_distance=self.FALLBACK_MIN_DISTANCE_PX)
+        extra = [g for g in self.detector.grasps_in_image(maps, self.max_grasps, postprocess=weak)
+                 if all(math.dist(g.center, p.center) > 3.0 for p in peaks)]
+        if len(peaks) >= self.MIN_PEAKS:
+            extra = extra[:0] if not self.EXHAUSTIVE else extra
+        for g in extra:
+            add(float(g.center[0]), float(g.center[1]), float(g.angle), float(g.width_px), float(g.quality))
+        if not self.EXHAUSTIVE:
+            return
+        px += [(float(g.center[0]), float(g.center[1]), float(g.angle), float(g.width_px), float(g.quality))
+               for g in extra]
+        n = int(round(math.pi / self.FALLBACK_STEP_RAD))
+        for u, v, angle, width_px, q in px:
+            for k in range(1, n):
+                if any(abs(min(k, n - k) * self.FALLBACK_STEP_RAD - abs(a)) < 1e-6 for a in self.FALLBACK_ANGLES_RAD):
+                    continue
+                add(u, v, wrap_half_pi(angle + k * self.FALLBACK_STEP_RAD), width_px, q)
+            ju, jv = math.sin(angle), math.cos(angle)  # the jaw direction in the image (closing is (cos, -sin))
+            for shift in self.FALLBACK_SHIFTS_M:
+                for sgn in (1.0, -1.0):
+                    r = shift * frame.K[0, 0] / z_at(u, v)
+                    add(u + sgn * r * ju, v + sgn * r * jv, angle, width_px, q)
 
     @staticmethod
     def _world_grasp(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, angle: float, width_px: float,

@@ -1,0 +1,183 @@
+"""ONNX export of a RANET checkpoint (or any :func:`ranet.model.build_model` network).
+
+The exported graph is the detector's fp32 inference graph: batch norms folded into the convolutions (as
+:class:`ranet.detector.GraspDetector` does), one input ``input`` of shape (B, C, S, S) float32 (normalised as
+:mod:`ranet.data` does) and one output ``maps`` of shape (B, 4, S, S) float32: quality, cos 2θ, sin 2θ and
+encoded width, the same raw maps as ``GraspDetector.forward``. The checkpoint's normalisation and model config
+are stored as JSON in the model's metadata (``ranet.normalization``, ``ranet.model``) so a deployment can
+pre-process without the checkpoint.
+
+Image size: **dynamic by default** (``dynamic_size=True``: batch, height and width symbolic; height and width
+must stay multiples of 8). A dynamic size costs nothing measurable in onnxruntime: at 224², fp32, CPU EP, one
+thread, the shipped checkpoint, static and dynamic graphs interleaved in one process, the medians were 38.37 and
+38.45 ms (96 runs each, minimum 36.96 vs 37.03 ms; measured on a 2-core machine busy with another job, so only
+the ratio means anything). So the flexible graph is the default; ``dynamic_size=False`` fixes the input at
+(1, C, S, S) for runtimes or tools that want static shapes.
+
+Exporter: torch's TorchScript-based exporter (``dynamo=False``). Torch 2.13's ``torch.export``-based exporter
+only emits opset >= 18 and its down-conversion to the default opset 17 gave an invalid graph here (a ``Split``
+with an opset-18 attribute), it needs onnxscript, and it takes ~10x longer; the TorchScript path exports opsets
+9..20. Its deprecation warning is silenced inside :func:`onnx_bytes` only.
+
+Coordinate attention is exported with ``mean`` over a spatial axis (``ReduceMean``) instead of
+``adaptive_avg_pool2d(x, (h, 1))``: the same function (pooling an h-row map to h rows averages each row), but
+the adaptive pool cannot be exported with a symbolic size. No other layer changes.
+"""
+
+from __future__ import annotations
+
+import copy
+import io
+import json
+import os
+import warnings
+
+import torch
+from torch import nn
+
+from ranet.data import Normalization
+from ranet.errors import RanetError
+from ranet.model import CoordinateAttention
+
+DEFAULT_OPSET = 17
+MIN_OPSET, MAX_OPSET = 11, 20  # TorchScript exporter's range (11: the oldest any current runtime loads)
+INPUT_NAME = "input"
+OUTPUT_NAME = "maps"
+MAP_NAMES = ("quality", "cos", "sin", "width")
+
+
+class _ExportCoordinateAttention(nn.Module):
+    """:class:`ranet.model.CoordinateAttention` with its pooling written as means (exportable at any size);
+    shares the original's layers."""
+
+    def __init__(self, ca: CoordinateAttention) -> None:
+        super().__init__()
+        self.shared, self.att_h, self.att_w = ca.shared, ca.att_h, ca.att_w
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h = x.shape[2]
+        pooled_h = x.mean(dim=3, keepdim=True)  # (B, C, H, 1)
+        pooled_w = x.mean(dim=2, keepdim=True).transpose(2, 3)  # (B, C, W, 1)
+        y = self.shared(torch.cat([pooled_h, pooled_w], dim=2))
+        a_h = torch.sigmoid(self.att_h(y[:, :, :h]))
+        a_w = torch.sigmoid(self.att_w(y[:, :, h:].transpose(2, 3)))
+        return x * a_h * a_w
+
+
+class MapsNetwork(nn.Module):
+    """The network with its four output maps concatenated: (B, C, S, S) → (B, 4, S, S)."""
+
+    def __init__(self, model: nn.Module) -> None:
+        super().__init__()
+        self.net = model
+        self.config = model.config
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.cat(list(self.net(x)), dim=1)
+
+
+def exportable(model: nn.Module) -> MapsNetwork:
+    """Eval copy of ``model`` with batch norms folded, coordinate attention in its exportable form and the maps
+    concatenated (the graph that is exported)."""
+    from ranet.detector import fold_batchnorm
+
+    model = fold_batchnorm(model)
+    for module in list(model.modules()):
+        for key, child in list(module._modules.items()):
+            if isinstance(child, CoordinateAttention):
+                module._modules[key] = _ExportCoordinateAttention(child)
+    return MapsNetwork(model).eval()
+
+
+def check_opset(opset: int) -> int:
+    if not isinstance(opset, int) or isinstance(opset, bool) or not MIN_OPSET <= opset <= MAX_OPSET:
+        raise RanetError(f"ONNX opset must be an integer from {MIN_OPSET} to {MAX_OPSET}, got {opset!r}")
+    return opset
+
+
+def onnx_bytes(model: nn.Module, size: int = 224, opset: int = DEFAULT_OPSET, dynamic_size: bool = True,
+               metadata: dict[str, str] | None = None) -> bytes:
+    """Serialised ONNX model of ``model`` (see the module docstring) for (1, C, ``size``, ``size``) inputs.
+
+    ``metadata`` (string → string) is stored in the model's ``metadata_props`` (needs the ``onnx`` package)."""
+    check_opset(opset)
+    if not isinstance(size, int) or size < 8 or size % 8:
+        raise RanetError(f"export size must be a positive multiple of 8, got {size!r}")
+    onnx = _import_onnx()  # torch's exporter needs it
+    net = exportable(model)
+    x = torch.zeros(1, net.config.in_channels, size, size)
+    axes = {0: "batch", 2: "height", 3: "width"}
+    buf = io.BytesIO()
+    with warnings.catch_warnings(), torch.inference_mode(False), torch.no_grad():
+        warnings.filterwarnings("ignore", message=".*legacy TorchScript-based ONNX export.*")
+        warnings.filterwarnings("ignore", message=".*feature will be removed.*")
+        warnings.filterwarnings("ignore", category=torch.jit.TracerWarning)
+        torch.onnx.export(net, (x,), buf, dynamo=False, opset_version=opset, input_names=[INPUT_NAME],
+                          output_names=[OUTPUT_NAME], do_constant_folding=True,
+                          dynamic_axes={INPUT_NAME: axes, OUTPUT_NAME: axes} if dynamic_size else None)
+    data = buf.getvalue()
+    if metadata:
+        proto = onnx.load_from_string(data)
+        for key, value in metadata.items():
+            proto.metadata_props.add(key=key, value=value)
+        data = proto.SerializeToString()
+    return data
+
+
+def _import_onnx():
+    try:
+        import onnx
+    except ImportError:
+        raise RanetError("ONNX export needs the onnx package: pip install -e '.[onnx]'") from None
+    return onnx
+
+
+def export_onnx(checkpoint_or_model: str | os.PathLike | nn.Module | None, path: str | os.PathLike,
+                opset: int = DEFAULT_OPSET, dynamic_size: bool = True,
+                normalization: Normalization | None = None) -> str:
+    """Write ``checkpoint_or_model`` as an ONNX model to ``path`` (atomically); return the path.
+
+    ``checkpoint_or_model``: a run folder, a ``.safetensors`` file, ``None`` (the shipped checkpoint) or an
+    ``nn.Module`` from :func:`ranet.model.build_model` (then ``normalization`` gives the input size and is stored,
+    default :class:`ranet.data.Normalization` for its channels). The graph is checked with ``onnx.checker``.
+    """
+    from ranet.checkpoint import load_checkpoint
+
+    if isinstance(checkpoint_or_model, nn.Module):
+        model = checkpoint_or_model
+        norm = normalization or Normalization(input={1: "d", 3: "rgb", 4: "rgbd"}[model.config.in_channels])
+    else:
+        ckpt = load_checkpoint(checkpoint_or_model)
+        model, norm = ckpt.model, ckpt.normalization
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise RanetError(f"cannot write {path!r}: folder {folder!r} does not exist")
+    onnx = _import_onnx()
+    meta = {"ranet.normalization": json.dumps(norm.to_dict()), "ranet.model": json.dumps(model.config.to_dict()),
+            "ranet.outputs": ",".join(MAP_NAMES)}
+    data = onnx_bytes(copy.deepcopy(model), norm.size, opset, dynamic_size, metadata=meta)
+    try:
+        onnx.checker.check_model(onnx.load_from_string(data))
+    except onnx.checker.ValidationError as exc:  # a bug, not a user mistake: keep the traceback
+        raise RuntimeError(f"the exported ONNX graph does not validate: {exc}") from exc
+    tmp = path + ".tmp"
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise RanetError(f"cannot write {path!r}: {exc}") from None
+    return path
+
+
+def read_metadata(path: str | os.PathLike) -> dict[str, str]:
+    """The ``metadata_props`` of an exported model (e.g. ``ranet.normalization``)."""
+    onnx = _import_onnx()
+    from google.protobuf.message import DecodeError
+
+    try:
+        proto = onnx.load(os.fspath(path), load_external_data=False)
+    except (OSError, ValueError, DecodeError) as exc:
+        raise RanetError(f"{os.fspath(path)!r} is not a readable ONNX model: {exc}") from None
+    return {p.key: p.value for p in proto.metadata_props}

@@ -1,0 +1,79 @@
+"""ONNX export (:mod:`ranet.export`): round trip through onnxruntime, static and dynamic sizes, metadata."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from ranet.data import Normalization
+from ranet.detector import GraspDetector
+from ranet.errors import RanetError
+from ranet.export import MAP_NAMES, export_onnx, exportable, read_metadata
+from ranet.model import RanetConfig, build_model
+
+ort = pytest.importorskip("onnxruntime")
+pytest.importorskip("onnx")
+
+TOL = 1e-4
+
+
+@pytest.fixture(scope="module")
+def model():
+    torch.manual_seed(0)
+    m = build_model(RanetConfig(base_width=8))
+    with torch.no_grad():
+        m.train()
+        m(torch.randn(2, 4, 64, 64))
+    return m.eval()
+
+
+def _session(path):
+    return ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+
+
+def test_exportable_graph_is_the_same_function(model):
+    x = torch.randn(1, 4, 64, 48)
+    with torch.no_grad():
+        ref = torch.cat(list(model(x)), dim=1)
+        torch.testing.assert_close(exportable(model)(x), ref, atol=1e-5, rtol=1e-4)
+
+
+def test_export_round_trips_through_onnxruntime(model, tmp_path):
+    path = export_onnx(model, tmp_path / "m.onnx", normalization=Normalization(size=64))
+    sess = _session(path)
+    det = GraspDetector(model, precision="fp32")
+    for shape in ((1, 4, 64, 64), (2, 4, 96, 96), (1, 4, 64, 128)):  # dynamic: batch, height, width
+        x = torch.randn(*shape, generator=torch.Generator().manual_seed(sum(shape)))
+        out = sess.run(["maps"], {"input": x.numpy()})[0]
+        assert out.shape == (shape[0], 4, *shape[2:])
+        assert np.abs(out - det.forward(x).numpy()).max() <= TOL
+
+
+def test_static_export_fixes_the_input(model, tmp_path):
+    path = export_onnx(model, tmp_path / "s.onnx", opset=18, dynamic_size=False, normalization=Normalization(size=64))
+    sess = _session(path)
+    assert sess.get_inputs()[0].shape == [1, 4, 64, 64]
+    x = torch.randn(1, 4, 64, 64)
+    out = sess.run(None, {"input": x.numpy()})[0]
+    assert np.abs(out - GraspDetector(model, precision="fp32").forward(x).numpy()).max() <= TOL
+
+
+def test_metadata_holds_the_normalization(model, tmp_path):
+    norm = Normalization(size=64)
+    meta = read_metadata(export_onnx(model, tmp_path / "m.onnx", normalization=norm))
+    assert Normalization.from_dict(json.loads(meta["ranet.normalization"])) == norm
+    assert RanetConfig.from_dict(json.loads(meta["ranet.model"])) == model.config
+    assert meta["ranet.outputs"].split(",") == list(MAP_NAMES)
+
+
+def test_export_errors(model, tmp_path):
+    with pytest.raises(RanetError, match="opset must be an integer from"):
+        export_onnx(model, tmp_path / "m.onnx", opset=5)
+    with pytest.raises(RanetError, match="does not exist"):
+        export_onnx(model, tmp_path / "missing" / "m.onnx")
+    with pytest.raises(RanetError, match="does not exist"):
+        export_onnx(tmp_path / "no_checkpoint", tmp_path / "m.onnx")
+    (tmp_path / "bad.onnx").write_bytes(b"not a model")
+    with pytest.raises(RanetError, match="not a readable ONNX model"):
+        read_metadata(tmp_path / "bad.onnx")
