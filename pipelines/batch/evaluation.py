@@ -22,7 +22,7 @@ from pipelines.batch.errors import BatchError
 from pipelines.batch.plots import plot_success
 from pipelines.batch.runner import BACKENDS, RAY_HINT, Batch, Job, run_jobs
 from pipelines.batch.stats import summarize
-from pipelines.common.files import ensure_writable_dir, write_json_atomic
+from pipelines.common.files import ensure_writable_dir, folder_lock, write_json_atomic
 from pipelines.common.flags import flag
 from pipelines.picking import RoundConfig, log_file_name, make_planner
 
@@ -81,6 +81,11 @@ def evaluate(cfg: EvaluateConfig, on_round: Callable[[dict, list[dict]], None] |
     """
     warn = warn or (lambda _msg: None)
     out = ensure_writable_dir(cfg.out)
+    with folder_lock(out, "evaluate", BatchError):
+        return _evaluate(cfg, out, on_round, warn, on_start)
+
+
+def _evaluate(cfg: EvaluateConfig, out: str, on_round, warn, on_start) -> dict:
     make_planner(cfg.round.planner, cfg.round.checkpoint, cfg.round)  # a bad checkpoint fails here, first
     log_dir = ensure_writable_dir(os.path.join(os.path.abspath(out), LOG_DIR)) if cfg.log else None
     path = os.path.join(out, EPISODES_FILE)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 from pipelines.batch.errors import BatchError
 from pipelines.errors import PipelineError
-from pipelines.picking import RoundConfig, run_round
+from pipelines.picking import RoundConfig, make_planner, run_round
 from ranet.errors import RanetError
 from robot.errors import RobotError
 from scenes.errors import SceneError
@@ -42,13 +42,36 @@ def _init_worker(workers: int) -> None:
     torch.set_num_threads(max(1, (os.cpu_count() or 1) // workers))
 
 
+_PLANNERS: dict = {}  # this process's planners, built once: a worker imports, loads the network once, then plays
+
+
+def _checkpoint_stamp(path: str | None) -> float | None:
+    try:
+        return os.path.getmtime(path) if path else None
+    except OSError:
+        return None
+
+
+def planner_for(cfg: RoundConfig):
+    """The planner of ``cfg``, built once per process and reused by every later round with the same planner and
+    checkpoint (planners keep nothing of a round; a custom ``module:factory`` sees each round's config, so it
+    is built anew)."""
+    if ":" in cfg.planner:
+        return None
+    key = (cfg.planner, cfg.checkpoint, _checkpoint_stamp(cfg.checkpoint))
+    if key not in _PLANNERS:
+        _PLANNERS.clear()  # one network at a time in memory
+        _PLANNERS[key] = make_planner(cfg.planner, cfg.checkpoint, cfg)
+    return _PLANNERS[key]
+
+
 def _run_one(cfg: RoundConfig, log_path: str | None = None, tries: int = 0, in_worker: bool = False) -> dict:
     """Run one round; returns ``{"ok": episode}``, ``{"error": line}`` or ``{"fatal": line}`` (a user error).
 
     ``tries``: how many times this round already failed; ``in_worker``: True in a pool process or Ray task.
     """
     try:
-        return {"ok": run_round(cfg, log_path=log_path).to_dict()}
+        return {"ok": run_round(cfg, log_path=log_path, planner=planner_for(cfg)).to_dict()}
     except USER_ERRORS as exc:
         return {"fatal": str(exc)}
     except Exception as exc:

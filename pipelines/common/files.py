@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 
@@ -74,6 +75,34 @@ def relative_path(path: str | os.PathLike, start: str | os.PathLike | None = Non
     if full == start or full.startswith(start + os.sep):
         return os.path.relpath(full, start)
     return path
+
+
+@contextlib.contextmanager
+def folder_lock(folder: str | os.PathLike, what: str, error: type[Exception] = PipelineError):
+    """Hold an exclusive lock on ``folder`` (its ``.lock`` file) while the block runs: a second writer pointed
+    at the same folder is refused with ``error`` at once instead of interleaving its lines with the first's.
+    The lock dies with its process (``flock``), so a killed run never leaves a folder locked."""
+    import fcntl
+
+    path = os.path.join(os.fspath(folder), ".lock")
+    f = open(path, "a+")
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        f.seek(0)
+        holder = f.read().strip() or "another process"
+        f.close()
+        raise error(f"{os.fspath(folder)!r} is being written by another {what} ({holder}); wait for it to finish "
+                    "or use another output folder") from None
+    f.seek(0)
+    f.truncate()
+    f.write(f"{what}, pid {os.getpid()}")
+    f.flush()
+    try:
+        yield path
+    finally:
+        fcntl.flock(f, fcntl.LOCK_UN)
+        f.close()
 
 
 def _json_default(o):

@@ -31,7 +31,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from pipelines.common.files import ensure_writable_dir, write_json_atomic
+from pipelines.common.files import ensure_writable_dir, folder_lock, write_json_atomic
 from pipelines.dataset.errors import DatasetError
 from scenes.noise import stereo_like_depth
 
@@ -187,6 +187,11 @@ def make_dataset(cfg: DatasetConfig, on_scene: Callable[[dict, int], None] | Non
     scene (``done``: scenes labelled so far, resumed ones included).
     """
     out = ensure_writable_dir(cfg.out)
+    with folder_lock(out, "make_dataset", DatasetError):
+        return _make_dataset(cfg, out, on_scene, on_start)
+
+
+def _make_dataset(cfg: DatasetConfig, out: str, on_scene, on_start) -> dict:
     index_path = os.path.join(out, INDEX)
     scenes: dict[str, dict] = {}
     if os.path.isfile(index_path):

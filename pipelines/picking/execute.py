@@ -117,10 +117,13 @@ class GraspExecutor:
         return Motion(dataclasses.replace(g, width_m=opening), *qs)
 
     def motions(self, candidates: list[GraspPose], q_obs: np.ndarray, t: dict | None = None,
-                rejected: dict | None = None, skip: Callable[[GraspPose], bool] | None = None):
-        """Executable motions of ``candidates`` in the order the closed loop prefers them, as (index, Motion):
-        first every candidate whose planned opening (or ``WIDEN_STEP_M`` more) is free, in the planner's order;
-        then those that only fit with the gripper fully open (a full opening sweeps wide and pushes neighbours).
+                rejected: dict | None = None, skip: Callable[[GraspPose], bool] | None = None,
+                prefer_narrow: bool = False):
+        """Executable motions of ``candidates`` as (index, Motion), in the planner's order, each with the
+        narrowest free opening (planned, ``WIDEN_STEP_M`` more, or fully open). ``prefer_narrow`` yields first
+        every candidate whose planned opening (or a little more) is free, then those that only fit fully open
+        (the sim-oracle's look-ahead order; for the network's candidates it costs grasp success: a lower-ranked
+        candidate at a narrow opening is worse than the best one fully open, measured on 200 ``single`` rounds).
         ``rejected`` counts why the others were dropped; ``skip(g)`` drops a candidate before any IK."""
         rejected = rejected if rejected is not None else {}
 
@@ -138,8 +141,13 @@ class GraspExecutor:
                 continue
             opening = self._opening(g, qs[1], False)
             if opening is None:
-                wide.append((i, g, qs))
-                continue
+                if prefer_narrow:
+                    wide.append((i, g, qs))
+                    continue
+                opening = self._opening(g, qs[1], True)
+                if opening is None:
+                    reject(Failure.COLLISION.value)
+                    continue
             yield i, Motion(dataclasses.replace(g, width_m=opening), *qs)
         for i, g, qs in wide:
             opening = self._opening(g, qs[1], True)

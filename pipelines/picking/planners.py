@@ -28,8 +28,6 @@ from scenes.camera import (
     deproject_image,
     image_angle_to_world_yaw,
     mask_extent,
-    project,
-    world_yaw_to_image_angle,
     wrap_half_pi,
 )
 from scenes.scene import TABLE_TOP_Z, WORKSPACE_CENTER, WORKSPACE_SIZE, Scene
@@ -246,11 +244,6 @@ class RanetPlanner:
                 add(u, v, angle, width_px, float(g.quality))
         if self.refine:
             self._fallbacks(peaks, maps, depth, frame, add)
-            # Grasps whose fingers would land on something (seen in the depth image) go last, in their order.
-            heights = deproject_image(depth, frame.K, frame.T_world_cam)[..., 2]
-            clear = [fingers_clear(heights, frame, g) for g in out]
-            out = [g for g, c in zip(out, clear, strict=True) if c] + [g for g, c in zip(out, clear, strict=True)
-                                                                        if not c]
         return PlanResult(out, PlanMaps(f.quality, f.angle, f.width_px), {"below table": below} if below else {})
 
     def _fallbacks(self, peaks, maps, depth, frame, add) -> None:
@@ -309,33 +302,6 @@ class RanetPlanner:
         yaw = image_angle_to_world_yaw(angle, frame.T_world_cam)
         return GraspPose(np.array([p[0], p[1], tcp_height_for(p[2])]), yaw, opening, quality,
                          {"u": u, "v": v, "angle": angle, "width_px": width_px})
-
-
-FINGER_LANDING_M = (0.003, 0.009)  # [m] beyond the half opening: where the fingertips come down
-JAW_SPAN_M = (-0.008, 0.0, 0.008)  # [m] along the jaw: points across the pads' width
-LANDING_MARGIN_M = 0.002  # [m] a surface this close below the TCP at a landing point blocks the finger
-
-
-def fingers_clear(heights: np.ndarray, frame: RgbdFrame, g: GraspPose) -> bool:
-    """Do both fingers of ``g`` come down on free space? From the depth image only (``heights``: world z [m]
-    of every pixel): the surface where each fingertip lands must lie below the TCP (as the dataset's labels
-    require)."""
-    H, W = heights.shape
-    (u, v), = project(np.asarray(g.position, dtype=float)[None], frame.K, frame.T_world_cam)
-    a = world_yaw_to_image_angle(float(g.yaw), frame.T_world_cam)
-    du, dv = math.cos(a), -math.sin(a)  # closing direction in the image
-    ju, jv = -dv, du  # jaw direction
-    z_tcp = float(g.position[2])
-    m_per_px = (float(frame.T_world_cam[2, 3]) - z_tcp) / float(frame.K[0, 0])
-    for sgn in (1.0, -1.0):
-        for off in FINGER_LANDING_M:
-            r = (g.width_m / 2 + off) / m_per_px
-            for j in JAW_SPAN_M:
-                x = int(round(u + sgn * r * du + j / m_per_px * ju))
-                y = int(round(v + sgn * r * dv + j / m_per_px * jv))
-                if 0 <= x < W and 0 <= y < H and heights[y, x] > z_tcp - LANDING_MARGIN_M:
-                    return False
-    return True
 
 
 def refine_grasp(above: np.ndarray, u: float, v: float, angle: float, width_px: float, margin_px: float,

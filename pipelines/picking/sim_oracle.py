@@ -44,7 +44,7 @@ class SimOraclePlanner:
         rejected = {k: own.rejected.get(k, 0) + net.rejected.get(k, 0) for k in {**own.rejected, **net.rejected}}
         q_obs = self.executor.arm.q()
         executed = 0
-        for i, mo in self.executor.motions(candidates, q_obs):
+        for i, mo in self.executor.motions(candidates, q_obs, prefer_narrow=True):
             executed += 1
             self.lookaheads += 1
             if self.executor.shadow().execute(mo).success:

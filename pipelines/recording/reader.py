@@ -1,4 +1,9 @@
-"""The reader of episode logs (:func:`read_log`): tolerant of a truncated tail, strict about what is not a log."""
+"""The reader of episode logs (:func:`read_log`): tolerant of a truncated tail, strict about what is not a log.
+
+Besides what replay needs (steps, resets, events), it keeps what the video overlays draw: the grasp candidates
+(``/grasps/candidates``), the quality maps (``/ranet/quality``), the camera calibration and the chosen poses
+(``/grasp/chosen``). Logs without those topics (older ones, planners without maps) read with empty lists.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +11,7 @@ import base64
 import io
 import json
 import os
+import re
 import struct
 from dataclasses import dataclass, field
 
@@ -47,6 +53,52 @@ class ResetRecord:
 
 
 @dataclass
+class CandidateBox:
+    """One grasp candidate of ``/grasps/candidates``: its rectangle in the logged image [px] and its label."""
+
+    rank: int
+    corners: np.ndarray  # (4, 2) (u, v) in the pixels of the logged /camera/rgb image
+    label: str = ""
+    quality: float | None = None
+
+
+@dataclass
+class CandidateSet:
+    """The candidates of one plan (best first)."""
+
+    time: float  # [s] sim time of the observation they were planned on
+    seq: int  # position of the message in the file (orders it against /events)
+    boxes: list[CandidateBox] = field(default_factory=list)
+
+
+@dataclass
+class MapRecord:
+    time: float  # [s] sim time
+    seq: int
+    data: np.ndarray  # float32 H x W
+
+
+@dataclass
+class Calibration:
+    K: np.ndarray  # 3 x 3 [px]
+    width: int
+    height: int
+    frame_id: str  # e.g. "overhead_optical"
+
+    @property
+    def camera(self) -> str:
+        """The name of the MuJoCo camera the images come from."""
+        return self.frame_id[:-len("_optical")] if self.frame_id.endswith("_optical") else self.frame_id
+
+
+@dataclass
+class PoseRecord:
+    time: float  # [s] sim time
+    position: np.ndarray  # (3,) [m] in the world
+    orientation_xyzw: np.ndarray  # (4,) Foxglove order
+
+
+@dataclass
 class EpisodeLog:
     """What :func:`read_log` recovers from one file."""
 
@@ -61,6 +113,11 @@ class EpisodeLog:
     end: dict | None = None
     topics: dict = field(default_factory=dict)  # topic -> message count
     truncated: str | None = None  # why reading stopped early, None for a complete file
+    event_seq: list[int] = field(default_factory=list)  # position in the file of each event (see CandidateSet.seq)
+    candidates: list[CandidateSet] = field(default_factory=list)
+    quality_maps: list[MapRecord] = field(default_factory=list)
+    calibration: Calibration | None = None  # the last /camera/calibration
+    chosen: list[PoseRecord] = field(default_factory=list)
 
     def load_model(self):
         mj = _mj()
@@ -72,7 +129,7 @@ class EpisodeLog:
 def read_log(path) -> EpisodeLog:
     """Read an episode log, tolerating a truncated tail (``EpisodeLog.truncated`` says why it stopped)."""
     from mcap.exceptions import McapError
-    from mcap.records import Attachment, Channel, Footer, Message, Metadata
+    from mcap.records import Attachment, Channel, Footer, Message, Metadata, Schema
     from mcap.stream_reader import StreamReader
 
     path = os.fspath(path)
@@ -91,6 +148,11 @@ def read_log(path) -> EpisodeLog:
     steps: list[StepRecord] = []
     resets: list[ResetRecord] = []
     events: list[dict] = []
+    views = _ViewTopics()
+    schemas: dict[int, Schema] = {}
+    channel_schema: dict[int, int] = {}
+    seq = 0
+    t0_ns: int | None = None
     truncated = None
     footer = False
     n_in = n_state = nu = None
@@ -99,16 +161,25 @@ def read_log(path) -> EpisodeLog:
             if isinstance(rec, Message):
                 topic = channels.get(rec.channel_id)
                 topics[topic] = topics.get(topic, 0) + 1
+                seq += 1
                 if topic == STEP_TOPIC:
                     steps.append(_decode_step(rec.data, nu, n_state, n_in))
+                    if t0_ns is None:
+                        t0_ns = rec.log_time - int(round(steps[-1].time * 1e9))
                 elif topic == RESET_TOPIC:
                     d = json.loads(rec.data)
                     resets.append(ResetRecord(int(d["step"]), float(d["time"]), str(d["reason"]),
                                               np.frombuffer(base64.b64decode(d["state_b64"]), dtype="<f8").copy()))
                 elif topic == "/events":
                     events.append(json.loads(rec.data))
+                    views.event_seq.append(seq)
+                elif topic in _VIEW_TOPICS:
+                    views.add(topic, schemas.get(channel_schema.get(rec.channel_id)), rec.data, rec.log_time, seq)
+            elif isinstance(rec, Schema):
+                schemas[rec.id] = rec
             elif isinstance(rec, Channel):
                 channels[rec.id] = rec.topic
+                channel_schema[rec.id] = rec.schema_id
                 if rec.topic == STEP_TOPIC:
                     nu, n_state = int(rec.metadata["nu"]), int(rec.metadata["n_state"])
                     n_in = int(rec.metadata["n_input"])
@@ -117,6 +188,7 @@ def read_log(path) -> EpisodeLog:
                     meta = dict(rec.metadata)
                 elif rec.name == "replay":
                     replay = dict(rec.metadata)
+                    t0_ns = _int_or_none(replay.get("t0_ns"))
                 elif rec.name == "episode_end":
                     end = dict(rec.metadata)
             elif isinstance(rec, Attachment):
@@ -135,7 +207,91 @@ def read_log(path) -> EpisodeLog:
     if not replay or replay.get("format") != FORMAT:
         raise LogError(f"{path}: an MCAP file, but not a ranet-grasp episode log (no '{FORMAT}' replay metadata)")
     meta = {k: _maybe_json(v) for k, v in meta.items()}
-    return EpisodeLog(path, meta, replay, mjb, init, steps, resets, events, end, topics, truncated)
+    log = EpisodeLog(path, meta, replay, mjb, init, steps, resets, events, end, topics, truncated)
+    views.finish(log, t0_ns or 0)
+    return log
+
+
+def _int_or_none(v) -> int | None:
+    try:
+        return int(v)
+    except (TypeError, ValueError):
+        return None
+
+
+_VIEW_TOPICS = ("/grasps/candidates", "/ranet/quality", "/camera/calibration", "/grasp/chosen")
+_LABEL = re.compile(r"#(\d+)(?:\s+q=([-+0-9.eE]+))?")
+
+
+class _ViewTopics:
+    """Decodes the protobuf messages the overlays need, with the classes built from the file's own schemas.
+
+    A message that does not decode is skipped (the log still replays); without the protobuf package none is.
+    """
+
+    def __init__(self):
+        self.event_seq: list[int] = []
+        self._classes: dict[int, object] = {}
+        self._raw: list[tuple[str, object, int, int]] = []  # topic, message, log_time, seq
+
+    def _cls(self, schema):
+        if schema is None or schema.encoding != "protobuf":
+            return None
+        if schema.id not in self._classes:
+            try:
+                from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+                pool = descriptor_pool.DescriptorPool()
+                for fd in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
+                    pool.Add(fd)
+                self._classes[schema.id] = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+            except Exception:  # no protobuf package, or a schema it cannot load: no overlays from this topic
+                self._classes[schema.id] = None
+        return self._classes[schema.id]
+
+    def add(self, topic: str, schema, data: bytes, log_time: int, seq: int) -> None:
+        cls = self._cls(schema)
+        if cls is None:
+            return
+        try:
+            self._raw.append((topic, cls.FromString(data), log_time, seq))
+        except Exception:  # a message that does not decode is left out
+            return
+
+    def finish(self, log: EpisodeLog, t0_ns: int) -> None:
+        log.event_seq = list(self.event_seq)
+        for topic, msg, log_time, seq in self._raw:
+            t = (log_time - t0_ns) / 1e9
+            try:
+                if topic == "/grasps/candidates":
+                    log.candidates.append(CandidateSet(t, seq, _boxes(msg)))
+                elif topic == "/ranet/quality" and msg.encoding == "32FC1":
+                    a = np.frombuffer(msg.data, dtype="<f4")
+                    a = a[: msg.height * msg.width] if msg.step == 4 * msg.width else a
+                    log.quality_maps.append(MapRecord(t, seq, a.reshape(msg.height, msg.width).copy()))
+                elif topic == "/camera/calibration" and len(msg.K) == 9:
+                    log.calibration = Calibration(np.array(msg.K, dtype=float).reshape(3, 3), int(msg.width),
+                                                  int(msg.height), str(msg.frame_id))
+                elif topic == "/grasp/chosen":
+                    p, o = msg.pose.position, msg.pose.orientation
+                    log.chosen.append(PoseRecord(t, np.array([p.x, p.y, p.z]), np.array([o.x, o.y, o.z, o.w])))
+            except (ValueError, AttributeError):  # a malformed message is left out
+                continue
+
+
+def _boxes(msg) -> list[CandidateBox]:
+    out = []
+    texts = list(msg.texts)
+    for i, pa in enumerate(msg.points):
+        pts = np.array([(q.x, q.y) for q in pa.points], dtype=float)
+        if pts.shape != (4, 2):
+            continue
+        label = texts[i].text if len(texts) == len(msg.points) else ""
+        m = _LABEL.search(label)
+        rank = int(m.group(1)) if m else i
+        quality = float(m.group(2)) if m and m.group(2) else None
+        out.append(CandidateBox(rank, pts, label, quality))
+    return out
 
 
 def _maybe_json(v: str):

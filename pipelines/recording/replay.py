@@ -1,4 +1,4 @@
-"""Replaying episode logs: bit-exact re-simulation (:func:`verify`), re-rendered video, a text summary."""
+"""Replaying episode logs: bit-exact re-simulation (:func:`verify`) and a text summary (videos: :mod:`.video`)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipelines.common.files import ensure_writable_dir
 from pipelines.recording.errors import LogError
 from pipelines.recording.reader import EpisodeLog
 
@@ -110,65 +109,6 @@ def verify(log: EpisodeLog, tolerance: float = 0.0) -> VerifyResult:
             res.resets += 1
     res.ok = res.first_mismatch_step is None
     return res
-
-
-def render_video(log: EpisodeLog, out: str, camera: str = DEFAULT_CAMERA, fps: float = 25.0, width: int = 640,
-                 height: int = 480) -> int:
-    """Re-render the logged states from ``camera`` into ``out`` (mp4v); returns the number of frames."""
-    import cv2
-    import mujoco as mj
-
-    from scenes.camera import camera_id
-
-    if not fps > 0:
-        raise LogError(f"--fps must be positive, got {fps}")
-    m = log.load_model()
-    if m.ncam == 0:
-        raise LogError(f"{log.path}: the model has no cameras to render from")
-    cam = camera_id(m, camera)
-    w = min(int(width), int(m.vis.global_.offwidth))
-    h = min(int(height), int(m.vis.global_.offheight))
-    w, h = w - w % 2, h - h % 2
-    if w < 2 or h < 2:
-        raise LogError(f"video size {width}x{height} is too small")
-    ensure_writable_dir(os.path.dirname(os.path.abspath(out)))
-    d = mj.MjData(m)
-    step_sig, input_sig, full_sig = _sigs(log)
-    _initial(log, mj, m, d, full_sig)
-    resets = _resets_by_step(log)
-    writer = cv2.VideoWriter(out, cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (w, h))
-    if not writer.isOpened():
-        raise LogError(f"cannot write video {out!r} (OpenCV could not open an mp4v writer)")
-    renderer = mj.Renderer(m, h, w)
-    n = 0
-    period = 1.0 / float(fps)
-
-    def emit():
-        nonlocal n
-        mj.mj_forward(m, d)
-        renderer.update_scene(d, camera=cam)
-        writer.write(cv2.cvtColor(renderer.render(), cv2.COLOR_RGB2BGR))
-        n += 1
-
-    try:
-        next_t = float(d.time)
-        emit()
-        next_t += period
-        for rec in log.steps:
-            if rec.inputs is not None:
-                mj.mj_setState(m, d, rec.inputs, input_sig)
-            if rec.state is not None:
-                mj.mj_setState(m, d, rec.state, step_sig)
-            d.time = rec.time
-            for r in resets.get(rec.step, []):
-                mj.mj_setState(m, d, r.state, full_sig)
-            while float(d.time) >= next_t - 1e-9:
-                emit()
-                next_t += period
-    finally:
-        renderer.close()
-        writer.release()
-    return n
 
 
 def summary_lines(log: EpisodeLog) -> list[str]:

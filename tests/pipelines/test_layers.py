@@ -7,7 +7,7 @@ import pathlib
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[2] / "pipelines"
-SUBPACKAGES = ("picking", "recording", "batch", "dataset", "study", "common")
+SUBPACKAGES = ("picking", "recording", "batch", "dataset", "study", "common", "fuzzing")
 LIBRARY_FILES = sorted(p for sub in SUBPACKAGES for p in (ROOT / sub).glob("*.py"))
 ENTRY_POINTS = sorted(p for p in ROOT.glob("*.py") if not p.name.startswith("_") and p.name != "errors.py")
 
@@ -45,11 +45,12 @@ def test_each_subpackage_error_derives_from_the_pipelines_base():
     from pipelines.batch import BatchError
     from pipelines.dataset import DatasetError
     from pipelines.errors import PipelineError
+    from pipelines.fuzzing import FuzzError
     from pipelines.picking import PickingError
     from pipelines.recording import LogError
     from pipelines.study import StudyError
 
-    for err in (BatchError, DatasetError, PickingError, LogError, StudyError):
+    for err in (BatchError, DatasetError, PickingError, LogError, StudyError, FuzzError):
         assert issubclass(err, PipelineError) and err is not PipelineError
         assert issubclass(err, USER_ERRORS)
 

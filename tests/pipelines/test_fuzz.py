@@ -1,0 +1,158 @@
+"""Fuzzing the entry points: mutators, the runner's judgement, and a small campaign over every kind with zero
+tracebacks, hangs, crashes and half-written files (``python -m pipelines.fuzz``, run in a fresh process)."""
+
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from pipelines.fuzzing import COMMANDS, FAILURES, KINDS, OUTCOMES, Case, classify, mutate, run_case
+from pipelines.fuzzing import mutators as mu
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+CASES_PER_KIND = 50  # about 0.1-0.2 s a case on one core: the five kinds take ~20 s with two workers
+SEED = 0
+
+
+def _env() -> dict:
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env["MUJOCO_GL"] = "egl"
+    return env
+
+
+# -- mutators ------------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", sorted(mu.ALL))
+def test_every_mutator_is_a_function_of_its_generator(name):
+    data = (b'{"a": [1, 2.5, -3e4], "b": "text"}\nline two 7\n' * 20)
+    a = mu.ALL[name](data, np.random.default_rng([1, 2]))
+    b = mu.ALL[name](data, np.random.default_rng([1, 2]))
+    assert a == b and isinstance(a[0], bytes) and a[1]
+    outs = {mu.ALL[name](data, np.random.default_rng(s))[0] for s in range(8)}
+    assert len(outs) > 1 and any(o != data for o in outs), name
+
+
+def test_mutate_names_the_mutator_and_what_it_did():
+    out, what = mutate(b"0123456789" * 10, np.random.default_rng(0), mu.BINARY)
+    assert what.split(":")[0] in mu.BINARY and any(ch.isdigit() for ch in what)
+
+
+def test_mcap_records_are_found_and_swapped(tmp_path):
+    from pipelines.fuzzing.seeds import record_tiny_log, rewrite_unchunked
+
+    log = tmp_path / "tiny.mcap"
+    record_tiny_log(str(log))
+    rewrite_unchunked(str(log), str(tmp_path / "plain.mcap"))
+    raw = (tmp_path / "plain.mcap").read_bytes()
+    spans = mu.mcap_record_spans(raw)
+    assert len(spans) > 100 and spans[0][0] == 8 and sum(n for _, n, _ in spans) == len(raw) - 16
+    out, what = mu.swap_records(raw, np.random.default_rng(3))
+    assert out != raw and "record" in what
+
+
+def test_json_values_are_replaced_at_any_depth():
+    data = json.dumps({"model": {"base_width": 8, "arch": "ranet"}, "size": 224}).encode()
+    seen = {mu.mutate_json_value(data, np.random.default_rng(s))[1].split(" = ")[0] for s in range(60)}
+    assert any("model/base_width" in s for s in seen) and any(s.endswith(" size") for s in seen)
+
+
+# -- the case table and the runner ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", sorted(COMMANDS))
+def test_the_args_table_has_every_flag_of_each_parser(name):
+    import importlib
+
+    cmd = COMMANDS[name]
+    parser = importlib.import_module(cmd.module).build_parser()
+    real = {o for a in parser._actions for o in a.option_strings if o not in ("-h", "--help")}
+    table = {f.name for f in cmd.flags}
+    assert table == real, f"{cmd.module}: missing {sorted(real - table)}, unknown {sorted(table - real)}"
+
+
+def _case(tmp_path, what: str, **kw) -> Case:
+    d = tmp_path / what
+    d.mkdir()
+    return Case("args", 0, 0, "tests.pipelines.fuzz_targets", [what], f"target {what}", workdir=str(d), **kw)
+
+
+@pytest.mark.parametrize("what, outcome", [
+    ("ok", "success"), ("warn", "warning"), ("user", "user_error"), ("two-lines", "noisy_error"),
+    ("c-noise", "noisy_error"), ("traceback", "traceback"), ("hang", "hang"), ("crash", "crash"),
+    ("tmp", "half_written"), ("exit3", "bad_exit"), ("usage", "noisy_error"),
+])
+def test_the_runner_judges_each_outcome(tmp_path, what, outcome):
+    from pipelines._cli import run_cli
+
+    res = run_case(_case(tmp_path, what), run_cli, time_limit_s=3.0)
+    assert res.outcome == outcome, (res.outcome, res.rc, res.stderr)
+    assert res.failed == (outcome in FAILURES)
+    if outcome == "hang":
+        assert 3.0 <= res.wall_s < 10
+
+
+def test_an_output_left_by_a_failed_command_is_half_written(tmp_path):
+    case = _case(tmp_path, "user", outputs=[str(tmp_path / "user" / "out.json")])
+    (tmp_path / "user" / "out.json").write_text("{")
+    assert classify(case, 2, False, None, "error: x\n", ["out.json"]) == "half_written"
+    assert classify(case, 1, False, None, "", []) == "bad_exit"
+    assert classify(Case("mcap", 0, 0, "m", [], "", exit_1_ok=True), 1, False, None, "", []) == "mismatch"
+
+
+# -- a campaign over every kind ------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def campaign(tmp_path_factory):
+    d = tmp_path_factory.mktemp("fuzz")
+    out = d / "fuzz.json"
+    r = subprocess.run([sys.executable, "-m", "pipelines.fuzz", "--kind", "all", "--cases", str(CASES_PER_KIND),
+                        "--seed", str(SEED), "--json", str(out), "--workers", "2", "--no-progress",
+                        "--keep-failures", str(d / "failures")],
+                       capture_output=True, text=True, timeout=900, env=_env(), cwd=ROOT)
+    assert out.is_file(), r.stderr[-3000:]
+    return json.loads(out.read_text()), r
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_fuzzed_inputs_never_give_a_traceback_a_hang_or_a_half_written_file(campaign, kind):
+    report, _ = campaign
+    k = report["kinds"][kind]
+    assert k["cases"] == CASES_PER_KIND and sum(k["outcomes"].values()) == CASES_PER_KIND
+    bad = {o: k["outcomes"][o] for o in FAILURES if k["outcomes"][o]}
+    assert not bad, json.dumps({"failed": bad, "signatures": k["failure_signatures"],
+                                "first": k["first_failures"][:2]}, indent=1)[:6000]
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_each_kind_reaches_both_valid_runs_and_user_errors(campaign, kind):
+    k = campaign[0]["kinds"][kind]["outcomes"]
+    assert k["success"] + k["warning"] + k["mismatch"] > 0 and k["user_error"] > 0, k
+
+
+def test_the_report_is_complete_and_names_no_absolute_path(campaign):
+    report, r = campaign
+    assert set(report["totals"]) == set(OUTCOMES) and report["failed"] == sum(report["totals"][o] for o in FAILURES)
+    assert r.returncode == (1 if report["failed"] else 0), r.stderr[-2000:]
+    text = json.dumps(report)
+    for prefix in ('"/home/', '"/work/', '"/tmp/', '"/root/'):
+        assert prefix not in text
+    assert "| all |" in r.stdout
+
+
+def test_one_case_is_reproduced_by_its_seed_and_index(campaign, tmp_path):
+    report, _ = campaign
+    seeds = tmp_path / "seeds"
+    runs = []
+    for _ in range(2):
+        r = subprocess.run([sys.executable, "-m", "pipelines.fuzz", "--kind", "checkpoint", "--seed", str(SEED),
+                            "--case", "3", "--seeds", str(seeds)], capture_output=True, text=True, timeout=300,
+                           env=_env(), cwd=ROOT)
+        lines = r.stdout.splitlines()
+        assert lines and lines[0].startswith("checkpoint#3: "), r.stdout + r.stderr[-2000:]
+        runs.append((lines[0].split(" (")[0], [ln for ln in lines if ln.strip().startswith("mutation:")]))
+    assert runs[0] == runs[1] and runs[0][1], runs
