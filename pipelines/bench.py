@@ -3,7 +3,9 @@
 Measures, in one run: RANET-RGBD and the two baselines (fp32 and bf16 channels-last, median and p90 latency),
 the agreement of bf16's best grasp with fp32's on rendered scenes, FLOPs of one forward pass against a bf16
 matmul peak measured in the same run, IK and trajectory planning time, simulation steps per second, one clutter
-round's wall time, and the batch evaluator's speed-up with 2 workers over 1.
+round's wall time, and the batch evaluator's speed-up with 2 workers over 1. Every installed inference runtime
+(torch fp32 / bf16, onnxruntime, OpenVINO fp32 / bf16: ``pip install -e '.[runtimes]'``) is timed side by side and
+its best grasp compared with torch fp32's on the same rendered scenes.
 
 Examples::
 

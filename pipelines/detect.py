@@ -6,6 +6,8 @@ Examples::
         --checkpoint runs/ranet_rgbd --json runs/ranet_rgbd/fresh.json
     python -m pipelines.detect --dataset data/sim --split object --checkpoint runs/ranet_rgbd/model.safetensors \
         --json object.json --precision fp32
+    python -m pipelines.detect --dataset data/sim --split object --checkpoint runs/ranet_rgbd \
+        --json object_ort.json --runtime onnxruntime
     python -m pipelines.detect --rgb scene_0_RGB.png --depth scene_0_perfect_depth.tiff \
         --checkpoint runs/ranet_rgbd --out fig8.png
 
@@ -24,6 +26,7 @@ from pipelines.study.detection import DetectConfig, detect, draw, score
 from ranet.data import DEPTH_FILES, FORMATS, SPLITS
 from ranet.detector import PRECISIONS
 from ranet.errors import RanetError
+from ranet.runtimes import RUNTIMES
 
 
 class _Parser(argparse.ArgumentParser):
@@ -46,6 +49,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="figure PNG for --rgb/--depth")
     p.add_argument("--precision", default="bf16", help=f"one of {', '.join(PRECISIONS)}")
     p.add_argument("--max-grasps", type=int, default=3)
+    p.add_argument("--runtime", default=None,
+                   help=f"inference runtime, one of {', '.join(RUNTIMES)} (default: torch_<precision>)")
     return p
 
 

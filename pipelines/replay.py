@@ -71,9 +71,19 @@ def replay(cfg: ReplayConfig) -> ReplayResult:
     if cfg.at_attempt is not None and not cfg.frame_png:
         raise LogError(f"--at-attempt {cfg.at_attempt} needs --frame-png OUT.png")
     log = read_log(cfg.log)
+    try:
+        out = _actions(cfg, log)
+    except LogError as exc:  # one line: what went wrong, and that the log is cut short if it is
+        if log.truncated is None:
+            raise
+        raise LogError(f"{exc} (the log is truncated: {log.truncated})") from None
     if log.truncated is not None:
         print(f"warning: {cfg.log} is truncated ({log.truncated}); replaying the {len(log.steps)} steps it holds",
               file=sys.stderr)
+    return out
+
+
+def _actions(cfg: ReplayConfig, log) -> ReplayResult:
     out = ReplayResult(log)
     if cfg.summary or not (cfg.video or cfg.verify or cfg.frame_png):
         print("\n".join(summary_lines(log)))

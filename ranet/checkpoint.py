@@ -16,7 +16,7 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 from torch import nn
 
-from ranet.data import Normalization
+from ranet.data import INPUTS, Normalization
 from ranet.errors import RanetError
 from ranet.model import RanetConfig, build_model
 
@@ -50,7 +50,8 @@ def resolve_paths(path: str | os.PathLike | None) -> tuple[str, str]:
     else:
         weights = path
     if not os.path.isfile(weights):
-        raise RanetError(f"checkpoint {weights!r} does not exist (expected a run folder holding "
+        what = "is not a file" if os.path.exists(weights) else "does not exist"
+        raise RanetError(f"checkpoint {weights!r} {what} (expected a run folder holding "
                          f"{WEIGHTS_NAME} or a .safetensors file)")
     folder = os.path.dirname(weights)
     stem = os.path.basename(weights)[: -len(".safetensors")] if weights.endswith(".safetensors") else ""
@@ -91,8 +92,16 @@ def read_config(cfg_path: str) -> tuple[RanetConfig, Normalization, dict]:
         raise RanetError(f"checkpoint config {cfg_path!r} is not valid JSON: {exc}") from None
     if not isinstance(meta, dict) or meta.get("format") != CHECKPOINT_FORMAT or "model" not in meta:
         raise RanetError(f"{cfg_path!r} is not a ranet checkpoint config (format {CHECKPOINT_FORMAT!r})")
-    return (RanetConfig.from_dict(meta["model"]), Normalization.from_dict(meta.get("normalization", {})),
-            meta.get("training", {}))
+    try:
+        config = RanetConfig.from_dict(meta["model"])
+        norm = Normalization.from_dict(meta.get("normalization", {}))
+    except RanetError as exc:
+        raise RanetError(f"checkpoint config {cfg_path!r}: {exc}") from None
+    if INPUTS[norm.input] != config.in_channels:
+        raise RanetError(f"checkpoint config {cfg_path!r}: normalization input {norm.input!r} has "
+                         f"{INPUTS[norm.input]} channels, the model takes {config.in_channels}")
+    training = meta.get("training", {})
+    return config, norm, training if isinstance(training, dict) else {}
 
 
 def load_state(weights: str) -> dict[str, torch.Tensor]:

@@ -25,7 +25,11 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 import os
+import re
+import sys
+import tempfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -40,6 +44,7 @@ FORMATS = ("jacquard", "cornell")
 SPLITS = ("image", "object", "all")
 INPUTS = {"d": 1, "rgb": 3, "rgbd": 4}
 DEPTH_FILES = ("perfect_depth", "stereo_depth")
+MIN_SIZE, MAX_SIZE = 8, 4096  # network input side [px]: the encoder halves it three times
 
 
 def jacquard_angle_to_image(theta_deg: float) -> float:
@@ -62,14 +67,23 @@ class Normalization:
     size: int = 224  # network input side [px]
 
     def __post_init__(self) -> None:
-        if self.input not in INPUTS:
+        if not isinstance(self.input, str) or self.input not in INPUTS:
             raise RanetError(f"unknown input {self.input!r}; choose one of {', '.join(INPUTS)}")
+        for name in ("depth_scale_m", "depth_clip"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and v > 0):
+                raise RanetError(f"normalization {name} must be a positive number, got {v!r}")
+        if (isinstance(self.size, bool) or not isinstance(self.size, int) or self.size % 8
+                or not MIN_SIZE <= self.size <= MAX_SIZE):
+            raise RanetError(f"input size must be a multiple of 8 in [{MIN_SIZE}, {MAX_SIZE}], got {self.size!r}")
 
     def to_dict(self) -> dict:
         return asdict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> Normalization:
+        if not isinstance(data, dict):
+            raise RanetError(f"normalization must be a JSON object, got {type(data).__name__}")
         try:
             return cls(**data)
         except TypeError as exc:
@@ -108,10 +122,43 @@ def fill_depth(depth: np.ndarray) -> np.ndarray:
     return d[tuple(idx)]
 
 
+_CV_LOG_PREFIX = re.compile(r"\[\s*\w+:\d+@[\d.]+\]\s+global\s+\S+\s+")
+
+
+def _decoded_quietly(path: str, flags: int) -> tuple[np.ndarray | None, str]:
+    """``cv2.imread`` with what its decoders write on stderr (libpng, libtiff, OpenCV's log) caught and
+    returned (raw), so a corrupt image is one error line rather than the decoder's own lines."""
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError, AttributeError):  # no stderr descriptor to redirect
+        saved = None
+    with tempfile.TemporaryFile() as said:
+        if saved is not None:
+            os.dup2(said.fileno(), 2)
+        try:
+            img = cv2.imread(path, flags)
+        except cv2.error as exc:
+            img, err = None, str(exc)
+        else:
+            err = ""
+        finally:
+            if saved is not None:
+                os.dup2(saved, 2)
+                os.close(saved)
+        said.seek(0)
+        text = said.read(16384).decode("utf-8", errors="replace")
+    return img, text + ("\n" + err if err else "")
+
+
 def _read_image(path: str, flags: int) -> np.ndarray:
-    img = cv2.imread(path, flags)
+    img, said = _decoded_quietly(path, flags)
     if img is None:
-        raise RanetError(f"cannot read image {path!r}")
+        why = " ".join(_CV_LOG_PREFIX.sub("", ln).strip() for ln in said.splitlines() if ln.strip())
+        raise RanetError(f"cannot read image {path!r}" + (f": {why[:200]}" if why else
+                                                         " (missing, unreadable or not an image)"))
+    if said:  # it decoded: let its warnings through, as before
+        sys.stderr.write(said)
     return img
 
 
@@ -126,13 +173,28 @@ def read_depth(path: str) -> np.ndarray:
     return fill_depth(d.astype(np.float32))
 
 
+def _text_lines(path: str) -> list[str]:
+    """The lines of a text label file; RanetError naming the file if it cannot be read as UTF-8 text."""
+    try:
+        with open(path, "rb") as f:
+            data = f.read()
+    except OSError as exc:
+        raise RanetError(f"cannot read {path!r}: {exc.strerror or exc}") from None
+    try:
+        return data.decode("utf-8").splitlines()
+    except UnicodeDecodeError as exc:
+        raise RanetError(f"{path}: not a text file (byte {exc.start} is not UTF-8)") from None
+
+
 def read_cornell_grasps(path: str) -> list[Grasp2D]:
     vals = []
-    with open(path) as f:
-        for line in f:
-            parts = line.split()
-            if len(parts) == 2:
+    for n, line in enumerate(_text_lines(path), 1):
+        parts = line.split()
+        if len(parts) == 2:
+            try:
                 vals.append([float(parts[0]), float(parts[1])])
+            except ValueError:
+                raise RanetError(f"{path}:{n}: expected 'x y' (two numbers), got {line.strip()[:80]!r}") from None
     out = []
     for i in range(0, len(vals) - len(vals) % 4, 4):
         rect = np.array(vals[i:i + 4])
@@ -143,16 +205,17 @@ def read_cornell_grasps(path: str) -> list[Grasp2D]:
 
 def read_jacquard_grasps(path: str) -> list[Grasp2D]:
     out = []
-    with open(path) as f:
-        for n, line in enumerate(f, 1):
-            line = line.strip()
-            if not line:
-                continue
-            try:
-                x, y, theta, opening, jaw = (float(v) for v in line.split(";")[:5])
-            except ValueError:
-                raise RanetError(f"{path}:{n}: expected 'x;y;theta;opening;jaw', got {line!r}") from None
-            out.append(Grasp2D((x, y), jacquard_angle_to_image(theta), opening, jaw))
+    for n, line in enumerate(_text_lines(path), 1):
+        line = line.strip()
+        if not line:
+            continue
+        try:
+            x, y, theta, opening, jaw = (float(v) for v in line.split(";")[:5])
+        except ValueError:
+            raise RanetError(f"{path}:{n}: expected 'x;y;theta;opening;jaw', got {line[:80]!r}") from None
+        if not all(math.isfinite(v) for v in (x, y, theta, opening, jaw)):
+            raise RanetError(f"{path}:{n}: expected finite numbers 'x;y;theta;opening;jaw', got {line[:80]!r}")
+        out.append(Grasp2D((x, y), jacquard_angle_to_image(theta), opening, jaw))
     return out
 
 
@@ -257,6 +320,8 @@ def split_entries(entries: list[Entry], split: str, seed: int = 0,
     train)."""
     if split not in SPLITS:
         raise RanetError(f"unknown split {split!r}; choose one of {', '.join(SPLITS)}")
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+        raise RanetError(f"the split seed must be an integer >= 0, got {seed!r}")
     if split == "all":
         return list(entries), list(entries)
     rng = np.random.default_rng(seed)

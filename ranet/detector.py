@@ -2,6 +2,8 @@
 
 ``precision="bf16"`` runs the network channels-last under ``torch.autocast("cpu", torch.bfloat16)`` (the AMX
 units of recent Xeons); ``"fp32"`` is the reference. In both, batch norms are folded into the convolutions.
+``runtime`` picks another inference engine (:mod:`ranet.runtimes`: ``torch_fp32``, ``torch_bf16``,
+``onnxruntime``, ``openvino``, ``openvino_bf16``); without it the runtime is ``torch_<precision>``.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from ranet.data import Normalization, base_transform, fill_depth, normalize, war
 from ranet.errors import RanetError
 from ranet.grasp import Grasp2D
 from ranet.postprocess import FilteredMaps, PostprocessConfig, filter_maps, grasps_from_maps
+from ranet.runtimes import TorchRuntime, make_runtime
 
 PRECISIONS = ("bf16", "fp32")
 
@@ -52,12 +55,15 @@ class GraspDetector:
 
     ``checkpoint_path_or_model``: a run folder, a ``.safetensors`` file, ``None`` (the default shipped
     checkpoint) or an ``nn.Module`` built by :func:`ranet.model.build_model` (then ``normalization`` applies).
+    ``runtime``: one of :data:`ranet.runtimes.RUNTIMES` (default ``torch_<precision>``; it decides the
+    precision); ``num_threads``: the runtime's threads (default ``torch.get_num_threads()``).
     """
 
     def __init__(self, checkpoint_path_or_model: str | os.PathLike | nn.Module | None = None,
                  precision: str = "bf16", device: str = "cpu",
                  postprocess: PostprocessConfig | None = None,
-                 normalization: Normalization | None = None) -> None:
+                 normalization: Normalization | None = None, runtime: str | None = None,
+                 num_threads: int | None = None) -> None:
         if precision not in PRECISIONS:
             raise RanetError(f"unknown precision {precision!r}; choose one of {', '.join(PRECISIONS)}")
         if isinstance(checkpoint_path_or_model, nn.Module):
@@ -68,13 +74,12 @@ class GraspDetector:
             ckpt = load_checkpoint(checkpoint_path_or_model)
             model, self.normalization = ckpt.model, ckpt.normalization
         self.config = model.config
-        self.precision = precision
         self.device = torch.device(device)
         self.postprocess = postprocess or PostprocessConfig()
-        model = fold_batchnorm(model).to(self.device)
-        if precision == "bf16":
-            model = model.to(memory_format=torch.channels_last)
-        self.model = model
+        self.runtime = make_runtime(runtime or f"torch_{precision}", model, self.normalization.size, num_threads,
+                                    self.device)
+        self.precision = self.runtime.precision
+        self.model = self.runtime.model if isinstance(self.runtime, TorchRuntime) else fold_batchnorm(model)
 
     def _check(self, rgb: np.ndarray | None, depth: np.ndarray | None) -> tuple[int, int]:
         need_rgb = self.normalization.input in ("rgb", "rgbd")
@@ -110,13 +115,7 @@ class GraspDetector:
     @torch.inference_mode()
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """(B, 4, S, S) float32 raw maps (quality, cos, sin, encoded width) for a batch of inputs."""
-        if self.precision == "bf16":
-            x = x.contiguous(memory_format=torch.channels_last)
-            with torch.autocast(self.device.type, dtype=torch.bfloat16):
-                out = self.model(x)
-        else:
-            out = self.model(x)
-        return torch.cat([t.float() for t in out], dim=1)
+        return self.runtime(x)
 
     def predict_maps(self, rgb: np.ndarray | None, depth: np.ndarray | None) -> DetectorMaps:
         x, m = self.input_tensor(rgb, depth)

@@ -34,6 +34,7 @@ from ranet.errors import RanetError
 
 ARCHS = ("ranet", "ggcnn2", "grconvnet")
 IN_CHANNELS = (1, 3, 4)
+MAX_BASE_WIDTH = 256  # parameters grow with its square: 24 is ~1 M, 256 ~110 M (0.4 GB)
 
 
 @dataclass(frozen=True)
@@ -48,11 +49,15 @@ class RanetConfig:
     arch: str = "ranet"  # "ranet", "ggcnn2" or "grconvnet"
 
     def __post_init__(self) -> None:
-        if self.in_channels not in IN_CHANNELS:
+        if isinstance(self.in_channels, bool) or self.in_channels not in IN_CHANNELS:
             raise RanetError(f"in_channels must be one of {IN_CHANNELS}, got {self.in_channels!r}")
-        if not isinstance(self.base_width, int) or self.base_width < 4:
-            raise RanetError(f"base_width must be an integer >= 4, got {self.base_width!r}")
-        if self.arch not in ARCHS:
+        if (isinstance(self.base_width, bool) or not isinstance(self.base_width, int)
+                or not 4 <= self.base_width <= MAX_BASE_WIDTH):
+            raise RanetError(f"base_width must be an integer in [4, {MAX_BASE_WIDTH}], got {self.base_width!r}")
+        for name in ("hc", "mac", "ca"):
+            if not isinstance(getattr(self, name), bool):
+                raise RanetError(f"{name} must be true or false, got {getattr(self, name)!r}")
+        if not isinstance(self.arch, str) or self.arch not in ARCHS:
             raise RanetError(f"unknown arch {self.arch!r}; choose one of {', '.join(ARCHS)}")
 
     def to_dict(self) -> dict:

@@ -30,6 +30,8 @@ from ranet.data import (
     DEPTH_FILES,
     FORMATS,
     INPUTS,
+    MAX_SIZE,
+    MIN_SIZE,
     SPLITS,
     Augmentation,
     Normalization,
@@ -40,7 +42,7 @@ from ranet.data import (
 )
 from ranet.errors import RanetError
 from ranet.grasp import grasp_match
-from ranet.model import ARCHS, RanetConfig, build_model
+from ranet.model import ARCHS, MAX_BASE_WIDTH, RanetConfig, build_model
 from ranet.postprocess import PostprocessConfig, detect_grasps
 from ranet.targets import make_targets
 
@@ -96,8 +98,14 @@ class TrainConfig:
             raise RanetError(f"learning rate must be > 0, got {self.lr}")
         if self.lr_schedule not in LR_SCHEDULES:
             raise RanetError(f"unknown lr schedule {self.lr_schedule!r}; choose one of {', '.join(LR_SCHEDULES)}")
-        if self.size % 8:
-            raise RanetError(f"input size must be a multiple of 8, got {self.size}")
+        if self.size % 8 or not MIN_SIZE <= self.size <= MAX_SIZE:
+            raise RanetError(f"input size must be a multiple of 8 in [{MIN_SIZE}, {MAX_SIZE}], got {self.size}")
+        if self.seed < 0:
+            raise RanetError(f"seed must be >= 0, got {self.seed}")
+        if not 4 <= self.base_width <= MAX_BASE_WIDTH:
+            raise RanetError(f"base width must be in [4, {MAX_BASE_WIDTH}], got {self.base_width}")
+        if self.max_train_images is not None and self.max_train_images < 1:
+            raise RanetError(f"max train images must be >= 1, got {self.max_train_images}")
 
 
 def _batch(samples: list[Sample], norm: Normalization, rng: np.random.Generator | None,

@@ -42,6 +42,7 @@ N_SURFACE_POINTS = 400
 MAX_GRASP_WIDTH = 0.070  # [m] widest top-down grasp an object must offer
 HEIGHT_RANGE = (0.020, 0.100)  # [m] resting height
 MASS_RANGE = (0.03, 0.3)  # [kg]
+MAX_MESH_EXTENT = 0.30  # [m] longest side of a user mesh's bounding box: the workspace's side
 CONTACT_SOLREF = (0.01, 1.0)  # (time constant [s], damping ratio): stiff, needs timestep <= 0.005 s
 CONTACT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
 # [N s/m] and [N m s/rad] on the free joint: a faint drag standing in for the rolling resistance that condim 4
@@ -479,6 +480,11 @@ def load_mesh_objects(directory: str | Path, scale: float = 1.0,
         if thinnest > MAX_GRASP_WIDTH:
             raise SceneError(f"mesh file {path} is {thinnest * 1000:.0f} mm across at its thinnest with "
                              f"scale={scale}: too wide for a <= 70 mm grasp; use a smaller scale")
+        with np.errstate(over="ignore", invalid="ignore"):
+            longest = float(np.max(np.ptp(hull_v, axis=0)))
+        if not longest <= MAX_MESH_EXTENT:  # thin but absurdly long (a stray vertex): MuJoCo cannot weigh it
+            raise SceneError(f"mesh file {path} is {longest:.3g} m long with scale={scale}: longer than the "
+                             f"{MAX_MESH_EXTENT:.2f} m workspace (a stray vertex, or the wrong unit?)")
         name = path.stem if path.stem not in names else path.name
         names.add(name)
         objects.append(ObjectSpec(name=name, shape="mesh", geoms=(GeomPart("mesh", vertices=vertices,

@@ -25,6 +25,7 @@ from pipelines.batch.stats import summarize
 from pipelines.common.files import ensure_writable_dir, folder_lock, write_json_atomic
 from pipelines.common.flags import flag
 from pipelines.picking import RoundConfig, log_file_name, make_planner
+from scenes.objects import load_mesh_objects
 
 SUMMARY_FILE = "summary.json"
 PLOT_FILE = "success.png"
@@ -87,6 +88,8 @@ def evaluate(cfg: EvaluateConfig, on_round: Callable[[dict, list[dict]], None] |
 
 def _evaluate(cfg: EvaluateConfig, out: str, on_round, warn, on_start) -> dict:
     make_planner(cfg.round.planner, cfg.round.checkpoint, cfg.round)  # a bad checkpoint fails here, first
+    if cfg.round.objects_dir is not None:  # and so does a bad mesh, before the first round
+        load_mesh_objects(cfg.round.objects_dir, scale=cfg.round.object_scale)
     log_dir = ensure_writable_dir(os.path.join(os.path.abspath(out), LOG_DIR)) if cfg.log else None
     path = os.path.join(out, EPISODES_FILE)
     existing = prepare_resume(cfg, path, warn) if cfg.resume else []

@@ -34,6 +34,7 @@ import numpy as np
 from pipelines.common.files import ensure_writable_dir, folder_lock, write_json_atomic
 from pipelines.dataset.errors import DatasetError
 from scenes.noise import stereo_like_depth
+from scenes.objects import load_mesh_objects
 
 INDEX = "index.json"
 REPORT = "report.json"
@@ -56,6 +57,8 @@ class DatasetConfig:
     def __post_init__(self):
         if self.scenes < 1:
             raise DatasetError(f"--scenes must be >= 1, got {self.scenes}")
+        if self.seed < 0:
+            raise DatasetError(f"--seed must be >= 0, got {self.seed}")
         if self.objects_per_scene < 1:
             raise DatasetError(f"--objects-per-scene must be >= 1, got {self.objects_per_scene}")
         if self.workers < 1:
@@ -209,6 +212,8 @@ def _make_dataset(cfg: DatasetConfig, out: str, on_scene, on_start) -> dict:
                 raise DatasetError(f"{out!r} was generated with {key}={old[key]!r}, not {getattr(cfg, key)!r}; "
                                     "use another --out or the same settings to resume")
     todo = [i for i in range(cfg.scenes) if scene_name(i) not in scenes]
+    if cfg.objects_dir is not None and todo:
+        load_mesh_objects(cfg.objects_dir, scale=cfg.object_scale)  # a bad mesh fails here, not in a worker
     if on_start is not None:
         on_start(cfg.scenes, cfg.scenes - len(todo))
     t0 = time.perf_counter()

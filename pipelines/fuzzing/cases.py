@@ -234,10 +234,12 @@ def _F(name, kind, *valid):
     return Flag(name, kind, tuple(valid))
 
 
+_RUNTIMES = ("torch_fp32", "torch_bf16", "onnxruntime", "openvino", "openvino_bf16")
 _ROUND_FLAGS = (_F("--scene", "choice", "single", "pile", "packed", "clutter"),
                 _F("--planner", "planner", "naive", "oracle", "ranet"), _F("--seed", "int"),
                 _F("--objects", "cost"), _F("--objects-dir", "in_dir"), _F("--object-scale", "float"),
-                _F("--checkpoint", "in_file"), _F("--depth-noise", "choice", "none", "gaussian", "stereo"))
+                _F("--checkpoint", "in_file"), _F("--depth-noise", "choice", "none", "gaussian", "stereo"),
+                _F("--runtime", "choice", *_RUNTIMES))
 
 COMMANDS: dict[str, Command] = {
     "pick": Command("pipelines.pick", lambda s, d: ["--scene", "single", "--planner", "naive", "--no-log"],
@@ -256,7 +258,8 @@ COMMANDS: dict[str, Command] = {
          _F("--split", "choice", "all", "image", "object"), _F("--depth-file", "choice", "perfect_depth",
                                                                   "stereo_depth"),
          _F("--seed", "int"), _F("--json", "out_file"), _F("--rgb", "in_file"), _F("--depth", "in_file"),
-         _F("--out", "out_file"), _F("--precision", "choice", "fp32", "bf16"), _F("--max-grasps", "int"))),
+         _F("--out", "out_file"), _F("--precision", "choice", "fp32", "bf16"), _F("--max-grasps", "int"),
+         _F("--runtime", "choice", *_RUNTIMES))),
     "replay": Command("pipelines.replay", lambda s, d: [s.path("mcap", "tiny.mcap"), "--summary"],
                       (_F("--summary", "switch"), _F("--video", "out_file"),
                        _F("--camera", "text", "overhead", "perspective", "side"), _F("--view", "view"),

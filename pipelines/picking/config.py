@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import math
+import numbers
 import os
 from dataclasses import dataclass, field
 
 from pipelines.common.flags import flag
 from pipelines.picking.errors import PickingError
 from pipelines.picking.planners import PLANNERS, check_planner_name
+from ranet.runtimes import RUNTIMES, check_runtime
 from scenes.noise import DEPTH_NOISE
 from scenes.scene import SCENES, check_scene_name, scene_names
 
@@ -30,6 +33,9 @@ class RoundConfig:
     depth_noise: str = field(default="none", metadata=flag(
         "sensor noise on the depth the planner sees (gaussian: sigma 2 mm; stereo: the dataset's stereo-like depth)",
         choices=lambda: DEPTH_NOISE))
+    runtime: str | None = field(default=None, metadata=flag(
+        "inference runtime of the network (default: torch_bf16, the one the README's figures were measured with)",
+        choices=lambda: RUNTIMES))
     max_failures_in_a_row: int = 2  # the round stops after this many failed attempts in a row
     max_attempts: int | None = None  # default: 2 x objects + 2
     speed_fraction: float = 0.6  # fraction of the Panda's velocity/acceleration/jerk limits
@@ -37,12 +43,16 @@ class RoundConfig:
     def __post_init__(self):
         check_scene_name(self.scene)
         check_planner_name(self.planner)
+        if self.runtime is not None:
+            check_runtime(self.runtime)
         if self.depth_noise not in DEPTH_NOISE:
             raise PickingError(f"unknown depth noise {self.depth_noise!r}; valid: {', '.join(DEPTH_NOISE)}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral) or self.seed < 0:
+            raise PickingError(f"--seed must be an integer >= 0, got {self.seed!r}")
         if self.objects is not None and (isinstance(self.objects, bool) or int(self.objects) < 1):
             raise PickingError(f"--objects must be a positive integer, got {self.objects}")
-        if self.object_scale <= 0:
-            raise PickingError(f"--object-scale must be positive, got {self.object_scale}")
+        if not (math.isfinite(self.object_scale) and self.object_scale > 0):
+            raise PickingError(f"--object-scale must be a positive number, got {self.object_scale}")
         if not 0 < self.speed_fraction <= 1:
             raise PickingError(f"speed fraction must be in (0, 1], got {self.speed_fraction}")
         if self.objects_dir is not None and not os.path.isdir(self.objects_dir):

@@ -9,6 +9,7 @@ what it saw (the network's maps) and why candidates were dropped. A planner of y
 from __future__ import annotations
 
 import importlib
+import inspect
 import math
 from dataclasses import dataclass, field
 
@@ -208,10 +209,11 @@ class RanetPlanner:
 
     name = "ranet"
 
-    def __init__(self, checkpoint=None, precision: str = "bf16", max_grasps: int = 8, refine: bool = True):
+    def __init__(self, checkpoint=None, precision: str = "bf16", max_grasps: int = 8, refine: bool = True,
+                 runtime: str | None = None):
         from ranet.detector import GraspDetector
 
-        self.detector = GraspDetector(checkpoint, precision=precision)
+        self.detector = GraspDetector(checkpoint, precision=precision, runtime=runtime)
         self.max_grasps = max_grasps
         self.refine = refine  # align each grasp with the object's narrowest local extent in the depth image
         self.name = "ranet" if refine else "ranet-raw"
@@ -365,25 +367,41 @@ def check_planner_name(name: str) -> str:
     raise PickingError(f"unknown planner {name!r}; valid planners: {', '.join(PLANNERS)} (or module:factory)")
 
 
-def make_planner(name: str, checkpoint=None, round_cfg=None):
+def make_planner(name: str, checkpoint=None, round_cfg=None, runtime: str | None = None):
     """The planner called ``name``; ``module:factory`` imports ``factory`` and calls ``factory(round_cfg)``
     (the round's :class:`~pipelines.picking.RoundConfig`: seed, checkpoint, scene...)."""
     check_planner_name(name)
+    runtime = runtime if runtime is not None else getattr(round_cfg, "runtime", None)
     if name == "oracle":
         return OraclePlanner()
     if name == "naive":
         return NaivePlanner()
     if name == "ranet":
-        return RanetPlanner(checkpoint)
+        return RanetPlanner(checkpoint, runtime=runtime)
     if name == "ranet-raw":
-        return RanetPlanner(checkpoint, refine=False)
+        return RanetPlanner(checkpoint, refine=False, runtime=runtime)
     if name == "sim-oracle":
         from pipelines.picking.sim_oracle import SimOraclePlanner
 
-        return SimOraclePlanner(checkpoint)
+        return SimOraclePlanner(checkpoint, runtime=runtime)
     module, attr = name.split(":")
+    if not all(part.isidentifier() for part in module.split(".")):
+        raise PickingError(f"cannot load planner {name!r}: {module!r} is not a module path (package.module)")
     try:
         factory = getattr(importlib.import_module(module), attr)
     except (ImportError, AttributeError) as exc:
         raise PickingError(f"cannot load planner {name!r}: {exc}") from None
-    return factory(round_cfg)
+    if not callable(factory):
+        raise PickingError(f"planner {name!r} is a {type(factory).__name__}, not a factory "
+                           "(a callable taking the round config)")
+    try:
+        inspect.signature(factory).bind(round_cfg)
+    except TypeError:
+        raise PickingError(f"planner factory {name!r} does not take one argument (the round config)") from None
+    except ValueError:  # no signature to check (some builtins): call it and see
+        pass
+    planner = factory(round_cfg)
+    if not (callable(getattr(planner, "plan", None)) and hasattr(planner, "name")):
+        raise PickingError(f"planner factory {name!r} returned a {type(planner).__name__}, not a planner "
+                           "(an object with name and plan(frame, scene, rng))")
+    return planner

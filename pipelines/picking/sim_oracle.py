@@ -24,9 +24,9 @@ class SimOraclePlanner:
 
     name = "sim-oracle"
 
-    def __init__(self, checkpoint=None, max_lookahead: int = 12, network: bool = True):
+    def __init__(self, checkpoint=None, max_lookahead: int = 12, network: bool = True, runtime: str | None = None):
         self.oracle = OraclePlanner()
-        self.network = RanetPlanner(checkpoint) if network else None
+        self.network = RanetPlanner(checkpoint, runtime=runtime) if network else None
         self.max_lookahead = max_lookahead  # executed look-aheads per observation, at most
         self.executor = None  # the round's GraspExecutor, set by bind()
         self.lookaheads = 0  # executed look-aheads so far (all observations)

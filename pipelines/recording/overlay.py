@@ -104,8 +104,18 @@ def _cv():
     return cv2
 
 
+_MAX_PX = 1e5  # [px] points farther from the image than this (a corrupt log's values) are not drawn
+
+
+def _drawable(pts) -> bool:
+    p = np.asarray(pts, dtype=float)
+    return bool(np.isfinite(p).all() and (np.abs(p) < _MAX_PX).all())
+
+
 def _poly(img, pts, color, thickness=1, closed=True):
     cv2 = _cv()
+    if not _drawable(pts):
+        return
     p = np.round(np.asarray(pts, dtype=float) * 16).astype(np.int32).reshape(-1, 1, 2)
     cv2.polylines(img, [p], closed, color, thickness, cv2.LINE_AA, shift=4)
 
@@ -156,7 +166,7 @@ def draw_chosen(img, span: AttemptSpan | None, K, T, label: bool = True) -> bool
     corners = grasp_corners_world(g)
     pts = np.vstack([corners, p, p + (0.0, 0.0, APPROACH_M)])
     uv, front = project_points(pts, K, T)
-    if not front.all():
+    if not (front.all() and _drawable(uv)):
         return False
     th = max(1, int(round(img.shape[0] / 160)))
     _poly(img, uv[:4], color, th)
@@ -175,7 +185,10 @@ def draw_candidates(img, span: AttemptSpan | None, K_render, K_log) -> int:
     """The logged candidate boxes (logged-image pixels mapped through ``K_render K_log^-1``); returns how many."""
     if span is None or span.candidates is None or K_log is None:
         return 0
-    H = K_render @ np.linalg.inv(K_log)
+    try:
+        H = K_render @ np.linalg.inv(K_log)
+    except np.linalg.LinAlgError:  # a corrupt calibration: no boxes to map
+        return 0
     chosen = span.chosen_rank if span.grasp is not None else None
     n = 0
     for box in reversed(span.candidates.boxes):  # the best drawn last, on top

@@ -13,10 +13,12 @@ import json
 import os
 import re
 import struct
+import zlib
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from pipelines.common.capture import captured_stderr
 from pipelines.recording.errors import LogError
 from pipelines.recording.schema import (
     FLAG_INPUTS,
@@ -118,12 +120,26 @@ class EpisodeLog:
     quality_maps: list[MapRecord] = field(default_factory=list)
     calibration: Calibration | None = None  # the last /camera/calibration
     chosen: list[PoseRecord] = field(default_factory=list)
+    corrupt_attachments: tuple[str, ...] = ()  # attachments whose bytes do not match their CRC (not used)
 
     def load_model(self):
         mj = _mj()
+        if MODEL_ATTACHMENT in self.corrupt_attachments:
+            raise LogError(f"{self.path}: the {MODEL_ATTACHMENT} attachment is corrupt (its CRC does not match; "
+                           "cannot rebuild)")
         if self.model_mjb is None:
             raise LogError(f"{self.path}: the log holds no {MODEL_ATTACHMENT} attachment (cannot rebuild)")
-        return mj.MjModel.from_binary_path(MODEL_ATTACHMENT, {MODEL_ATTACHMENT: self.model_mjb})
+        with captured_stderr() as said:  # MuJoCo prints "WARNING: Invalid model: ..." before it fails
+            try:
+                model, err = mj.MjModel.from_binary_path(MODEL_ATTACHMENT, {MODEL_ATTACHMENT: self.model_mjb}), None
+            except (ValueError, mj.FatalError) as exc:  # "failed to load from mjb", "Could not allocate memory"
+                model, err = None, exc
+        if err is not None:
+            detail = "; ".join(x for x in (str(err), said.line()) if x)
+            raise LogError(f"{self.path}: the {MODEL_ATTACHMENT} attachment is not a model MuJoCo "
+                           f"{mj.__version__} can load ({detail})")
+        said.release()
+        return model
 
 
 def read_log(path) -> EpisodeLog:
@@ -207,9 +223,36 @@ def read_log(path) -> EpisodeLog:
     if not replay or replay.get("format") != FORMAT:
         raise LogError(f"{path}: an MCAP file, but not a ranet-grasp episode log (no '{FORMAT}' replay metadata)")
     meta = {k: _maybe_json(v) for k, v in meta.items()}
-    log = EpisodeLog(path, meta, replay, mjb, init, steps, resets, events, end, topics, truncated)
+    corrupt = _corrupt_attachments(raw)
+    if INITIAL_STATE_ATTACHMENT in corrupt:
+        init = None
+    log = EpisodeLog(path, meta, replay, mjb, init, steps, resets, events, end, topics, truncated,
+                     corrupt_attachments=tuple(sorted(corrupt)))
     views.finish(log, t0_ns or 0)
     return log
+
+
+_ATTACHMENT_OP = 0x09
+
+
+def _corrupt_attachments(raw: bytes) -> set[str]:
+    """Names of the attachments (top-level records: never in chunks) whose stored CRC-32 is not 0 and does not
+    match their bytes. MuJoCo must never be handed a corrupt model: it may allocate without bound or abort."""
+    bad: set[str] = set()
+    off = 8  # after the magic
+    while off + 9 <= len(raw):
+        op = raw[off]
+        (n,) = struct.unpack_from("<Q", raw, off + 1)
+        if off + 9 + n > len(raw):
+            break
+        if op == _ATTACHMENT_OP and n >= 32:
+            body = raw[off + 9:off + 9 + n]
+            (stored,) = struct.unpack_from("<I", body, n - 4)
+            if stored and zlib.crc32(body[:-4]) != stored:
+                (k,) = struct.unpack_from("<I", body, 16)
+                bad.add(body[20:20 + k].decode("utf-8", errors="replace"))
+        off += 9 + n
+    return bad
 
 
 def _int_or_none(v) -> int | None:

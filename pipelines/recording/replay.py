@@ -10,6 +10,7 @@ import numpy as np
 
 from pipelines.recording.errors import LogError
 from pipelines.recording.reader import EpisodeLog
+from pipelines.recording.schema import INITIAL_STATE_ATTACHMENT
 
 DEFAULT_CAMERA = "overhead"
 
@@ -53,7 +54,8 @@ def _initial(log: EpisodeLog, mj, m, d, full_sig: int) -> list:
     """Restore the state before the first step; return the resets applied at step 0."""
     at0 = [r for r in log.resets if r.step == 0]
     if not at0 and log.initial_state is None:
-        raise LogError(f"{log.path}: the log holds no initial state")
+        what = "a corrupt" if INITIAL_STATE_ATTACHMENT in log.corrupt_attachments else "no"
+        raise LogError(f"{log.path}: the log holds {what} initial state")
     if not at0:
         mj.mj_setState(m, d, log.initial_state, full_sig)
     for r in at0:

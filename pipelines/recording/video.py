@@ -30,6 +30,19 @@ from pipelines.recording.replay import DEFAULT_CAMERA, _initial, _resets_by_step
 from pipelines.recording.views import TCP_SITE, View, model_camera_names, rendered_camera, resolve_view
 
 
+MAX_FPS = 1000.0  # [frames/s] more frames than simulation steps (2 ms) would repeat states
+VIDEO_SUFFIXES = (".mp4", ".m4v", ".mov", ".avi", ".mkv")
+IMAGE_SUFFIXES = (".png",)
+
+
+def _check_output(path: str, suffixes: tuple[str, ...], what: str) -> None:
+    """A one-line LogError for an output path OpenCV cannot write (a folder, an unknown extension)."""
+    if os.path.isdir(path):
+        raise LogError(f"{what} output {path!r} is a folder; give a file name ending in {suffixes[0]}")
+    if not path.lower().endswith(suffixes):
+        raise LogError(f"{what} output {path!r} must end in one of {', '.join(suffixes)}")
+
+
 def _even_size(width: int, height: int, m, what: str) -> tuple[int, int]:
     w = min(int(width), int(m.vis.global_.offwidth))
     h = min(int(height), int(m.vis.global_.offheight))
@@ -134,13 +147,19 @@ def render_video(log: EpisodeLog, out: str, camera: str | None = None, fps: floa
     import cv2
     import mujoco as mj
 
-    if not fps > 0:
-        raise LogError(f"--fps must be positive, got {fps}")
+    if not (isinstance(fps, int | float) and 0 < fps <= MAX_FPS):
+        raise LogError(f"--fps must be a number in (0, {MAX_FPS:g}], got {fps}")
+    _check_output(out, VIDEO_SUFFIXES, "video")
     m = log.load_model()
     painter = Painter(log, m, camera, view, follow, overlay, grid, width, height)
     try:
         ensure_writable_dir(os.path.dirname(os.path.abspath(out)))
-        writer = cv2.VideoWriter(out, cv2.VideoWriter_fourcc(*"mp4v"), float(fps), painter.size)
+        level = cv2.utils.logging.getLogLevel()
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)  # its failure is our one line
+        try:
+            writer = cv2.VideoWriter(out, cv2.VideoWriter_fourcc(*"mp4v"), float(fps), painter.size)
+        finally:
+            cv2.utils.logging.setLogLevel(level)
         if not writer.isOpened():
             raise LogError(f"cannot write video {out!r} (OpenCV could not open an mp4v writer)")
         d = mj.MjData(m)
@@ -213,6 +232,11 @@ def render_still(log: EpisodeLog, at_time: float | None = None, camera: str | No
 def write_png(path: str, rgb: np.ndarray) -> None:
     import cv2
 
+    _check_output(path, IMAGE_SUFFIXES, "image")
     ensure_writable_dir(os.path.dirname(os.path.abspath(path)))
-    if not cv2.imwrite(path, cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)):
+    try:
+        ok = cv2.imwrite(path, cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+    except cv2.error as exc:
+        raise LogError(f"cannot write image {path!r}: {str(exc).strip().splitlines()[-1][:160]}") from None
+    if not ok:
         raise LogError(f"cannot write image {path!r} (OpenCV could not encode it; use a .png name)")

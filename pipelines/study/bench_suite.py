@@ -1,8 +1,10 @@
-"""The benchmark suite: the grasp stack's speed on this machine, side by side, against the CPU's physical limit."""
+"""The benchmark suite: the grasp stack's speed on this machine, side by side, against the CPU's physical limit.
+
+Includes every installed inference runtime (:mod:`ranet.runtimes`): latency side by side and best-grasp
+agreement with torch fp32 (:mod:`pipelines.study.runtimes`)."""
 
 from __future__ import annotations
 
-import math
 import os
 import tempfile
 import time
@@ -49,32 +51,15 @@ def matmul_peak_gflops(n: int = 2048, seconds: float = 2.0) -> float:
 
 def grasp_agreement(n_scenes: int, checkpoint=None, seed: int = 900000) -> dict:
     """Fraction of rendered scenes where bf16's best grasp is within 2 px and 10 deg of fp32's."""
-    from ranet.detector import GraspDetector
-    from scenes.camera import Camera
-    from scenes.scene import CAMERA_NAME, IMAGE_SIZE, build_scene
+    from pipelines.study.runtimes import runtime_agreement
 
-    fp32 = GraspDetector(checkpoint, precision="fp32")
-    bf16 = GraspDetector(checkpoint, precision="bf16")
-    agree = total = 0
-    worst_px = worst_deg = 0.0
-    for i in range(n_scenes):
-        scene = build_scene("clutter" if i % 2 else "single", rng=seed + i, n_objects=1 + (i % 5))
-        cam = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
-        frame = cam.render(scene.data)
-        cam.close()
-        a = fp32.detect(frame.rgb, frame.depth, max_grasps=1)
-        b = bf16.detect(frame.rgb, frame.depth, max_grasps=1)
-        total += 1
-        if not a and not b:
-            agree += 1
-            continue
-        if not a or not b:
-            continue
-        px = math.hypot(a[0].center[0] - b[0].center[0], a[0].center[1] - b[0].center[1])
-        deg = abs(math.degrees((a[0].angle - b[0].angle + math.pi / 2) % math.pi - math.pi / 2))
-        worst_px, worst_deg = max(worst_px, px), max(worst_deg, deg)
-        agree += px <= 2.0 and deg <= 10.0
-    return {"scenes": total, "agreement": agree / total, "worst_px": worst_px, "worst_deg": worst_deg}
+    return _bf16_row(runtime_agreement(n_scenes, checkpoint, ["torch_bf16"], seed))
+
+
+def _bf16_row(agreement: dict) -> dict:
+    row = agreement["runtimes"]["torch_bf16"]
+    return {"scenes": agreement["scenes"], "agreement": row["agreement"], "worst_px": row["worst_px"],
+            "worst_deg": row["worst_deg"]}
 
 
 def trajectory_planning_ms(n: int, seed: int = 0) -> dict:
@@ -130,7 +115,9 @@ def bench_suite(cfg: BenchSuiteConfig, log: Callable[[str], None] | None = None)
     from pipelines.picking import RoundConfig, run_round
     from pipelines.study.bench_detector import BenchConfig, bench
     from pipelines.study.bench_ik import BenchIKConfig, bench_ik
+    from pipelines.study.runtimes import format_agreement, format_latency, runtime_agreement, runtime_latency
     from ranet.checkpoint import DEFAULT_CHECKPOINT
+    from ranet.runtimes import available_runtimes
 
     ckpt = cfg.checkpoint or (DEFAULT_CHECKPOINT if os.path.isfile(DEFAULT_CHECKPOINT) else None)
     if ckpt is None:
@@ -150,10 +137,16 @@ def bench_suite(cfg: BenchSuiteConfig, log: Callable[[str], None] | None = None)
     res["fraction_of_peak"] = res["ranet_bf16_gflops"] / res["peak_gflops"]
     log(f"bf16 matmul peak {res['peak_gflops']:.0f} GFLOP/s; RANET bf16 reaches {res['ranet_bf16_gflops']:.0f} "
           f"GFLOP/s = {100 * res['fraction_of_peak']:.1f} % of it")
-    ag = grasp_agreement(20 if q else 100, ckpt)
-    res["agreement"] = ag
+    runtimes = available_runtimes()
+    ra = runtime_agreement(20 if q else 100, ckpt, [n for n in runtimes if n != "torch_fp32"])
+    res["runtime_agreement"] = ra
+    ag = res["agreement"] = _bf16_row(ra)
     res["best_grasp_agreement"] = ag["agreement"]
     log(f"bf16 vs fp32 best grasp: {100 * ag['agreement']:.1f} % of {ag['scenes']} scenes within 2 px / 10 deg")
+    log(format_agreement(ra))
+    rl = runtime_latency(ckpt, runtimes, runs=20 if q else 60, warmup=5 if q else 10)
+    res["runtime_latency"] = rl
+    log(format_latency(rl))
     ik = bench_ik(BenchIKConfig(n=50 if q else 200))
     res["ik"] = {k: ik[k] for k in ("reachable", "poses", "median_ms", "p90_ms", "max_pos_err_mm")}
     res["ik_median_ms"] = ik["median_ms"]
@@ -190,6 +183,10 @@ def format_table(r: dict) -> str:
         ("clutter round wall", f"{r['clutter_round_s']:.2f} s"),
         ("evaluator speed-up, 2 workers", f"{r['eval_speedup_2_workers']:.2f}x"),
     ]
+    agree = r.get("runtime_agreement", {}).get("runtimes", {})
+    for name, row in r.get("runtime_latency", {}).get("runtimes", {}).items():
+        share = f", best grasp = fp32's {100 * agree[name]['agreement']:.1f} %" if name in agree else ""
+        rows.append((f"runtime {name} median / p90", f"{row['median_ms']:.1f} / {row['p90_ms']:.1f} ms{share}"))
     w = max(len(a) for a, _ in rows)
     lines = [f"{a:<{w}}  {b}" for a, b in rows]
     for k, g in r["goals"].items():

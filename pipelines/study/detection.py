@@ -13,6 +13,7 @@ from pipelines.study.errors import StudyError
 from ranet.data import DEPTH_FILES, FORMATS, SPLITS, open_dataset, read_depth, read_rgb, split_entries
 from ranet.detector import PRECISIONS, GraspDetector
 from ranet.grasp import grasp_match
+from ranet.runtimes import check_runtime
 
 
 @dataclass
@@ -30,12 +31,15 @@ class DetectConfig:
     out: str | None = None  # ... into this PNG
     precision: str = "bf16"
     max_grasps: int = 3
+    runtime: str | None = None  # inference runtime (ranet.runtimes.RUNTIMES; default torch_<precision>)
 
     def __post_init__(self) -> None:
         for name, value, valid in (("format", self.format, FORMATS), ("split", self.split, SPLITS),
                                    ("precision", self.precision, PRECISIONS), ("depth", self.depth, DEPTH_FILES)):
             if value not in valid:
                 raise StudyError(f"unknown {name} {value!r}; choose one of {', '.join(valid)}")
+        if self.runtime is not None:
+            check_runtime(self.runtime)
         if (self.dataset is None) == (self.rgb is None and self.depth_image is None):
             raise StudyError("give either --dataset DIR (with --json) or --rgb/--depth (with --out)")
 
@@ -44,7 +48,7 @@ def score(cfg: DetectConfig) -> dict:
     """Rectangle-metric accuracy of the best grasp on the chosen split; writes ``cfg.json`` if given."""
     if not os.path.isdir(cfg.dataset):
         raise StudyError(f"dataset folder {cfg.dataset!r} does not exist")
-    detector = GraspDetector(cfg.checkpoint, precision=cfg.precision)
+    detector = GraspDetector(cfg.checkpoint, precision=cfg.precision, runtime=cfg.runtime)
     ds = open_dataset(cfg.dataset, cfg.format, cfg.depth)
     _, test = split_entries(ds.entries, cfg.split, cfg.seed, cfg.test_fraction)
     correct, t0, per_image = 0, time.perf_counter(), []
@@ -56,7 +60,8 @@ def score(cfg: DetectConfig) -> dict:
         per_image.append({"name": s.name, "correct": bool(ok)})
     result = {"images": len(test), "correct": correct, "accuracy": correct / len(test) if test else float("nan"),
               "split": cfg.split, "format": cfg.format, "dataset": relative_path(cfg.dataset),
-              "depth": cfg.depth, "precision": cfg.precision, "checkpoint": detector_path(cfg.checkpoint),
+              "depth": cfg.depth, "precision": detector.precision,
+              "runtime": detector.runtime.name, "checkpoint": detector_path(cfg.checkpoint),
               "seconds": round(time.perf_counter() - t0, 2), "per_image": per_image}
     if cfg.json:
         ensure_writable_dir(os.path.dirname(os.path.abspath(cfg.json)))
@@ -79,7 +84,7 @@ def draw(cfg: DetectConfig) -> str:
 
     if not cfg.out:
         raise StudyError("--rgb/--depth need --out FIG.png")
-    detector = GraspDetector(cfg.checkpoint, precision=cfg.precision)
+    detector = GraspDetector(cfg.checkpoint, precision=cfg.precision, runtime=cfg.runtime)
     rgb = read_rgb(require_file(cfg.rgb, "rgb image")) if cfg.rgb else None
     depth = read_depth(require_file(cfg.depth_image, "depth image")) if cfg.depth_image else None
     if rgb is None and detector.normalization.input != "d":

@@ -14,6 +14,7 @@ reproduces it; ``OUT/grid.md`` tabulates them per scene beside published simulat
 
 from __future__ import annotations
 
+import numbers
 import os
 import shlex
 from collections.abc import Callable
@@ -78,6 +79,8 @@ class GridConfig:
                 raise StudyError(f"--{name.replace('_', '-')} must be an integer >= 1, got {value!r}")
         if self.objects is not None and (isinstance(self.objects, bool) or int(self.objects) < 1):
             raise StudyError(f"--objects must be a positive integer, got {self.objects!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral) or self.seed < 0:
+            raise StudyError(f"--seed must be an integer >= 0, got {self.seed!r}")
 
     @property
     def seeds(self) -> list[int]:

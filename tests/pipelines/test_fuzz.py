@@ -156,3 +156,122 @@ def test_one_case_is_reproduced_by_its_seed_and_index(campaign, tmp_path):
         assert lines and lines[0].startswith("checkpoint#3: "), r.stdout + r.stderr[-2000:]
         runs.append((lines[0].split(" (")[0], [ln for ln in lines if ln.strip().startswith("mutation:")]))
     assert runs[0] == runs[1] and runs[0][1], runs
+
+
+# -- what the campaign found, pinned (each was a traceback, a hang or a second stderr line) ------------------
+
+def _seed_inputs(tmp_path_factory):
+    from pipelines.fuzzing import prepare_seeds
+
+    return prepare_seeds(str(tmp_path_factory.mktemp("seeds") / "s"))
+
+
+@pytest.fixture(scope="module")
+def seeds(tmp_path_factory):
+    return _seed_inputs(tmp_path_factory)
+
+
+def test_label_files_that_are_not_text_or_numbers_name_the_file_and_line(tmp_path):
+    from ranet.data import read_cornell_grasps, read_jacquard_grasps
+    from ranet.errors import RanetError
+
+    p = tmp_path / "g.txt"
+    p.write_bytes(b"10;20;30;40;5\n\xb1\xff;1;2;3;4\n")
+    with pytest.raises(RanetError, match=r"g\.txt: not a text file"):
+        read_jacquard_grasps(str(p))
+    p.write_text("10;20;inf;40;5\n")
+    with pytest.raises(RanetError, match=r"g\.txt:1: expected finite"):
+        read_jacquard_grasps(str(p))
+    p.write_text("1 2\n3 4\n1,5 6\n7 8\n")
+    with pytest.raises(RanetError, match=r"g\.txt:3: expected 'x y'"):
+        read_cornell_grasps(str(p))
+
+
+def test_a_corrupt_image_is_one_error_with_the_decoder_message_and_nothing_else(tmp_path, capfd, seeds):
+    from ranet.data import read_rgb
+    from ranet.errors import RanetError
+
+    data = bytearray(open(seeds.path("image", "rgb.png"), "rb").read())
+    data[4000:7000] = bytes(3000)
+    (tmp_path / "bad.png").write_bytes(bytes(data))
+    with pytest.raises(RanetError, match=r"cannot read image .*bad\.png.*: \S") as e:
+        read_rgb(str(tmp_path / "bad.png"))
+    assert "\n" not in str(e.value)
+    assert capfd.readouterr().err == ""
+
+
+@pytest.mark.parametrize("key, value, needle", [
+    ("model/base_width", 2**63, "base_width"), ("normalization/size", "", "size"),
+    ("normalization/depth_scale_m", [], "depth_scale_m"), ("normalization/input", "rgb", "channels"),
+])
+def test_checkpoint_configs_with_odd_values_are_one_error_naming_the_file(tmp_path, seeds, key, value, needle):
+    import shutil
+
+    from ranet.checkpoint import load_checkpoint
+    from ranet.errors import RanetError
+
+    ck = tmp_path / "ck"
+    shutil.copytree(seeds.path("checkpoint"), ck)
+    cfg = json.loads((ck / "config.json").read_text())
+    a, b = key.split("/")
+    cfg[a][b] = value
+    (ck / "config.json").write_text(json.dumps(cfg))
+    with pytest.raises(RanetError, match=rf"config\.json.*{needle}"):
+        load_checkpoint(str(ck))
+
+
+def test_a_mesh_with_a_stray_vertex_is_refused_before_mujoco_sees_it(tmp_path):
+    from pipelines.fuzzing.seeds import box_mesh, write_obj
+    from scenes.errors import SceneError
+    from scenes.objects import load_mesh_objects
+
+    v, f = box_mesh()
+    v[6, 1] = 1.4e12
+    write_obj(str(tmp_path / "spike.obj"), v, f)
+    with pytest.raises(SceneError, match=r"spike\.obj is .* m long"):
+        load_mesh_objects(tmp_path)
+
+
+def test_a_corrupt_model_attachment_is_caught_by_its_crc(tmp_path, seeds):
+    from pipelines.recording import LogError, read_log
+
+    raw = bytearray(open(seeds.path("mcap", "tiny_unchunked.mcap"), "rb").read())
+    off = next(o for o, n, op in mu.mcap_record_spans(bytes(raw)) if op == 0x09)  # model.mjb comes first
+    raw[off + 200] ^= 0x55
+    (tmp_path / "bad.mcap").write_bytes(bytes(raw))
+    log = read_log(str(tmp_path / "bad.mcap"))
+    assert "model.mjb" in log.corrupt_attachments
+    with pytest.raises(LogError, match="model.mjb attachment is corrupt"):
+        log.load_model()
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--video", "{out}/v.mp4", "--fps", "inf"], "--fps"),  # was an endless loop
+    (["--video", "{out}"], "is a folder"),  # was OpenCV's warnings + the error
+    (["--frame-png", "{out}/f.txt"], ".png"),  # was a cv2.error traceback
+])
+def test_replay_output_mistakes_are_one_line(tmp_path, seeds, args, needle):
+    from pipelines._cli import run_cli
+    from pipelines.fuzzing import Case
+
+    argv = [seeds.path("mcap", "tiny.mcap"), *(a.replace("{out}", str(tmp_path)) for a in args)]
+    res = run_case(Case("args", 0, 0, "pipelines.replay", argv, "pinned", workdir=str(tmp_path)), run_cli,
+                   time_limit_s=20)
+    assert res.outcome == "user_error" and needle in res.stderr, (res.outcome, res.stderr)
+
+
+@pytest.mark.parametrize("module, args, needle", [
+    ("pipelines.pick", ["--planner", "os:sep", "--scene", "single", "--no-log"], "not a factory"),
+    ("pipelines.pick", ["--planner", "os:getcwd", "--scene", "single", "--no-log"], "one argument"),
+    ("pipelines.pick", ["--planner", ".:x", "--scene", "single", "--no-log"], "not a module path"),
+    ("pipelines.pick", ["--seed", "-1", "--scene", "single", "--no-log"], "--seed"),
+    ("pipelines.make_dataset", ["--out", "{out}/ds", "--seed", "-5", "--scenes", "1"], "--seed"),
+    ("pipelines.train", ["--dataset", "{out}", "--out", "{out}/run", "--size", "0"], "size"),
+])
+def test_odd_flag_values_found_by_the_campaign_are_one_line(tmp_path, module, args, needle):
+    from pipelines._cli import run_cli
+    from pipelines.fuzzing import Case
+
+    argv = [a.replace("{out}", str(tmp_path)) for a in args]
+    res = run_case(Case("args", 0, 0, module, argv, "pinned", workdir=str(tmp_path)), run_cli, time_limit_s=30)
+    assert res.outcome == "user_error" and needle in res.stderr, (res.outcome, res.stderr)

@@ -5,6 +5,7 @@ import torch
 from ranet.detector import GraspDetector, fold_batchnorm
 from ranet.errors import RanetError
 from ranet.model import RanetConfig, build_model
+from ranet.runtimes import available_runtimes
 
 
 @pytest.fixture(scope="module")
@@ -60,3 +61,21 @@ def test_bad_inputs(model):
         det.detect(np.zeros((10, 12, 3), np.uint8), np.zeros((10, 10), np.float32))
     with pytest.raises(RanetError, match="precision"):
         GraspDetector(model, precision="int4")
+
+
+@pytest.mark.parametrize("runtime", available_runtimes())
+def test_detector_runs_every_installed_runtime(model, runtime):
+    from ranet.data import Normalization
+
+    x = torch.randn(1, 4, 64, 64, generator=torch.Generator().manual_seed(5))
+    ref = GraspDetector(model, precision="fp32").forward(x)
+    det = GraspDetector(model, runtime=runtime, normalization=Normalization(size=64))
+    assert det.runtime.name == runtime and det.precision == det.runtime.precision
+    assert (det.forward(x) - ref).abs().max() <= (1e-4 if det.precision == "fp32" else 0.05)
+    maps = det.predict_maps(np.zeros((64, 64, 3), np.uint8), np.full((64, 64), 0.65, np.float32))
+    assert maps.raw["quality"].shape == (64, 64)
+
+
+def test_detector_unknown_runtime_lists_the_choices(model):
+    with pytest.raises(RanetError, match="unknown runtime 'tensorrt'; choose one of torch_fp32"):
+        GraspDetector(model, runtime="tensorrt")

@@ -16,6 +16,7 @@ import signal
 from pipelines.picking import OraclePlanner
 
 FAULT_ENV = "RANET_TEST_FAULTS"
+KILL_ENV = "RANET_TEST_KILL_ANY_PROCESS"  # "1": kill even without a multiprocessing parent (Ray workers)
 MARKS_ENV = "RANET_TEST_FAULT_DIR"
 PLANNER = "tests.pipelines.batch.faulty_planner:make"
 
@@ -50,7 +51,7 @@ class FaultyPlanner(OraclePlanner):
                 if tries is not None and done >= tries:
                     continue
                 open(os.path.join(marks, f"{self.seed}_{done}"), "w").close()
-                if kind == "kill" and mp.parent_process() is not None:
+                if kind == "kill" and (mp.parent_process() is not None or os.environ.get(KILL_ENV) == "1"):
                     os.kill(os.getpid(), signal.SIGKILL)
                 raise RuntimeError(f"injected {kind} fault in round seed={self.seed}")
         return super().plan(frame, scene, rng)

@@ -134,19 +134,26 @@ def test_planner_default_follows_pick():
     assert args.planner == DEFAULT_PLANNER and args.backend == "local" and not args.resume and not args.log
 
 
-@pytest.mark.skipif(HAS_RAY, reason="ray is installed")
-def test_ray_backend_without_ray_exits_2_with_one_line(tmp_path, capsys):
+def test_ray_backend_without_ray_exits_2_with_one_line(tmp_path, capsys, monkeypatch):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "ray" else real(name, *a))
     rc = evaluate_cli.run_cli(evaluate_cli.main, ["--planner", "oracle", "--rounds", "1", "--backend", "ray",
-                              "--out", str(tmp_path / "out")])
+                                                  "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "pip install -e '.[cluster]'" in err[0]
     assert not (tmp_path / "out").exists()
 
 
 @pytest.mark.skipif(not HAS_RAY, reason="ray is not installed (pip install -e '.[cluster]')")
-def test_ray_backend_gives_the_local_results(tmp_path):
-    ev.evaluate(_cfg(tmp_path / "local", seed=50, rounds=2))
-    ev.evaluate(_cfg(tmp_path / "ray", seed=50, rounds=2, workers=2, backend="ray"))
+def test_ray_backend_gives_the_local_results_and_retries_a_killed_worker(tmp_path, monkeypatch):
+    planner = _faults(monkeypatch, tmp_path, "kill:51:1")  # seed 51's Ray worker is SIGKILLed on its first try
+    monkeypatch.setenv(faulty_planner.KILL_ENV, "1")  # a Ray worker has no multiprocessing parent
+    ev.evaluate(_cfg(tmp_path / "ray", seed=50, rounds=2, workers=2, backend="ray", planner=planner))
+    monkeypatch.delenv(faulty_planner.FAULT_ENV)
+    ev.evaluate(_cfg(tmp_path / "local", seed=50, rounds=2, planner=planner))
     local = sorted((_strip_wall(e) for e in _lines(tmp_path / "local")), key=lambda e: e["seed"])
     ray = sorted((_strip_wall(e) for e in _lines(tmp_path / "ray")), key=lambda e: e["seed"])
-    assert local == ray
+    assert local == ray and all("error" not in e for e in ray)
+    assert len(list((tmp_path / "fault_marks").iterdir())) == 1  # the kill fired once, the retry succeeded
