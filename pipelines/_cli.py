@@ -24,7 +24,7 @@ from ranet.errors import RanetError  # noqa: E402
 from robot.errors import RobotError  # noqa: E402
 from scenes.errors import SceneError  # noqa: E402
 
-__all__ = ["USER_ERRORS", "ArgumentParser", "PipelineError", "add_config_flags", "config_kwargs",
+__all__ = ["USER_ERRORS", "ArgumentParser", "PipelineError", "Progress", "add_config_flags", "config_kwargs",
            "ensure_writable_dir", "require_file", "run_cli"]
 
 USER_ERRORS: tuple[type[BaseException], ...] = (
@@ -55,6 +55,39 @@ def run_cli(main: Callable[[Sequence[str] | None], int | None], argv: Sequence[s
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
     return 0 if rc is None else int(rc)
+
+
+class Progress:
+    """A tqdm bar on stderr that opens when the library says it starts (``on_start(total, done)``), so that an
+    input error is reported before any bar is drawn; ``warn`` writes above the bar. A context manager."""
+
+    def __init__(self, desc: str, unit: str = "round"):
+        self.desc, self.unit, self.bar = desc, unit, None
+
+    def on_start(self, total: int, done: int) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=total, initial=done, desc=self.desc, unit=self.unit, file=sys.stderr)
+
+    def advance(self, to: int | None = None, **postfix) -> None:
+        """Move to ``to`` (or one further) and show ``postfix``."""
+        if self.bar is None:
+            return
+        if postfix:
+            self.bar.set_postfix(**postfix)
+        self.bar.update((to - self.bar.n) if to is not None else 1)
+
+    def warn(self, message: str) -> None:
+        from tqdm import tqdm
+
+        tqdm.write(message, file=sys.stderr)
+
+    def __enter__(self) -> Progress:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.bar is not None:
+            self.bar.close()
 
 
 def _flag_fields(cls) -> list[dataclasses.Field]:

@@ -24,9 +24,7 @@ import os
 import sys
 from collections.abc import Sequence
 
-from tqdm import tqdm
-
-from pipelines._cli import ArgumentParser, add_config_flags, config_kwargs, run_cli
+from pipelines._cli import ArgumentParser, Progress, add_config_flags, config_kwargs, run_cli
 from pipelines.study.grid import GRID_MD, GridConfig, run_grid
 
 _LIST_FIELDS = ("scenes", "planners", "depth_noise")
@@ -42,26 +40,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 def run(cfg: GridConfig) -> dict:
     """The grid with one progress bar over all its rounds (stderr) and warnings above it."""
-    bars: list[tqdm] = []
+    with Progress("grid rounds") as bar:
+        def on_round(cell: str, _ep: dict, finished: list[dict]) -> None:  # finished: the cell's rounds so far
+            n = sum(len(e["attempts"]) for e in finished)
+            bar.advance(cell=cell, success=f"{sum(e['successes'] for e in finished)}/{n}")
 
-    def on_start(total: int, done: int) -> None:
-        bars.append(tqdm(total=total, initial=done, desc="grid rounds", unit="round", file=sys.stderr))
+        def on_cell(rec: dict, _summary: dict) -> None:
+            bar.warn(f"{rec['cell']}: grasp success {100 * rec['grasp_success_rate']:.1f}%, declutter "
+                     f"{100 * rec['declutter_rate']:.1f}% ({rec['rounds']} rounds)")
 
-    def on_round(cell: str, _ep: dict, finished: list[dict]) -> None:  # finished: the cell's rounds so far
-        n = sum(len(e["attempts"]) for e in finished)
-        bars[0].set_postfix(cell=cell, success=f"{sum(e['successes'] for e in finished)}/{n}")
-        bars[0].update(1)
-
-    def on_cell(rec: dict, _summary: dict) -> None:
-        tqdm.write(f"{rec['cell']}: grasp success {100 * rec['grasp_success_rate']:.1f}%, declutter "
-                   f"{100 * rec['declutter_rate']:.1f}% ({rec['rounds']} rounds)", file=sys.stderr)
-
-    try:
-        return run_grid(cfg, on_cell=on_cell, on_round=on_round, on_start=on_start,
-                        warn=lambda m: tqdm.write(m, file=sys.stderr))
-    finally:
-        for bar in bars:
-            bar.close()
+        return run_grid(cfg, on_cell=on_cell, on_round=on_round, on_start=bar.on_start, warn=bar.warn)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -29,9 +29,7 @@ import os
 import sys
 from collections.abc import Sequence
 
-from tqdm import tqdm
-
-from pipelines._cli import ArgumentParser, add_config_flags, config_kwargs, run_cli
+from pipelines._cli import ArgumentParser, Progress, add_config_flags, config_kwargs, run_cli
 from pipelines.batch import SUMMARY_FILE, EvaluateConfig, evaluate
 from pipelines.picking import RoundConfig
 
@@ -48,23 +46,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def run(cfg: EvaluateConfig) -> dict:
     """Evaluate with a progress bar (stderr, once the inputs are checked) and warnings above it."""
-    bars: list[tqdm] = []
+    with Progress("rounds") as bar:
+        def on_round(_ep: dict, finished: list[dict]) -> None:
+            n = sum(len(e["attempts"]) for e in finished)
+            s = sum(e["successes"] for e in finished)
+            errs = sum("error" in e for e in finished)
+            bar.advance(len(finished), success=f"{s}/{n}", **({"errors": errs} if errs else {}))
 
-    def on_start(total: int, resumed: int) -> None:
-        bars.append(tqdm(total=total, initial=resumed, desc="rounds", unit="round", file=sys.stderr))
-
-    def on_round(_ep: dict, finished: list[dict]) -> None:
-        n = sum(len(e["attempts"]) for e in finished)
-        s = sum(e["successes"] for e in finished)
-        errs = sum("error" in e for e in finished)
-        bars[0].set_postfix(success=f"{s}/{n}", **({"errors": errs} if errs else {}))
-        bars[0].update(len(finished) - bars[0].n)
-
-    try:
-        return evaluate(cfg, on_round=on_round, warn=lambda m: tqdm.write(m, file=sys.stderr), on_start=on_start)
-    finally:
-        for bar in bars:
-            bar.close()
+        return evaluate(cfg, on_round=on_round, warn=bar.warn, on_start=bar.on_start)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -23,9 +23,7 @@ from __future__ import annotations
 import sys
 from collections.abc import Sequence
 
-from tqdm import tqdm
-
-from pipelines._cli import ArgumentParser, run_cli
+from pipelines._cli import ArgumentParser, Progress, run_cli
 from pipelines.dataset import DatasetConfig, make_dataset, stereo_like_depth
 
 __all__ = ["DatasetConfig", "build_parser", "main", "make_dataset", "stereo_like_depth"]
@@ -50,18 +48,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     cfg = DatasetConfig(out=a.out, scenes=a.scenes, seed=a.seed, objects_per_scene=a.objects_per_scene,
                         workers=a.workers, objects_dir=a.objects_dir, object_scale=a.object_scale,
                         randomize=not a.no_randomize, centres=a.centres, angles=a.angles)
-    bars: list[tqdm] = []
-
-    def on_scene(info: dict, done: int) -> None:
-        bars[0].set_postfix(grasps=info["grasps"])
-        bars[0].update(done - bars[0].n)
-
-    try:
-        r = make_dataset(cfg, on_scene=on_scene, on_start=lambda total, resumed: bars.append(
-            tqdm(total=total, initial=resumed, desc="scenes", unit="scene", file=sys.stderr)))
-    finally:
-        for bar in bars:
-            bar.close()
+    with Progress("scenes", unit="scene") as bar:
+        r = make_dataset(cfg, on_scene=lambda info, done: bar.advance(done, grasps=info["grasps"]),
+                         on_start=bar.on_start)
     rate = r["retest_success_rate"]
     print(f"{r['scenes']} scenes in {a.out}: {r['grasps_per_scene']:.1f} grasps/scene from "
           f"{r['trials_per_scene']:.1f} trials/scene, {r['scenes_per_s_per_core']:.2f} scenes/s/core, "

@@ -1,21 +1,6 @@
-"""Simulated grasp dataset in the Jacquard layout, labelled by grasp trials in MuJoCo.
-
-Each scene: procedural objects (or user meshes) dropped on the table and settled, rendered with exactly the
-pick pipeline's camera, resolution and intrinsics, under domain randomisation (lights, table colour and texture,
-small camera pose jitter, object colours; stereo-like depth noise with holes). Candidate grasps on each
-object's mask are tested with a free-floating copy of the arm's gripper; the ones that hold are written as
-Jacquard grasps. Per scene ``DIR/<scene>_0_{RGB.png, perfect_depth.tiff, stereo_depth.tiff, mask.png,
-grasps.txt}``; ``DIR/index.json`` maps scenes to object ids (object-wise splits) and ``DIR/report.json`` has the
-throughput and the repeatability of the labels.
-
-Examples::
-
-    python -m pipelines.make_dataset --out data/sim --scenes 3000 --seed 0 --workers 2
-    python -m pipelines.make_dataset --out data/sim_test --scenes 300 --seed 1000 --workers 2
-    python -m pipelines.make_dataset --out data/mine --scenes 50 --objects-dir my_meshes/ --object-scale 0.001
-
-Re-running the same command resumes: scenes already in ``index.json`` are skipped. The same seed writes
-identical files.
+"""Dataset generation: settled scenes rendered with the pick pipeline's camera under domain randomisation, grasp
+candidates on each object's mask tested with the floating gripper (the closed loop's protocol), the holding ones
+written as Jacquard grasps; resumable through ``index.json`` (``python -m pipelines.make_dataset`` shows examples).
 """
 
 from __future__ import annotations

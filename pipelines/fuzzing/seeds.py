@@ -199,9 +199,10 @@ def record_tiny_log(path: str, n_steps: int = 120) -> None:
                 rec.attempt(_seed_attempt(k // 60, k < 60))
 
 
-def rewrite_unchunked(src: str, dst: str) -> None:
+def rewrite_unchunked(src: str, dst: str, metadata=None) -> None:
     """The same records in the same order without chunks or compression (the other layout MCAP allows), so
-    that mutations reach the messages themselves rather than a compressed chunk."""
+    that mutations reach the messages themselves rather than a compressed chunk. ``metadata(name, dict)``, if
+    given, returns each metadata record's new content (None drops it)."""
     from mcap.records import Attachment, Channel, Message, Metadata, Schema
     from mcap.stream_reader import StreamReader
     from mcap.writer import CompressionType, Writer
@@ -222,7 +223,9 @@ def rewrite_unchunked(src: str, dst: str) -> None:
             elif isinstance(rec, Attachment):
                 w.add_attachment(rec.create_time, rec.log_time, rec.name, rec.media_type, rec.data)
             elif isinstance(rec, Metadata):
-                w.add_metadata(rec.name, dict(rec.metadata))
+                content = dict(rec.metadata) if metadata is None else metadata(rec.name, dict(rec.metadata))
+                if content is not None:
+                    w.add_metadata(rec.name, content)
         w.finish()
     os.replace(dst + ".tmp", dst)
 

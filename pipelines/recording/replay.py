@@ -65,7 +65,11 @@ def _initial(log: EpisodeLog, mj, m, d, full_sig: int) -> list:
 
 def _sigs(log: EpisodeLog) -> tuple[int, int, int]:
     rp = log.replay
-    return int(rp["step_state_sig"]), int(rp["input_sig"]), int(rp["full_state_sig"])
+    try:
+        return int(rp["step_state_sig"]), int(rp["input_sig"]), int(rp["full_state_sig"])
+    except (KeyError, ValueError, TypeError) as exc:
+        raise LogError(f"{log.path}: the replay metadata has no valid state signatures "
+                       f"(step_state_sig, input_sig, full_state_sig): {type(exc).__name__} {exc}") from None
 
 
 def verify(log: EpisodeLog, tolerance: float = 0.0) -> VerifyResult:

@@ -29,7 +29,6 @@ from pipelines.recording.reader import EpisodeLog
 from pipelines.recording.replay import DEFAULT_CAMERA, _initial, _resets_by_step, _sigs
 from pipelines.recording.views import TCP_SITE, View, model_camera_names, rendered_camera, resolve_view
 
-
 MAX_FPS = 1000.0  # [frames/s] more frames than simulation steps (2 ms) would repeat states
 VIDEO_SUFFIXES = (".mp4", ".m4v", ".mov", ".avi", ".mkv")
 IMAGE_SUFFIXES = (".png",)
@@ -152,12 +151,15 @@ def render_video(log: EpisodeLog, out: str, camera: str | None = None, fps: floa
     _check_output(out, VIDEO_SUFFIXES, "video")
     m = log.load_model()
     painter = Painter(log, m, camera, view, follow, overlay, grid, width, height)
+    stem, ext = os.path.splitext(out)
+    tmp = f"{stem}.tmp{ext}"  # the container follows the extension: keep it; renamed once complete
+    done = False
     try:
         ensure_writable_dir(os.path.dirname(os.path.abspath(out)))
         level = cv2.utils.logging.getLogLevel()
         cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)  # its failure is our one line
         try:
-            writer = cv2.VideoWriter(out, cv2.VideoWriter_fourcc(*"mp4v"), float(fps), painter.size)
+            writer = cv2.VideoWriter(tmp, cv2.VideoWriter_fourcc(*"mp4v"), float(fps), painter.size)
         finally:
             cv2.utils.logging.setLogLevel(level)
         if not writer.isOpened():
@@ -175,8 +177,12 @@ def render_video(log: EpisodeLog, out: str, camera: str | None = None, fps: floa
                     next_t += period
         finally:
             writer.release()
+        os.replace(tmp, out)
+        done = True
     finally:
         painter.close()
+        if not done and os.path.exists(tmp):
+            os.remove(tmp)
     return n
 
 

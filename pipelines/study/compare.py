@@ -1,22 +1,8 @@
-"""Re-run the RANET paper's comparisons on our simulated benchmark, by rectangle metric *and* closed loop.
+"""The comparison study: train every variant of the paper's tables on one dataset and split, score each by the
+rectangle metric, the closed loop and latency, and tabulate (``python -m pipelines.compare`` shows examples).
 
-Trains every variant of the paper's Table 1 (HC / MAC / CA ablation, GG-CNN-like baseline), RANET with D / RGB /
-RGB-D input and the GR-ConvNet-like baseline on the same dataset, split and seed (plus a second training seed
-for the full RANET-RGBD row), then scores each run by the rectangle metric on the held-out split (and on an
-optional freshly generated dataset), by closed-loop grasp success (``single`` and ``clutter`` scenes, fresh
-seeds, planner ``ranet`` with that checkpoint) and by latency (fp32, bf16).
-
-Examples::
-
-    python -m pipelines.compare --dataset data/sim --out docs/results                       # quick schedule
-    python -m pipelines.compare --dataset data/sim --fresh-dataset data/sim_test --out docs/results --workers 2
-    python -m pipelines.compare --dataset data/sim --out runs/compare_full --schedule full  # a GPU-class machine
-    python -m pipelines.compare --dataset data/sim --out /tmp/cmp --schedule tiny --variants ranet_rgbd,ggcnn2
-
-Writes ``OUT/results.md``, ``OUT/results.json``, ``OUT/accuracy_vs_latency.png``, ``OUT/rect_vs_closed_loop.png``
-and one run folder per distinct training ``OUT/runs/<variant>_seed<k>`` (the training run, ``eval_single/``,
-``eval_clutter/`` and ``scores.json``). Re-running the same command resumes: finished trainings are not redone
-(unfinished ones resume from their last epoch) and finished scores are read back from ``scores.json``.
+Results go to ``OUT/results.md|json`` and plots; each training has its run folder ``OUT/runs/<variant>_seed<k>``
+with its scores in ``scores.json``, so a rerun resumes (finished trainings and scores are read back).
 """
 
 from __future__ import annotations

@@ -275,3 +275,34 @@ def test_odd_flag_values_found_by_the_campaign_are_one_line(tmp_path, module, ar
     argv = [a.replace("{out}", str(tmp_path)) for a in args]
     res = run_case(Case("args", 0, 0, module, argv, "pinned", workdir=str(tmp_path)), run_cli, time_limit_s=30)
     assert res.outcome == "user_error" and needle in res.stderr, (res.outcome, res.stderr)
+
+
+def test_a_video_that_cannot_be_rendered_leaves_no_file(tmp_path, seeds):
+    from pipelines._cli import run_cli
+    from pipelines.fuzzing import Case
+    from pipelines.recording import read_log
+
+    raw = open(seeds.path("mcap", "tiny_unchunked.mcap"), "rb").read()
+    off, n, _ = next(s for s in mu.mcap_record_spans(raw) if s[2] == 0x09)  # the model, before the initial state
+    (tmp_path / "cut.mcap").write_bytes(raw[:off + n])
+    log = read_log(str(tmp_path / "cut.mcap"))
+    assert log.model_mjb is not None and log.initial_state is None and log.truncated
+    video = tmp_path / "out" / "v.mp4"
+    res = run_case(Case("mcap", 0, 0, "pipelines.replay", [str(tmp_path / "cut.mcap"), "--video", str(video)],
+                        "pinned", workdir=str(tmp_path), outputs=[str(video)]), run_cli, time_limit_s=20)
+    assert res.outcome == "user_error" and "initial state" in res.stderr, (res.outcome, res.stderr)
+    assert not video.exists() and not list((tmp_path / "out").glob("*"))
+
+
+def test_replay_metadata_without_its_state_signatures_is_one_line(tmp_path, seeds):
+    from pipelines._cli import run_cli
+    from pipelines.fuzzing import Case
+    from pipelines.fuzzing.seeds import rewrite_unchunked
+
+    def drop_sig(name, content):
+        return {k: v for k, v in content.items() if k != "full_state_sig"} if name == "replay" else content
+
+    rewrite_unchunked(seeds.path("mcap", "tiny.mcap"), str(tmp_path / "nosig.mcap"), metadata=drop_sig)
+    res = run_case(Case("mcap", 0, 0, "pipelines.replay", [str(tmp_path / "nosig.mcap"), "--verify"], "pinned",
+                        workdir=str(tmp_path)), run_cli, time_limit_s=20)
+    assert res.outcome == "user_error" and "full_state_sig" in res.stderr, (res.outcome, res.stderr)
