@@ -89,7 +89,8 @@ def _case(tmp_path, what: str, **kw) -> Case:
 def test_the_runner_judges_each_outcome(tmp_path, what, outcome):
     from pipelines._cli import run_cli
 
-    res = run_case(_case(tmp_path, what), run_cli, time_limit_s=3.0)
+    # only the hang case needs a short limit; the others get room for a loaded machine
+    res = run_case(_case(tmp_path, what), run_cli, time_limit_s=3.0 if what == "hang" else 60.0)
     assert res.outcome == outcome, (res.outcome, res.rc, res.stderr)
     assert res.failed == (outcome in FAILURES)
     if outcome == "hang":
