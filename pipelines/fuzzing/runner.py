@@ -101,6 +101,7 @@ def _child(fn: Callable[[], int], workdir: str, memory_bytes: int | None) -> Non
         sys.stdin = open(0, closefd=False)  # noqa: SIM115 - lives until os._exit
         sys.stdout = open(1, "w", buffering=1, closefd=False)  # noqa: SIM115
         sys.stderr = open(2, "w", buffering=1, errors="backslashreplace", closefd=False)  # noqa: SIM115
+        sys.path[:] = [p or os.getcwd() for p in sys.path]  # '' (python -c) must not become the case folder
         os.chdir(workdir)
         _single_thread()
         rc = fn()
