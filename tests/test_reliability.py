@@ -132,13 +132,16 @@ def test_sigint_during_pick_leaves_a_closed_readable_log(tmp_path):
 
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     env["MUJOCO_GL"] = "egl"
-    p = subprocess.Popen([sys.executable, "-m", "pipelines.pick", "--scene", "clutter", "--planner", "oracle",
-                          "--objects", "5", "--seed", "2", "--log-dir", str(tmp_path)], cwd=ROOT, env=env,
+    p = subprocess.Popen([sys.executable, "-m", "pipelines.pick", "--scene", "pile", "--planner", "oracle",
+                          "--objects", "8", "--seed", "2", "--log-dir", str(tmp_path)], cwd=ROOT, env=env,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    log = tmp_path / "clutter_oracle_seed2.mcap"
+    log = tmp_path / "pile_oracle_seed2.mcap"
+    # interrupt right after the first attempt: the round (8 objects in a pile) is then surely still running
     t_end = time.time() + 120
-    while time.time() < t_end and not (log.exists() and log.stat().st_size > 200_000):
-        time.sleep(0.05)
+    while time.time() < t_end:
+        line = p.stdout.readline()
+        if not line or line.startswith("attempt 0"):
+            break
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=60)
     assert p.returncode == 130, (p.returncode, err)
