@@ -59,8 +59,23 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _sigint_at_a_safe_point() -> None:
+    """The first Ctrl-C stops the round at its next physics step (log closed, exit 130); a second one at once."""
+    import signal
+
+    from pipelines.picking.round import _INTERRUPT, request_interrupt
+
+    def handler(signum, frame):
+        if _INTERRUPT.is_set():
+            raise KeyboardInterrupt
+        request_interrupt()
+
+    signal.signal(signal.SIGINT, handler)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    _sigint_at_a_safe_point()
     pick(PickConfig(**config_kwargs(args, RoundConfig), log_dir=None if args.no_log else args.log_dir,
                     viewer=args.viewer))
     return 0

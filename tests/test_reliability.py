@@ -136,10 +136,12 @@ def test_sigint_during_pick_leaves_a_closed_readable_log(tmp_path):
                           "--objects", "8", "--seed", "2", "--log-dir", str(tmp_path)], cwd=ROOT, env=env,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     log = tmp_path / "pile_oracle_seed2.mcap"
-    # interrupt mid-simulation, once the log holds some steps: an 8-object pile round is then still running
+    # interrupt after the first attempt of an 8-object pile round: pick defers it to the next physics step
     t_end = time.time() + 120
-    while time.time() < t_end and p.poll() is None and not (log.exists() and log.stat().st_size > 200_000):
-        time.sleep(0.05)
+    while time.time() < t_end:
+        line = p.stdout.readline()
+        if not line or line.startswith("attempt 0"):
+            break
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=60)
     assert p.returncode == 130, (p.returncode, err)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -27,6 +28,15 @@ from scenes.scene import CAMERA_NAME, IMAGE_SIZE, Scene, build_scene
 
 __all__ = ["NOISE_STREAM", "OBSERVE_Q", "Attempt", "NoGrasp", "Round", "RoundConfig", "RoundResult", "log_file_name",
            "run_round"]
+
+_INTERRUPT = threading.Event()  # set by request_interrupt(); honoured at the next physics step
+
+
+def request_interrupt() -> None:
+    """Ask the running round to stop at the next physics step (with KeyboardInterrupt), a point where the log,
+    the renderer and the simulation are all consistent. ``pick`` calls it from its SIGINT handler."""
+    _INTERRUPT.set()
+
 
 NOISE_STREAM = 7  # the depth noise draws from Generator([seed, NOISE_STREAM])
 OBSERVE_Q = (-math.pi / 2, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4)  # out of view
@@ -145,6 +155,9 @@ class Round:
 
     # -- helpers ---------------------------------------------------------------------------------------
     def _on_step(self, data) -> None:
+        if _INTERRUPT.is_set():
+            _INTERRUPT.clear()
+            raise KeyboardInterrupt
         if self.recorder is not None:
             self.recorder.step(data)
         if self.viewer is not None:
