@@ -57,6 +57,16 @@ def run_cli(main: Callable[[Sequence[str] | None], int | None], argv: Sequence[s
     return 0 if rc is None else int(rc)
 
 
+def families_arg(text: str) -> tuple[str, ...]:
+    """argparse type of ``--holdout-families``: names or groups (``scenes.objects.resolve_families``)."""
+    from scenes.objects import resolve_families
+
+    try:
+        return resolve_families(text)
+    except SceneError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 class Progress:
     """A tqdm bar on stderr that opens when the library says it starts (``on_start(total, done)``), so that an
     input error is reported before any bar is drawn; ``warn`` writes above the bar. A context manager."""

@@ -21,12 +21,13 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 
-from pipelines._cli import PipelineError, run_cli
+from pipelines._cli import PipelineError, families_arg, run_cli
 from pipelines.study.detection import DetectConfig, detect, draw, score
 from ranet.data import DEPTH_FILES, FORMATS, SPLITS
 from ranet.detector import PRECISIONS
 from ranet.errors import RanetError
 from ranet.runtimes import RUNTIMES
+from scenes.objects import HELD_OUT_FAMILIES
 
 
 class _Parser(argparse.ArgumentParser):
@@ -43,6 +44,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--depth-file", dest="depth", default="perfect_depth",
                    help=f"Jacquard depth file: {', '.join(DEPTH_FILES)}")
     p.add_argument("--seed", type=int, default=0, help="split seed (same as training)")
+    p.add_argument("--holdout-families", type=families_arg, default=HELD_OUT_FAMILIES,
+                   help=f"families on the test side of --split family (default {','.join(HELD_OUT_FAMILIES)})")
     p.add_argument("--json", default=None, help="write the scores here")
     p.add_argument("--rgb", default=None, help="RGB image (PNG)")
     p.add_argument("--depth", dest="depth_image", default=None, help="depth image (TIFF, metres)")

@@ -13,6 +13,8 @@ Examples::
     python -m pipelines.make_dataset --out data/sim --scenes 3000 --seed 0 --workers 2
     python -m pipelines.make_dataset --out data/sim_test --scenes 300 --seed 1000 --workers 2
     python -m pipelines.make_dataset --out data/mine --scenes 50 --objects-dir my_meshes/ --object-scale 0.001
+    python -m pipelines.make_dataset --out data/piles --scenes 2000 --objects-per-scene 1-8 \
+        --scene-types clutter,pile,packed --families seen --workers 2
 
 Re-running the same command resumes: scenes already in ``index.json`` are skipped. The same seed writes
 identical files.
@@ -21,6 +23,7 @@ identical files.
 from __future__ import annotations
 
 import sys
+from argparse import ArgumentTypeError
 from collections.abc import Sequence
 
 from pipelines._cli import ArgumentParser, Progress, run_cli
@@ -28,12 +31,25 @@ from pipelines.dataset import DatasetConfig, make_dataset, stereo_like_depth
 
 __all__ = ["DatasetConfig", "build_parser", "main", "make_dataset", "stereo_like_depth"]
 
+def _count_range(text: str) -> tuple[int | None, int]:
+    lo, sep, hi = text.partition("-")
+    try:
+        return (int(lo), int(hi)) if sep else (None, int(lo))
+    except ValueError:
+        raise ArgumentTypeError(f"expected N or MIN-MAX, got {text!r}") from None
+
+
 def build_parser() -> ArgumentParser:
     p = ArgumentParser(prog="python -m pipelines.make_dataset", description=__doc__.split("\n")[0])
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--scenes", type=int, default=100)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--objects-per-scene", type=int, default=3)
+    p.add_argument("--objects-per-scene", type=_count_range, default=(None, 3),
+                   help="objects per scene: N, or a range MIN-MAX drawn per scene (default 3)")
+    p.add_argument("--scene-types", default="clutter",
+                   help="comma-separated scene layouts drawn per scene: clutter, pile, packed (default clutter)")
+    p.add_argument("--families", default=None,
+                   help="object families or groups (primitive, household, held-out, seen, all, ...; default primitive)")
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--objects-dir", default=None, help="folder of .obj/.stl meshes")
     p.add_argument("--object-scale", type=float, default=1.0)
@@ -45,7 +61,8 @@ def build_parser() -> ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
-    cfg = DatasetConfig(out=a.out, scenes=a.scenes, seed=a.seed, objects_per_scene=a.objects_per_scene,
+    cfg = DatasetConfig(out=a.out, scenes=a.scenes, seed=a.seed, objects_per_scene=a.objects_per_scene[1],
+                        min_objects=a.objects_per_scene[0], scene_types=a.scene_types, families=a.families,
                         workers=a.workers, objects_dir=a.objects_dir, object_scale=a.object_scale,
                         randomize=not a.no_randomize, centres=a.centres, angles=a.angles)
     with Progress("scenes", unit="scene") as bar:

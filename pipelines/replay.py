@@ -17,6 +17,7 @@ episode log is a one-line error with exit code 2.
 
 from __future__ import annotations
 
+import math
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -66,6 +67,8 @@ def _view_name(cfg: ReplayConfig) -> str:
 
 def replay(cfg: ReplayConfig) -> ReplayResult:
     """Run the actions of ``cfg`` on one log; prints to stdout, warnings to stderr."""
+    if not (math.isfinite(cfg.tolerance) and cfg.tolerance >= 0):  # NaN would make every comparison pass
+        raise LogError(f"--tolerance must be a finite number >= 0, got {cfg.tolerance}")
     if cfg.view is not None:
         parse_view(cfg.view)  # a bad --view fails before the log is read
     if cfg.at_attempt is not None and not cfg.frame_png:

@@ -7,6 +7,7 @@ Examples::
     python -m pipelines.train --dataset data/cornell --format cornell --split image --no-mac --out runs/no_mac
     python -m pipelines.train --dataset data/sim --arch grconvnet --epochs 5 --out runs/grconvnet
     python -m pipelines.train --dataset data/sim --out runs/ranet_rgbd --epochs 40 --resume
+    python -m pipelines.train --dataset data/fam --split family --init ranet/weights --out runs/ranet_fam
 
 Writes ``model.safetensors`` + ``config.json`` (best validation epoch), ``metrics.json``,
 ``training_curve.png`` and resume state into ``--out``.
@@ -18,10 +19,11 @@ import argparse
 import os
 from collections.abc import Sequence
 
-from pipelines._cli import PipelineError, ensure_writable_dir, run_cli
+from pipelines._cli import PipelineError, ensure_writable_dir, families_arg, run_cli
 from ranet.data import DEPTH_FILES, FORMATS, INPUTS, SPLITS
 from ranet.model import ARCHS
 from ranet.train import TrainConfig, train
+from scenes.objects import HELD_OUT_FAMILIES
 
 __all__ = ["TrainConfig", "train", "main"]
 
@@ -49,6 +51,9 @@ def build_parser() -> argparse.ArgumentParser:
     for name in ("hc", "mac", "ca"):
         p.add_argument(f"--{name}", action=argparse.BooleanOptionalAction, default=True,
                        help=f"{name.upper()} module on/off")
+    p.add_argument("--holdout-families", type=families_arg, default=HELD_OUT_FAMILIES,
+                   help=f"families on the test side of --split family (default {','.join(HELD_OUT_FAMILIES)})")
+    p.add_argument("--init", default=None, help="start from this checkpoint's weights (fine-tuning)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--precision", default="bf16", help="bf16 (autocast) or fp32")
     p.add_argument("--depth", default="perfect_depth", help=f"Jacquard depth file: {', '.join(DEPTH_FILES)}")

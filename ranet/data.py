@@ -30,6 +30,7 @@ import os
 import re
 import sys
 import tempfile
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -41,7 +42,7 @@ from ranet.errors import RanetError
 from ranet.grasp import Grasp2D, wrap_angle
 
 FORMATS = ("jacquard", "cornell")
-SPLITS = ("image", "object", "all")
+SPLITS = ("image", "object", "family", "all")
 INPUTS = {"d": 1, "rgb": 3, "rgbd": 4}
 DEPTH_FILES = ("perfect_depth", "stereo_depth")
 MIN_SIZE, MAX_SIZE = 8, 4096  # network input side [px]: the encoder halves it three times
@@ -108,6 +109,7 @@ class Entry:
     depth_path: str
     grasp_path: str
     object_ids: tuple[str, ...] = ()
+    families: tuple[str, ...] = ()  # object family of each object (index.json "shapes"), for the family split
 
 
 def fill_depth(depth: np.ndarray) -> np.ndarray:
@@ -219,13 +221,16 @@ def read_jacquard_grasps(path: str) -> list[Grasp2D]:
     return out
 
 
-def _read_index(root: Path) -> dict[str, tuple[str, ...]]:
+def _read_index(root: Path) -> dict[str, tuple[tuple[str, ...], tuple[str, ...]]]:
+    """scene -> (object ids, object families) from ``root/index.json`` (empty without one)."""
     path = root / "index.json"
     if not path.is_file():
         return {}
     try:
         scenes = json.loads(path.read_text())["scenes"]
-        return {str(k): tuple(str(o) for o in v.get("object_ids", [])) for k, v in scenes.items()}
+        return {str(k): (tuple(str(o) for o in v.get("object_ids", [])),
+                         tuple(str(f) for f in v.get("shapes", [])))
+                for k, v in scenes.items()}
     except (ValueError, KeyError, AttributeError, TypeError) as exc:
         raise RanetError(f"bad {path}: expected {{'scenes': {{name: {{'object_ids': [...]}}}}}} ({exc})") from None
 
@@ -263,7 +268,8 @@ class CornellDataset(GraspDataset):
             stem = cpos.name[: -len("cpos.txt")]
             rgb, depth = cpos.with_name(stem + "r.png"), cpos.with_name(stem + "d.tiff")
             if rgb.is_file() and depth.is_file():
-                entries.append(Entry(stem, str(rgb), str(depth), str(cpos), index.get(stem, ())))
+                ids, fams = index.get(stem, ((), ()))
+                entries.append(Entry(stem, str(rgb), str(depth), str(cpos), ids, fams))
         super().__init__(root, entries)
 
     def read_grasps(self, path: str) -> list[Grasp2D]:
@@ -289,7 +295,7 @@ class JacquardDataset(GraspDataset):
         if depth not in DEPTH_FILES:
             raise RanetError(f"unknown depth file {depth!r}; choose one of {', '.join(DEPTH_FILES)}")
         root = Path(root)
-        index = _read_index(root)
+        indexes: dict[Path, dict] = {}  # a folder's own index.json, else the root's: datasets can be merged
         entries = []
         for rgb in sorted(root.rglob("*_RGB.png")):
             stem = str(rgb)[: -len("_RGB.png")]
@@ -297,7 +303,15 @@ class JacquardDataset(GraspDataset):
             if not (dpath.is_file() and gpath.is_file()):
                 continue
             scene, _ = _jacquard_scene(rgb)
-            entries.append(Entry(Path(stem).name, str(rgb), str(dpath), str(gpath), index.get(scene, (scene,))))
+            folder = rgb.parent
+            while folder != root and not (folder / "index.json").is_file():
+                folder = folder.parent
+            if folder not in indexes:
+                indexes[folder] = _read_index(folder)
+            ids, fams = indexes[folder].get(scene, ((scene,), ()))
+            prefix = "" if folder == root else f"{folder.relative_to(root).as_posix()}/"
+            entries.append(Entry(Path(stem).name, str(rgb), str(dpath), str(gpath),
+                                 tuple(prefix + o for o in ids), fams))
         super().__init__(root, entries)
 
     def read_grasps(self, path: str) -> list[Grasp2D]:
@@ -313,10 +327,12 @@ def open_dataset(root: str | os.PathLike, format: str, depth: str = "perfect_dep
     return CornellDataset(root) if format == "cornell" else JacquardDataset(root, depth)
 
 
-def split_entries(entries: list[Entry], split: str, seed: int = 0,
-                  test_fraction: float = 0.2) -> tuple[list[Entry], list[Entry]]:
+def split_entries(entries: list[Entry], split: str, seed: int = 0, test_fraction: float = 0.2,
+                  holdout_families: Sequence[str] = ()) -> tuple[list[Entry], list[Entry]]:
     """(train, test). ``image``: seeded shuffle of images; ``object``: seeded shuffle of groups of images that
-    share objects, so no object is on both sides and no image is dropped; ``all``: every image in test (and
+    share objects, so no object is on both sides and no image is dropped; ``family``: the images whose
+    objects all belong to ``holdout_families`` are test, the images without any are train, images that mix
+    both are dropped (no family on both sides; see :func:`family_split`); ``all``: every image in test (and
     train)."""
     if split not in SPLITS:
         raise RanetError(f"unknown split {split!r}; choose one of {', '.join(SPLITS)}")
@@ -324,6 +340,9 @@ def split_entries(entries: list[Entry], split: str, seed: int = 0,
         raise RanetError(f"the split seed must be an integer >= 0, got {seed!r}")
     if split == "all":
         return list(entries), list(entries)
+    if split == "family":
+        train, test, _ = family_split(entries, holdout_families)
+        return train, test
     rng = np.random.default_rng(seed)
     if split == "image":
         order = rng.permutation(len(entries))
@@ -367,6 +386,24 @@ def split_entries(entries: list[Entry], split: str, seed: int = 0,
     train = [e for i, e in enumerate(entries) if i not in test_set]
     test = [e for i, e in enumerate(entries) if i in test_set]
     return train, test
+
+
+def family_split(entries: list[Entry], holdout_families: Sequence[str]) -> tuple[list[Entry], list[Entry], int]:
+    """(train, test, dropped): test has the images whose objects are all of ``holdout_families``, train the
+    images with none of them; ``dropped`` counts the images that mix both. Generate the two sides as separate
+    datasets (``make_dataset --families seen`` and ``--families held-out``) in sub-folders of one folder."""
+    held = set(holdout_families)
+    if not held:
+        raise RanetError("the family split needs held-out families (--holdout-families)")
+    if any(not e.families for e in entries):
+        raise RanetError("the family split needs each image's object families: an index.json with 'shapes' "
+                         "per scene (make_dataset writes it)")
+    train = [e for e in entries if not held.intersection(e.families)]
+    test = [e for e in entries if held.issuperset(e.families)]
+    if not train or not test:
+        raise RanetError(f"the family split of {len(entries)} images holding out {', '.join(sorted(held))} "
+                         f"left {len(train)} training and {len(test)} test images; both need some")
+    return train, test, len(entries) - len(train) - len(test)
 
 
 # ---------------------------------------------------------------- geometry, normalisation, augmentation

@@ -23,6 +23,7 @@ from ranet.checkpoint import (
     load_state,
     load_weights_into,
     read_config,
+    resolve_paths,
     save_checkpoint,
     save_optimizer,
 )
@@ -64,7 +65,9 @@ class TrainConfig:
     dataset: str  # dataset folder
     out: str  # run folder (created)
     format: str = "jacquard"  # "jacquard" or "cornell"
-    split: str = "image"  # "image", "object" or "all" (train and validate on everything)
+    split: str = "image"  # "image", "object", "family" or "all" (train and validate on everything)
+    holdout_families: tuple[str, ...] = ()  # the test side of the family split
+    init: str | None = None  # start from this checkpoint's weights (fine-tuning; same model config)
     input: str = "rgbd"  # "d", "rgb" or "rgbd"
     epochs: int = 10
     batch_size: int = 8
@@ -170,7 +173,8 @@ def train(cfg: TrainConfig) -> dict:
         torch.set_num_threads(cfg.num_threads)
     torch.manual_seed(cfg.seed)
     dataset = open_dataset(cfg.dataset, cfg.format, cfg.depth)
-    train_entries, val_entries = split_entries(dataset.entries, cfg.split, cfg.seed, cfg.test_fraction)
+    train_entries, val_entries = split_entries(dataset.entries, cfg.split, cfg.seed, cfg.test_fraction,
+                                               cfg.holdout_families)
     if cfg.max_train_images:
         train_entries = train_entries[: cfg.max_train_images]
     if not train_entries:
@@ -181,6 +185,12 @@ def train(cfg: TrainConfig) -> dict:
     model_cfg = RanetConfig(in_channels=INPUTS[cfg.input], base_width=cfg.base_width, hc=cfg.hc, mac=cfg.mac,
                             ca=cfg.ca, arch=cfg.arch)
     model = build_model(model_cfg)
+    if cfg.init is not None and not cfg.resume:
+        init_weights, init_config = resolve_paths(cfg.init)
+        init_cfg, _, _ = read_config(init_config)
+        if init_cfg != model_cfg:
+            raise RanetError(f"cannot start from {cfg.init!r}: it is a {init_cfg}, not a {model_cfg}")
+        load_weights_into(model, load_state(init_weights), init_weights)
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     os.makedirs(cfg.out, exist_ok=True)
     metrics_path = os.path.join(cfg.out, "metrics.json")

@@ -33,12 +33,16 @@ if TYPE_CHECKING:  # for type checkers and IDEs; at run time see __getattr__
     from scenes.meshes import MESH_EXTENSIONS, read_mesh
     from scenes.noise import DEPTH_NOISE, GAUSSIAN_SIGMA_M, apply_depth_noise, stereo_like_depth
     from scenes.objects import (
+        FAMILIES,
+        HELD_OUT_FAMILIES,
+        HOUSEHOLD,
         SHAPES,
         GeomPart,
         ObjectSpec,
         add_object,
         generate_object,
         load_mesh_objects,
+        resolve_families,
         stable_orientation,
     )
     from scenes.scene import (
@@ -71,8 +75,8 @@ _EXPORTS = {
     "scenes.meshes": ("MESH_EXTENSIONS", "read_mesh"),
     "scenes.noise": ("DEPTH_NOISE", "GAUSSIAN_SIGMA_M", "apply_depth_noise", "stereo_like_depth"),
     "scenes.objects": (
-        "SHAPES", "GeomPart", "ObjectSpec", "add_object", "generate_object", "load_mesh_objects",
-        "stable_orientation",
+        "FAMILIES", "HELD_OUT_FAMILIES", "HOUSEHOLD", "SHAPES", "GeomPart", "ObjectSpec", "add_object",
+        "generate_object", "load_mesh_objects", "resolve_families", "stable_orientation",
     ),
     "scenes.scene": (
         "CAMERA_FOVY_DEG", "CAMERA_NAME", "CAMERA_POS", "IMAGE_SIZE", "LAYOUTS", "SCENES", "TABLE_TOP_Z",
@@ -89,8 +93,11 @@ __all__ = [
     "CAMERA_POS",
     "Camera",
     "DEPTH_NOISE",
+    "FAMILIES",
     "GAUSSIAN_SIGMA_M",
     "GeomPart",
+    "HELD_OUT_FAMILIES",
+    "HOUSEHOLD",
     "IMAGE_SIZE",
     "LAYOUTS",
     "MESH_EXTENSIONS",
@@ -121,6 +128,7 @@ __all__ = [
     "mask_extent",
     "project",
     "read_mesh",
+    "resolve_families",
     "scene_layout",
     "scene_names",
     "stable_orientation",

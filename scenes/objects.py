@@ -33,14 +33,28 @@ from scenes.meshes import (
 )
 
 SHAPES = ("box", "cylinder", "sphere", "capsule", "ellipsoid", "L", "T", "U", "mug", "convex")
-"""Shapes :func:`generate_object` can make. Loaded meshes have the extra shape ``"mesh"``."""
-SHAPE_CATEGORIES = (*SHAPES, "mesh")
+"""The primitive families, the default object set of every scene and dataset (the shipped network's data)."""
+HOUSEHOLD_GROUPS = {
+    "revolved": ("bottle", "cup", "bowl", "vase", "can"),
+    "extruded": ("polygon", "letter", "bracket", "plate"),
+    "organic": ("blob", "tool"),
+    "flat": ("lid", "card", "coin"),
+    "carton": ("carton",),
+}
+"""The household-like families of :mod:`scenes.families` by group."""
+HOUSEHOLD = tuple(f for group in HOUSEHOLD_GROUPS.values() for f in group)
+FAMILIES = (*SHAPES, *HOUSEHOLD)
+"""Every family :func:`generate_object` can make (a family is an object ``shape``); loaded meshes are ``"mesh"``."""
+SHAPE_CATEGORIES = (*FAMILIES, "mesh")
+HELD_OUT_FAMILIES = ("cup", "bracket", "tool", "lid", "carton")
+"""One household family of each group, never in the training data of the shipped network: the family-wise
+test (``--split family``, ``--families held-out``)."""
 PART_TYPES = ("box", "sphere", "cylinder", "capsule", "ellipsoid", "mesh")
 _SIZE_LEN = {"box": 3, "sphere": 1, "cylinder": 2, "capsule": 2, "ellipsoid": 3, "mesh": 0}
 
 N_SURFACE_POINTS = 400
 MAX_GRASP_WIDTH = 0.070  # [m] widest top-down grasp an object must offer
-HEIGHT_RANGE = (0.020, 0.100)  # [m] resting height
+HEIGHT_RANGE = (0.020, 0.100)  # [m] resting height of the primitive families (household ones state their own)
 MASS_RANGE = (0.03, 0.3)  # [kg]
 MAX_MESH_EXTENT = 0.30  # [m] longest side of a user mesh's bounding box: the workspace's side
 CONTACT_SOLREF = (0.01, 1.0)  # (time constant [s], damping ratio): stiff, needs timestep <= 0.005 s
@@ -193,7 +207,20 @@ class GeomPart:
             q = p.copy()
             q[:, 2] -= np.clip(q[:, 2], -s[1], s[1])
             return np.linalg.norm(q, axis=1) < s[0] - margin
-        return np.zeros(len(p), dtype=bool)  # meshes may be non-convex: never used to hide points
+        return self._hull_contains(p, margin)  # a mesh collides as its convex hull: that is its solid
+
+    def _hull_contains(self, p: np.ndarray, margin: float) -> np.ndarray:
+        v, f = convex_hull(self.vertices, "mesh part")[:2]
+        tri = v[f]
+        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        norm = np.linalg.norm(n, axis=1)
+        ok = norm > 1e-12
+        n, tri = n[ok] / norm[ok, None], tri[ok]
+        centre = v.mean(axis=0)
+        off = np.einsum("ij,ij->i", n, tri[:, 0])
+        flip = n @ centre > off  # orient every plane outwards (the faces of a hull may be wound either way)
+        n[flip], off[flip] = -n[flip], -off[flip]
+        return np.all(p @ n.T < off - margin, axis=1)
 
 
 @dataclass(frozen=True)
@@ -403,29 +430,72 @@ def _random_rgba(rng: np.random.Generator) -> tuple[float, float, float, float]:
     return (float(r), float(g), float(b), 1.0)
 
 
-def generate_object(rng: np.random.Generator, shape: str | None = None, name: str = "obj") -> ObjectSpec:
-    """A random graspable object of ``shape`` (one of :data:`SHAPES`; ``None``: uniform choice).
+def family_groups() -> dict[str, tuple[str, ...]]:
+    """Names ``--families`` accepts besides single families: ``primitive``, ``household``, ``held-out``,
+    ``seen`` (every family but the held-out ones), ``all`` and the household groups (``revolved``, ...)."""
+    return {"primitive": SHAPES, "household": HOUSEHOLD, "held-out": HELD_OUT_FAMILIES,
+            "seen": tuple(f for f in FAMILIES if f not in HELD_OUT_FAMILIES), "all": FAMILIES, **HOUSEHOLD_GROUPS}
 
-    Same generator state, same object. With the identity orientation the object rests on its bottom; its
-    resting height is 2-10 cm and its narrowest horizontal width is <= 70 mm; mass 0.03-0.3 kg.
+
+def resolve_families(families: str | Sequence[str] | None) -> tuple[str, ...]:
+    """The families named by ``families``: comma-separated (or a sequence of) family or group names (see
+    :func:`family_groups`), in :data:`FAMILIES` order, no repeats; ``None`` gives the default :data:`SHAPES`."""
+    if families is None:
+        return SHAPES
+    names = [n.strip() for n in families.split(",")] if isinstance(families, str) else list(families)
+    groups = family_groups()
+    chosen: set[str] = set()
+    for n in names:
+        if n in groups:
+            chosen.update(groups[n])
+        elif n in FAMILIES:
+            chosen.add(n)
+        else:
+            raise SceneError(f"unknown object family {n!r}; valid: {', '.join(FAMILIES)} or a group: "
+                             f"{', '.join(groups)}")
+    if not chosen:
+        raise SceneError(f"no object family named in {families!r}; valid: {', '.join(FAMILIES)}")
+    return tuple(f for f in FAMILIES if f in chosen)
+
+
+def _builder(shape: str) -> tuple[Callable[[np.random.Generator], list[GeomPart]], tuple[float, float]]:
+    if shape in _BUILDERS:
+        return _BUILDERS[shape], HEIGHT_RANGE
+    from scenes.families import NEW_FAMILIES
+
+    fam = NEW_FAMILIES[shape]
+    return fam.build, fam.height_range
+
+
+def generate_object(rng: np.random.Generator, shape: str | None = None, name: str = "obj",
+                    families: str | Sequence[str] | None = None) -> ObjectSpec:
+    """A random graspable object of ``shape`` (one of :data:`FAMILIES`; ``None``: a uniform choice among
+    ``families``, default the primitive :data:`SHAPES`).
+
+    Same generator state, same object. With the identity orientation the object rests on its bottom, its
+    resting height is within its family's range (2-10 cm for the primitives, as low as 1 cm for the flat ones)
+    and its narrowest horizontal width is <= 70 mm; mass 0.03-0.3 kg.
     """
     if not isinstance(rng, np.random.Generator):
         raise SceneError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
     if shape is None:
-        shape = SHAPES[int(rng.integers(len(SHAPES)))]
-    if shape not in _BUILDERS:
+        pool = resolve_families(families)
+        shape = pool[int(rng.integers(len(pool)))]
+    if shape not in FAMILIES:
         hint = " (load meshes with load_mesh_objects)" if shape == "mesh" else ""
-        raise SceneError(f"unknown object shape {shape!r}{hint}; valid: {', '.join(SHAPES)}")
-    lo, hi = HEIGHT_RANGE
+        raise SceneError(f"unknown object shape {shape!r}{hint}; valid: {', '.join(FAMILIES)}")
+    build, (lo, hi) = _builder(shape)
+    if shape in SHAPES:  # the primitives keep a margin inside HEIGHT_RANGE
+        lo, hi = lo + _MARGIN, hi - _MARGIN
     for _ in range(50):
-        parts = _recentre(_BUILDERS[shape](rng))
+        parts = _recentre(build(rng))
         density = rng.uniform(300.0, 900.0)  # [kg/m^3] wood to dense plastic
         rgba = _random_rgba(rng)
         volume = sum(p.volume() for p in parts)
         mass = float(np.clip(density * volume, *MASS_RANGE))
         obj = ObjectSpec(name=name, shape=shape, geoms=parts, mass_kg=mass, rgba=rgba)
         height = obj.height()
-        if (lo + _MARGIN <= height <= hi - _MARGIN
+        if (lo - 1e-9 <= height <= hi + 1e-9
                 and min_horizontal_width(obj.points_local) <= MAX_GRASP_WIDTH - _MARGIN):
             return obj
     raise SceneError(f"could not generate a graspable {shape!r} in 50 tries")  # pragma: no cover

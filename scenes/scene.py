@@ -321,6 +321,7 @@ def build_scene(
     max_tries: int = 5,
     base_spec: Callable[[], object] | None = None,
     randomize: Callable[[object, np.random.Generator], None] | None = None,
+    families: str | Sequence[str] | None = None,
 ) -> Scene:
     """Build, compile and settle a registered scene.
 
@@ -334,6 +335,8 @@ def build_scene(
         settle_s: simulated time [s] to let the objects fall and come to rest.
         base_spec: returns the MjSpec the scene is added to (default: the arm's, ``robot.load_arm_spec``).
         randomize: called as ``randomize(spec, rng)`` before compiling (domain randomisation).
+        families: object families of generated objects (``scenes.objects.resolve_families``; default: the
+            primitive ``SHAPES``).
     """
     import mujoco
 
@@ -350,6 +353,7 @@ def build_scene(
     if isinstance(n_objects, bool) or not isinstance(n_objects, int | np.integer) or n_objects < 1:
         raise SceneError(f"number of objects must be a positive integer, got {n_objects!r}")
     pool = None
+    fams = objlib.resolve_families(families)
     if objects_dir is not None:
         pool = objlib.load_mesh_objects(objects_dir, scale=object_scale)
 
@@ -360,7 +364,7 @@ def build_scene(
             idx = rng.integers(0, len(pool), size=n_objects)
             chosen = [pool[int(i)] for i in idx]
         else:
-            chosen = [objlib.generate_object(rng, name=f"obj{i}") for i in range(n_objects)]
+            chosen = [objlib.generate_object(rng, name=f"obj{i}", families=fams) for i in range(n_objects)]
         spec = (base_spec or load_arm_spec)()
         add_environment(spec)
         placed = []

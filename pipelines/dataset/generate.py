@@ -18,8 +18,9 @@ import numpy as np
 
 from pipelines.common.files import ensure_writable_dir, folder_lock, write_json_atomic
 from pipelines.dataset.errors import DatasetError
+from scenes.errors import SceneError
 from scenes.noise import stereo_like_depth
-from scenes.objects import load_mesh_objects
+from scenes.objects import load_mesh_objects, resolve_families
 
 INDEX = "index.json"
 REPORT = "report.json"
@@ -30,7 +31,10 @@ class DatasetConfig:
     out: str  # output folder (Jacquard layout)
     scenes: int = 100  # number of scenes
     seed: int = 0  # scene i uses Generator([seed, i]); re-tests use Generator([seed, i, 1])
-    objects_per_scene: int = 3  # objects dropped per scene
+    objects_per_scene: int = 3  # objects per scene (the most, with min_objects)
+    min_objects: int | None = None  # with it, each scene draws its object count in [min_objects, objects_per_scene]
+    scene_types: str = "clutter"  # comma-separated registered scenes (layouts) drawn per scene: clutter, pile, packed
+    families: str | None = None  # object families (scenes.objects.resolve_families; default: the primitive ones)
     workers: int = 1  # processes
     objects_dir: str | None = None  # folder of .obj/.stl meshes instead of procedural objects
     object_scale: float = 1.0  # scale of the user meshes
@@ -46,12 +50,47 @@ class DatasetConfig:
             raise DatasetError(f"--seed must be >= 0, got {self.seed}")
         if self.objects_per_scene < 1:
             raise DatasetError(f"--objects-per-scene must be >= 1, got {self.objects_per_scene}")
+        if self.min_objects is not None and not 1 <= self.min_objects <= self.objects_per_scene:
+            raise DatasetError(f"the object range {self.min_objects}-{self.objects_per_scene} must be within "
+                               "1..objects_per_scene")
+        types = self.scene_type_list
+        bad = [t for t in types if t not in SCENE_TYPES]
+        if bad or not types:
+            raise DatasetError(f"unknown dataset scene type {','.join(bad) or self.scene_types!r}; valid: "
+                               f"{', '.join(SCENE_TYPES)}")
+        if self.families is not None:
+            if self.objects_dir is not None:
+                raise DatasetError("--families and --objects-dir exclude each other (a mesh folder is its own set)")
+            try:
+                resolve_families(self.families)
+            except SceneError as exc:
+                raise DatasetError(str(exc)) from None
         if self.workers < 1:
             raise DatasetError(f"--workers must be >= 1, got {self.workers}")
         if self.centres < 1 or self.angles < 1:
             raise DatasetError(f"--centres and --angles must be >= 1, got {self.centres}, {self.angles}")
         if self.objects_dir is not None and not os.path.isdir(self.objects_dir):
             raise DatasetError(f"objects dir {self.objects_dir!r} does not exist")
+
+
+    @property
+    def scene_type_list(self) -> list[str]:
+        return [t.strip() for t in self.scene_types.split(",") if t.strip()]
+
+    def layout_of(self, rng: np.random.Generator) -> tuple[str, int]:
+        """Scene type and number of objects of the next scene. Draws from ``rng`` only when there is a choice,
+        so datasets of one type and a fixed count are the same as before these options existed."""
+        types = self.scene_type_list
+        kind = types[int(rng.integers(len(types)))] if len(types) > 1 else types[0]
+        n = self.objects_per_scene
+        if self.min_objects is not None and self.min_objects < n:
+            n = int(rng.integers(self.min_objects, n + 1))
+        return kind, n
+
+
+SCENE_TYPES = ("clutter", "pile", "packed")
+"""Scene types of a dataset: the closed loop's ``clutter``, ``pile`` and ``packed`` layouts (one object:
+``single`` for ``clutter``)."""
 
 
 def scene_name(index: int) -> str:
@@ -109,8 +148,10 @@ def label_scene(cfg: DatasetConfig, index: int) -> dict:
 
     t0 = time.process_time()
     rng = np.random.default_rng([cfg.seed, index])
-    scene = build_trial_scene(rng, cfg.objects_per_scene, objects_dir=cfg.objects_dir,
-                              object_scale=cfg.object_scale, randomize=randomize_scene if cfg.randomize else None)
+    kind, n_objects = cfg.layout_of(rng)
+    scene = build_trial_scene(rng, n_objects, objects_dir=cfg.objects_dir, object_scale=cfg.object_scale,
+                              randomize=randomize_scene if cfg.randomize else None, scene=kind,
+                              families=cfg.families)
     frame = render_observation(scene)
     cands = sample_candidates(frame, scene, rng, n_centres=cfg.centres, n_angles=cfg.angles)
     trials = GraspTrials(scene)
@@ -144,6 +185,7 @@ def label_scene(cfg: DatasetConfig, index: int) -> dict:
                    for o in scene.objects}
     return {
         "scene": name,
+        "layout": scene.name,
         "object_ids": [body_to_obj[o.body_id] for o in scene.objects],
         "shapes": [o.spec.shape for o in scene.objects],
         "grasp_objects": [body_to_obj[c.body] for c in kept],
@@ -192,10 +234,14 @@ def _make_dataset(cfg: DatasetConfig, out: str, on_scene, on_start) -> dict:
         old = prev.get("config", {})
         # What defines the scenes must match; the label density (centres, angles) may change between runs
         # (each scene records its own).
-        for key in ("seed", "objects_per_scene", "objects_dir", "object_scale", "randomize"):
-            if key in old and old[key] != getattr(cfg, key):
-                raise DatasetError(f"{out!r} was generated with {key}={old[key]!r}, not {getattr(cfg, key)!r}; "
-                                    "use another --out or the same settings to resume")
+        defaults = {"min_objects": None, "scene_types": "clutter", "families": None}  # indexes older than them
+        for key in ("seed", "objects_per_scene", "objects_dir", "object_scale", "randomize", *defaults):
+            if key not in old and key not in defaults:
+                continue
+            was = old.get(key, defaults.get(key))
+            if was != getattr(cfg, key):
+                raise DatasetError(f"{out!r} was generated with {key}={was!r}, not {getattr(cfg, key)!r}; "
+                                   "use another --out or the same settings to resume")
     todo = [i for i in range(cfg.scenes) if scene_name(i) not in scenes]
     if cfg.objects_dir is not None and todo:
         load_mesh_objects(cfg.objects_dir, scale=cfg.object_scale)  # a bad mesh fails here, not in a worker

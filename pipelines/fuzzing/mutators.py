@@ -151,7 +151,8 @@ def mutate_json_value(data: bytes, rng: np.random.Generator) -> tuple[bytes, str
         else:
             parent[path[-1]] = new
     text = json.dumps(obj, allow_nan=True)
-    return text.encode(), f"json {op} {'/'.join(map(str, path)) or '<root>'}" + ("" if op == "delete" else f" = {new!r}")
+    where = "/".join(map(str, path)) or "<root>"
+    return text.encode(), f"json {op} {where}" + ("" if op == "delete" else f" = {new!r}")
 
 
 # -- MCAP records --------------------------------------------------------------------------------------------

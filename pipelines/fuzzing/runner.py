@@ -342,7 +342,8 @@ def signature(res: CaseResult, clean: Callable[[str], str] = str) -> str:
 
 def _example(res: CaseResult, clean: _Sanitizer, tail_lines: int) -> dict:
     c = res.case
-    return {"kind": c.kind, "index": c.index, "seed": c.seed, "outcome": res.outcome, "rc": res.rc, "signal": res.signal,
+    return {"kind": c.kind, "index": c.index, "seed": c.seed, "outcome": res.outcome, "rc": res.rc,
+            "signal": res.signal,
             "module": c.module, "argv": [clean(a) for a in c.argv], "target": clean(c.target),
             "mutation": clean(c.mutation), "wall_s": round(res.wall_s, 2),
             "leftovers": res.leftovers, "stderr_tail": [clean(ln) for ln in stderr_tail(res.stderr, tail_lines)],

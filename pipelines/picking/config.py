@@ -11,7 +11,9 @@ from pipelines.common.flags import flag
 from pipelines.picking.errors import PickingError
 from pipelines.picking.planners import PLANNERS, check_planner_name
 from ranet.runtimes import RUNTIMES, check_runtime
+from scenes.errors import SceneError
 from scenes.noise import DEPTH_NOISE
+from scenes.objects import resolve_families
 from scenes.scene import SCENES, check_scene_name, scene_names
 
 DEFAULT_PLANNER = "ranet"
@@ -28,6 +30,9 @@ class RoundConfig:
     objects: int | None = field(default=None, metadata=flag("number of objects (default: the scene's)", type=int))
     objects_dir: str | None = field(default=None, metadata=flag("folder of .obj/.stl meshes to use as objects"))
     object_scale: float = field(default=1.0, metadata=flag("scale applied to user meshes"))
+    families: str | None = field(default=None, metadata=flag(
+        "object families, comma-separated names or groups (primitive, household, held-out, seen, all, revolved, "
+        "extruded, organic, flat, carton; default: primitive)"))
     checkpoint: str | None = field(default=None, metadata=flag(
         "RANET checkpoint (run folder or model.safetensors; default: the shipped one)"))
     depth_noise: str = field(default="none", metadata=flag(
@@ -57,6 +62,13 @@ class RoundConfig:
             raise PickingError(f"speed fraction must be in (0, 1], got {self.speed_fraction}")
         if self.objects_dir is not None and not os.path.isdir(self.objects_dir):
             raise PickingError(f"objects dir {self.objects_dir!r} does not exist")
+        if self.families is not None:
+            if self.objects_dir is not None:
+                raise PickingError("--families and --objects-dir exclude each other (a mesh folder is its own set)")
+            try:
+                resolve_families(self.families)
+            except SceneError as exc:
+                raise PickingError(str(exc)) from None
 
     @property
     def n_objects(self) -> int:

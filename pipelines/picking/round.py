@@ -135,7 +135,7 @@ class Round:
         self.noise_rng = np.random.default_rng([cfg.seed, NOISE_STREAM])  # its own stream: noise changes nothing else
         self.scene: Scene = scene if scene is not None else build_scene(
             cfg.scene, self.rng, n_objects=cfg.n_objects, objects_dir=cfg.objects_dir,
-            object_scale=cfg.object_scale,
+            object_scale=cfg.object_scale, families=cfg.families,
         )
         self.camera = Camera(self.scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
         self.arm = ArmController(self.scene.model, self.scene.data)

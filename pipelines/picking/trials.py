@@ -68,11 +68,14 @@ class TrialTiming:
 
 
 def build_trial_scene(rng: np.random.Generator, n_objects: int, objects=None, objects_dir=None,
-                      object_scale: float = 1.0, randomize=None) -> Scene:
-    """A scene like the pick pipeline's, with the floating gripper instead of the arm."""
-    return build_scene("clutter" if n_objects > 1 else "single", rng, n_objects=n_objects, objects=objects,
-                       objects_dir=objects_dir, object_scale=object_scale,
-                       base_spec=load_floating_gripper_spec, randomize=randomize)
+                      object_scale: float = 1.0, randomize=None, scene: str = "clutter",
+                      families=None) -> Scene:
+    """A scene like the pick pipeline's ``scene`` (one object in ``clutter``: ``single``), with the floating
+    gripper instead of the arm."""
+    name = "single" if scene == "clutter" and n_objects == 1 else scene
+    return build_scene(name, rng, n_objects=n_objects, objects=objects, objects_dir=objects_dir,
+                       object_scale=object_scale, base_spec=load_floating_gripper_spec, randomize=randomize,
+                       families=families)
 
 
 class GraspTrials:

@@ -25,6 +25,7 @@ class DetectConfig:
     depth: str = "perfect_depth"
     seed: int = 0  # split seed (the training run's)
     test_fraction: float = 0.2
+    holdout_families: tuple[str, ...] = ()  # the test side of the family split
     json: str | None = None  # ... writing the scores here
     rgb: str | None = None  # or draw one image ...
     depth_image: str | None = None
@@ -50,16 +51,17 @@ def score(cfg: DetectConfig) -> dict:
         raise StudyError(f"dataset folder {cfg.dataset!r} does not exist")
     detector = GraspDetector(cfg.checkpoint, precision=cfg.precision, runtime=cfg.runtime)
     ds = open_dataset(cfg.dataset, cfg.format, cfg.depth)
-    _, test = split_entries(ds.entries, cfg.split, cfg.seed, cfg.test_fraction)
+    _, test = split_entries(ds.entries, cfg.split, cfg.seed, cfg.test_fraction, cfg.holdout_families)
     correct, t0, per_image = 0, time.perf_counter(), []
     for e in test:
         s = ds.load(e)
         found = detector.detect(s.rgb, s.depth, max_grasps=1)
         ok = bool(found) and grasp_match(found[0], s.grasps)
         correct += ok
-        per_image.append({"name": s.name, "correct": bool(ok)})
+        per_image.append({"name": s.name, "correct": bool(ok), "families": list(e.families)})
     result = {"images": len(test), "correct": correct, "accuracy": correct / len(test) if test else float("nan"),
-              "split": cfg.split, "format": cfg.format, "dataset": relative_path(cfg.dataset),
+              "split": cfg.split, **({"holdout_families": list(cfg.holdout_families)} if cfg.split == "family"
+                                     else {}), "format": cfg.format, "dataset": relative_path(cfg.dataset),
               "depth": cfg.depth, "precision": detector.precision,
               "runtime": detector.runtime.name, "checkpoint": detector_path(cfg.checkpoint),
               "seconds": round(time.perf_counter() - t0, 2), "per_image": per_image}

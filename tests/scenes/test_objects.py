@@ -263,3 +263,32 @@ def test_dense_mesh_keeps_a_few_hundred_points(tmp_path):
     (obj,) = load_mesh_objects(tmp_path)
     assert 100 <= len(obj.points_local) <= 1000
     np.testing.assert_allclose(np.linalg.norm(obj.points_local, axis=1), 0.03, atol=1e-3)
+
+
+def test_families_resolve_names_and_groups_in_a_fixed_order():
+    from scenes.objects import FAMILIES, HELD_OUT_FAMILIES, HOUSEHOLD, resolve_families
+
+    assert resolve_families(None) == SHAPES
+    assert resolve_families("all") == FAMILIES and set(HOUSEHOLD) <= set(FAMILIES)
+    assert resolve_families("cup, box,cup") == ("box", "cup")
+    assert resolve_families("flat") == ("lid", "card", "coin")
+    seen = resolve_families("seen")
+    assert not set(seen) & set(HELD_OUT_FAMILIES) and set(seen) | set(HELD_OUT_FAMILIES) == set(FAMILIES)
+    for bad in ("spoon", "", "box,spoon"):
+        with pytest.raises(SceneError, match="valid:"):
+            resolve_families(bad)
+
+
+def test_default_families_draw_the_same_objects_as_the_primitive_group():
+    for seed in range(5):
+        a = generate_object(np.random.default_rng(seed))
+        b = generate_object(np.random.default_rng(seed), families="primitive")
+        assert a.shape == b.shape and a.geoms == b.geoms and a.shape in SHAPES
+
+
+def test_a_family_set_draws_only_its_families():
+    from scenes.objects import HELD_OUT_FAMILIES
+
+    rng = np.random.default_rng(3)
+    shapes = {generate_object(rng, families="held-out").shape for _ in range(25)}
+    assert shapes <= set(HELD_OUT_FAMILIES) and len(shapes) >= 3

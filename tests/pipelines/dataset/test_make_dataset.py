@@ -114,3 +114,40 @@ def test_bad_config_is_a_user_error(tmp_path, kw, needle):
 
     with pytest.raises(PipelineError, match=needle):
         _small(tmp_path, **kw)
+
+
+def test_pile_dataset_of_two_family_sides_splits_by_family(tmp_path):
+    """A tiny dataset of piles and packed scenes (1-4 objects) generated on each side of the family split, in
+    sub-folders of one folder: it reads back, records each scene's layout and families, and the family split
+    puts every held-out-family image on the test side and none on the training side."""
+    from scenes.objects import HELD_OUT_FAMILIES, resolve_families
+
+    seen_cfg = _small(tmp_path / "seen", scenes=3, objects_per_scene=4, min_objects=1,
+                      scene_types="pile,packed", families="seen", centres=1, angles=2, retests=0)
+    held_cfg = _small(tmp_path / "held_out", scenes=2, seed=7, objects_per_scene=4, min_objects=1,
+                      scene_types="pile,packed", families="held-out", centres=1, angles=2, retests=0)
+    make_dataset(seen_cfg)
+    make_dataset(held_cfg)
+    seen = set(resolve_families("seen"))
+    for side, allowed in (("seen", seen), ("held_out", set(HELD_OUT_FAMILIES))):
+        index = json.loads((tmp_path / side / "index.json").read_text())["scenes"]
+        assert {s["layout"] for s in index.values()} <= {"pile", "packed"}
+        assert all(1 <= len(s["shapes"]) <= 4 and set(s["shapes"]) <= allowed for s in index.values())
+    ds = open_dataset(tmp_path, "jacquard")
+    assert len(ds) == 5
+    ids = [o for e in ds.entries for o in e.object_ids]
+    assert len(ids) == len(set(ids))  # the sides' scene names repeat, their object ids do not
+    train, test = split_entries(ds.entries, "family", holdout_families=HELD_OUT_FAMILIES)
+    assert len(train) == 3 and len(test) == 2
+    assert not {f for e in train for f in e.families} & {f for e in test for f in e.families}
+    with pytest.raises(Exception, match="needs held-out families"):
+        split_entries(ds.entries, "family")
+
+
+def test_dataset_options_check_families_and_scene_types(tmp_path):
+    with pytest.raises(Exception, match="unknown object family 'spoon'"):
+        _small(tmp_path, families="spoon")
+    with pytest.raises(Exception, match="unknown dataset scene type 'heap'"):
+        _small(tmp_path, scene_types="pile,heap")
+    with pytest.raises(Exception, match="object range"):
+        _small(tmp_path, objects_per_scene=2, min_objects=3)

@@ -110,3 +110,11 @@ def test_foreign_mcap_is_one_line_exit_2(tmp_path):
 def test_missing_file_exit_2(tmp_path):
     r = _cli(str(tmp_path / "nope.mcap"))
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("tolerance", ["nan", "-1", "inf"])
+def test_a_tolerance_that_would_pass_anything_is_a_user_error(logs, tolerance):
+    r = _cli(str(logs / "demo.mcap"), "--verify", "--tolerance", tolerance)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--tolerance must be a finite number >= 0" in lines[0]
