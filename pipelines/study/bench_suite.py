@@ -5,6 +5,7 @@ agreement with torch fp32 (:mod:`pipelines.study.runtimes`)."""
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import tempfile
 import time
@@ -16,8 +17,9 @@ import numpy as np
 from pipelines.common.files import ensure_writable_dir, write_json_atomic
 from pipelines.study.errors import StudyError
 
-GOALS = {"ranet_bf16_ms": ("<=", 17.0), "eval_speedup_2_workers": (">=", 1.8), "clutter_round_s": ("<=", 10.0),
-         "best_grasp_agreement": (">=", 0.99)}
+GOALS = {"ranet_bf16_ms": ("<=", 17.0), "clutter_round_s": ("<=", 10.0), "ranet_best_ms": ("<=", 4.0),
+         "frame_to_grasps_ms": ("<=", 8.0), "best_grasp_agreement": (">=", 0.99),
+         "eval_speedup_2_workers": (">=", 1.9), "ray_speedup_2_workers": (">=", 1.8)}
 
 
 @dataclass
@@ -89,21 +91,57 @@ def sim_steps_per_s(steps: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
-def eval_speedup(rounds: int, planner: str, checkpoint=None) -> dict:
-    """Wall time of the batch evaluator (process start-up included) with 1 and 2 workers."""
+def frame_to_grasps_ms(n_frames: int, checkpoint=None, runtime: str | None = None, runs: int = 3) -> dict:
+    """RGB-D frame in, world grasps out: the closed loop's RANET planner (fill, normalise, resize, network,
+    filters, peaks, refinement, fall-back candidates, deprojection) on rendered frames; median over frames of the
+    best of ``runs`` calls, and the network's share of it."""
+    from pipelines.picking.planners import RanetPlanner
+    from pipelines.study.runtimes import render_frames
+    from ranet.runtimes import DEFAULT_RUNTIME
+
+    name = runtime or DEFAULT_RUNTIME
+    planner = RanetPlanner(checkpoint, runtime=name)
+    rng = np.random.default_rng(0)
+    totals, nets = [], []
+    for frame in render_frames(n_frames, seed=910000):
+        x, _ = planner.detector.input_tensor(frame.rgb, frame.depth)
+        planner.plan(frame, None, rng)  # warm
+        best_total = best_net = float("inf")
+        for _ in range(runs):
+            t0 = time.perf_counter()
+            planner.plan(frame, None, rng)
+            t1 = time.perf_counter()
+            planner.detector.runtime(x)
+            t2 = time.perf_counter()
+            best_total, best_net = min(best_total, (t1 - t0) * 1e3), min(best_net, (t2 - t1) * 1e3)
+        totals.append(best_total)
+        nets.append(best_net)
+    return {"runtime": name, "frames": n_frames, "median_ms": float(np.median(totals)),
+            "p90_ms": float(np.percentile(totals, 90)), "network_median_ms": float(np.median(nets))}
+
+
+def eval_speedup(rounds: int, planner: str, checkpoint=None, backend: str = "local") -> dict:
+    """Wall time of the batch evaluator with 1 and 2 workers: start-up included (``speedup``) and in steady
+    state (``steady_speedup``: rounds per second after every worker's first round, so imports, model loading and
+    the first inference are left out)."""
     from pipelines.batch import EvaluateConfig, evaluate
     from pipelines.picking import RoundConfig
 
-    out = {}
+    out = {"rounds": rounds, "backend": backend}
     with tempfile.TemporaryDirectory() as tmp:
         for workers in (1, 2):
             cfg = EvaluateConfig(out=os.path.join(tmp, f"w{workers}"), rounds=rounds, workers=workers,
-                                 round=RoundConfig(scene="clutter", planner=planner, seed=800000,
-                                                   checkpoint=checkpoint))
+                                 backend=backend, round=RoundConfig(scene="clutter", planner=planner, seed=800000,
+                                                                    checkpoint=checkpoint))
+            done: list[float] = []
             t0 = time.perf_counter()
-            evaluate(cfg)
+            evaluate(cfg, on_round=lambda _ep, _all, d=done: d.append(time.perf_counter()))
             out[f"wall_s_{workers}_workers"] = time.perf_counter() - t0
+            if len(done) > workers:
+                out[f"steady_rounds_per_s_{workers}_workers"] = (len(done) - workers) / (done[-1] - done[workers - 1])
     out["speedup"] = out["wall_s_1_workers"] / out["wall_s_2_workers"]
+    if "steady_rounds_per_s_2_workers" in out and "steady_rounds_per_s_1_workers" in out:
+        out["steady_speedup"] = out["steady_rounds_per_s_2_workers"] / out["steady_rounds_per_s_1_workers"]
     return out
 
 
@@ -141,12 +179,20 @@ def bench_suite(cfg: BenchSuiteConfig, log: Callable[[str], None] | None = None)
     ra = runtime_agreement(20 if q else 100, ckpt, [n for n in runtimes if n != "torch_fp32"])
     res["runtime_agreement"] = ra
     ag = res["agreement"] = _bf16_row(ra)
-    res["best_grasp_agreement"] = ag["agreement"]
+    res["best_grasp_agreement"] = min(r["agreement"] for r in ra["runtimes"].values())
+    res["best_grasp_agreement_by_runtime"] = {n: r["agreement"] for n, r in ra["runtimes"].items()}
     log(f"bf16 vs fp32 best grasp: {100 * ag['agreement']:.1f} % of {ag['scenes']} scenes within 2 px / 10 deg")
     log(format_agreement(ra))
     rl = runtime_latency(ckpt, runtimes, runs=20 if q else 60, warmup=5 if q else 10)
     res["runtime_latency"] = rl
+    res["ranet_ms"] = {n: r["median_ms"] for n, r in rl["runtimes"].items()}
+    res["ranet_best_runtime"] = min(res["ranet_ms"], key=res["ranet_ms"].get)
+    res["ranet_best_ms"] = res["ranet_ms"][res["ranet_best_runtime"]]
     log(format_latency(rl))
+    ftg = res["frame_to_grasps"] = frame_to_grasps_ms(10 if q else 40, ckpt)
+    res["frame_to_grasps_ms"] = ftg["median_ms"]
+    log(f"frame to world grasps ({ftg['runtime']}): median {ftg['median_ms']:.1f} ms, of which the network "
+        f"{ftg['network_median_ms']:.1f} ms")
     ik = bench_ik(BenchIKConfig(n=50 if q else 200))
     res["ik"] = {k: ik[k] for k in ("reachable", "poses", "median_ms", "p90_ms", "max_pos_err_mm")}
     res["ik_median_ms"] = ik["median_ms"]
@@ -157,10 +203,20 @@ def bench_suite(cfg: BenchSuiteConfig, log: Callable[[str], None] | None = None)
     rr = run_round(RoundConfig(scene="clutter", planner=planner, seed=700000, checkpoint=ckpt))
     res["clutter_round_s"] = time.perf_counter() - t0
     res["clutter_round"] = {"attempts": len(rr.attempts), "successes": rr.successes, "sim_s": rr.sim_s}
-    sp = eval_speedup(4 if q else 20, planner, ckpt)
+    sp = eval_speedup(4 if q else 200, planner, ckpt)
     res["eval"] = sp
-    res["eval_speedup_2_workers"] = sp["speedup"]
-    res["goals"] = {k: {"goal": f"{op} {v}", "met": (res[k] <= v) if op == "<=" else (res[k] >= v)}
+    res["eval_speedup_2_workers"] = sp.get("steady_speedup", sp["speedup"])
+    res["eval_speedup_2_workers_with_startup"] = sp["speedup"]
+    log(f"evaluator, 2 workers over 1: {sp['speedup']:.2f}x with start-up, {res['eval_speedup_2_workers']:.2f}x "
+        "steady state")
+    if importlib.util.find_spec("ray") is not None:
+        rs = res["ray_eval"] = eval_speedup(4 if q else 100, planner, ckpt, backend="ray")
+        res["ray_speedup_2_workers"] = rs.get("steady_speedup", rs["speedup"])
+        res["ray_speedup_2_workers_with_startup"] = rs["speedup"]
+    else:
+        res["ray_speedup_2_workers"] = float("nan")
+        log("ray is not installed (pip install -e '.[cluster]'): ray_speedup_2_workers not measured")
+    res["goals"] = {k: {"goal": f"{op} {v}", "met": bool((res[k] <= v) if op == "<=" else (res[k] >= v))}
                     for k, (op, v) in GOALS.items()}
     if cfg.json:
         write_json_atomic(cfg.json, res)
@@ -181,7 +237,12 @@ def format_table(r: dict) -> str:
         ("trajectory planning median", f"{r['trajectory_median_ms']:.3f} ms"),
         ("simulation", f"{r['sim_steps_per_s']:.0f} steps/s"),
         ("clutter round wall", f"{r['clutter_round_s']:.2f} s"),
-        ("evaluator speed-up, 2 workers", f"{r['eval_speedup_2_workers']:.2f}x"),
+        ("evaluator speed-up, 2 workers (steady / with start-up)",
+         f"{r['eval_speedup_2_workers']:.2f}x / {r['eval_speedup_2_workers_with_startup']:.2f}x"),
+        ("Ray evaluator speed-up, 2 workers", f"{r['ray_speedup_2_workers']:.2f}x"),
+        ("fastest runtime", f"{r['ranet_best_runtime']} {r['ranet_best_ms']:.1f} ms"),
+        ("frame to world grasps", f"{r['frame_to_grasps_ms']:.1f} ms ({r['frame_to_grasps']['runtime']})"),
+        ("lowest best-grasp agreement over runtimes", f"{100 * r['best_grasp_agreement']:.1f} %"),
     ]
     agree = r.get("runtime_agreement", {}).get("runtimes", {})
     for name, row in r.get("runtime_latency", {}).get("runtimes", {}).items():

@@ -20,6 +20,24 @@ def test_train_function_writes_run(tiny_jacquard, tmp_path):
     assert len(metrics["epochs"]) == 1 and 0 <= metrics["epochs"][0]["val_accuracy"] <= 1
 
 
+def test_init_starts_from_a_checkpoint_and_refuses_another_architecture(tiny_jacquard, tmp_path):
+    from ranet.checkpoint import load_state
+
+    base = dict(dataset=tiny_jacquard, epochs=1, batch_size=4, base_width=8, size=64, progress=False,
+                augment=False)
+    train_cli.train(train_cli.TrainConfig(out=str(tmp_path / "a"), **base))
+    # lr ~ 0: a run started from a's weights ends where it started, one from scratch does not
+    train_cli.train(train_cli.TrainConfig(out=str(tmp_path / "b"), init=str(tmp_path / "a"), lr=1e-12, seed=5,
+                                          **base))
+    train_cli.train(train_cli.TrainConfig(out=str(tmp_path / "c"), lr=1e-12, seed=5, **base))
+    a, b, c = (load_state(str(tmp_path / n / "model.safetensors")) for n in "abc")
+    key = next(k for k in a if k.endswith("weight") and a[k].ndim == 4)
+    assert (a[key] - b[key]).abs().max() < 1e-6 < (a[key] - c[key]).abs().max()
+    with pytest.raises(Exception, match="cannot start from"):
+        train_cli.train(train_cli.TrainConfig(out=str(tmp_path / "d"), init=str(tmp_path / "a"),
+                                              **{**base, "base_width": 16}))
+
+
 def test_train_main_resume_and_detect(tiny_jacquard, tmp_path, capsys):
     run = str(tmp_path / "run")
     args = ["--dataset", tiny_jacquard, "--out", run, "--epochs", "1", "--no-ca", *TINY]
