@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import errno
 import os
 import sys
 from collections.abc import Callable, Iterable, Sequence
@@ -43,6 +44,9 @@ class ArgumentParser(argparse.ArgumentParser):
         sys.exit(2)
 
 
+_FULL = (errno.ENOSPC, errno.EFBIG, errno.EDQUOT)  # out of space: the one OSError every writer can meet
+
+
 def run_cli(main: Callable[[Sequence[str] | None], int | None], argv: Sequence[str] | None = None) -> int:
     """Run ``main(argv)`` turning user errors into one stderr line and exit code 2."""
     prog = os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else "pipelines"
@@ -50,6 +54,13 @@ def run_cli(main: Callable[[Sequence[str] | None], int | None], argv: Sequence[s
         rc = main(argv)
     except USER_ERRORS as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        if exc.errno not in _FULL:
+            raise
+        where = f" {exc.filename!r}" if exc.filename else ""
+        print(f"error: cannot write{where}: {exc.strerror} (the disk is full or a file size limit was reached); "
+              "what was written before it stays valid", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)

@@ -6,6 +6,7 @@ with a message that says what is wrong.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from dataclasses import dataclass, field
@@ -76,10 +77,17 @@ def save_checkpoint(out_dir: str | os.PathLike, model: nn.Module, normalization:
             "normalization": normalization.to_dict(), "training": training or {}}
     weights = os.path.join(out_dir, weights_name)
     cfg_path = os.path.join(out_dir, config_name)
-    save_file(tensors, weights + ".tmp", metadata={"format": CHECKPOINT_FORMAT})
+    try:  # both files written in full before either replaces the previous checkpoint
+        save_file(tensors, weights + ".tmp", metadata={"format": CHECKPOINT_FORMAT})
+        with open(cfg_path + ".tmp", "w") as f:
+            json.dump(meta, f, indent=2)
+    except (OSError, SafetensorError) as exc:
+        for tmp in (weights + ".tmp", cfg_path + ".tmp"):
+            with contextlib.suppress(OSError):
+                os.remove(tmp)
+        raise RanetError(f"cannot write checkpoint {weights!r} (disk full or file too large?): {exc}; "
+                         "the previous checkpoint is kept") from None
     os.replace(weights + ".tmp", weights)
-    with open(cfg_path + ".tmp", "w") as f:
-        json.dump(meta, f, indent=2)
     os.replace(cfg_path + ".tmp", cfg_path)
     return weights
 

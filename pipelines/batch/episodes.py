@@ -12,10 +12,20 @@ EPISODES_FILE = "episodes.jsonl"
 
 
 def append_episode(f, ep: dict) -> None:
-    """Append one episode line to the open file ``f`` and make it durable before returning."""
-    f.write(json.dumps(ep) + "\n")
+    """Append one episode line to the open file ``f`` and make it durable before returning. A write that fails
+    (disk full, file size limit) leaves no partial line: the file is cut back to its last complete line."""
+    line = (json.dumps(ep) + "\n").encode()
     f.flush()
-    os.fsync(f.fileno())
+    fd = f.fileno()
+    start = os.lseek(fd, 0, os.SEEK_END)
+    try:
+        written = os.write(fd, line)
+        while written < len(line):
+            written += os.write(fd, line[written:])
+        os.fsync(fd)
+    except OSError as exc:
+        os.ftruncate(fd, start)
+        raise OSError(exc.errno, exc.strerror, getattr(f, "name", None)) from None
 
 
 def read_episodes(path: str) -> tuple[list[bytes], list[dict], int]:

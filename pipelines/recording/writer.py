@@ -89,6 +89,62 @@ def round_metadata(cfg) -> dict:
 _OPEN: weakref.WeakSet = weakref.WeakSet()
 
 
+class _GuardedFile:
+    """The MCAP file as the SDK's writer sees it: the first failed write (disk full, file size limit) is kept
+    in ``error`` and every later write or seek only moves a virtual position, so the SDK neither fails nor
+    prints per message; the recorder then stops with one :class:`LogError`, and the file keeps its valid prefix."""
+
+    def __init__(self, path: str, allow_overwrite: bool):
+        self._f = open(path, "wb" if allow_overwrite else "xb")  # noqa: SIM115 - closed in close()
+        self.error: OSError | None = None
+        self._pos = self._size = 0  # the virtual position and size once a write failed
+
+    def _fail(self, exc: OSError, at: int | None = None) -> None:
+        self.error = exc
+        if at is None:
+            try:
+                at = self._f.tell()
+            except (OSError, ValueError):
+                at = 0
+        self._pos = self._size = at
+
+    def write(self, data) -> int:
+        if self.error is None:
+            start = self._f.tell()
+            try:
+                return self._f.write(data)
+            except OSError as exc:
+                self._fail(exc, start)
+        self._pos += len(data)
+        self._size = max(self._size, self._pos)
+        return len(data)
+
+    def seek(self, offset: int, whence: int = 0) -> int:
+        if self.error is None:
+            try:
+                return self._f.seek(offset, whence)
+            except OSError as exc:
+                self._fail(exc)
+        self._pos = offset + (0, self._pos, self._size)[whence]
+        return self._pos
+
+    def tell(self) -> int:
+        return self._f.tell() if self.error is None else self._pos
+
+    def flush(self) -> None:
+        if self.error is None:
+            try:
+                self._f.flush()
+            except OSError as exc:
+                self._fail(exc)
+
+    def close(self) -> None:
+        try:
+            self._f.close()
+        except OSError as exc:
+            self.error = self.error or exc
+
+
 def _close_all_open() -> None:
     for rec in list(_OPEN):
         if rec._pid == os.getpid():  # a forked child never finishes its parent's file
@@ -153,6 +209,7 @@ class EpisodeRecorder:
         self._last_frame = None
         self._last_frame_ts = None
         self._closed = False
+        self._write_failed: Exception | None = None  # the first failed write (disk full, file size limit)
         self._old_sigterm = None
         self._pid = os.getpid()
 
@@ -164,9 +221,13 @@ class EpisodeRecorder:
         self._ctx = foxglove.Context()
         opts = foxglove.mcap.MCAPWriteOptions(chunk_size=CHUNK_SIZE)
         try:
-            self._writer = foxglove.open_mcap(self.path, allow_overwrite=allow_overwrite, context=self._ctx,
-                                              writer_options=opts)
+            self._file = _GuardedFile(self.path, allow_overwrite)
+        except OSError as exc:
+            raise LogError(f"cannot write log {self.path!r}: {exc.strerror or exc}") from None
+        try:
+            self._writer = foxglove.open_mcap(self._file, context=self._ctx, writer_options=opts)
         except Exception as exc:  # the SDK raises its own error types for I/O problems
+            self._file.close()
             raise LogError(f"cannot write log {self.path!r}: {exc}") from None
         _OPEN.add(self)
         now = time.time_ns()
@@ -314,6 +375,8 @@ class EpisodeRecorder:
         """Call after every ``mj_step``: logs the controls used (and the state, every ``state_every`` steps)."""
         if self._closed:
             return
+        if self._file.error is not None:  # a write failed: stop now with the error, not at the next flush
+            self._flush()
         mj = _mj()
         cur, prev = self._cur, self._prev
         mj.mj_getState(self.model, data, cur, self._full_sig)
@@ -351,7 +414,7 @@ class EpisodeRecorder:
             self._log_tf(data)
             self._log_joints(data)
         if n % self._flush_every == 0:
-            self._writer.flush()
+            self._flush()
 
     def state_reset(self, data) -> None:
         """Call after writing the state directly (teleport, park, reset): logs the full state for replay."""
@@ -391,7 +454,7 @@ class EpisodeRecorder:
         self._log_tf(data, extra=(fid, np.asarray(frame.T_world_cam, dtype=float)))
         self._last_frame, self._last_frame_ts = frame, t_ns
         self.n_frames += 1
-        self._writer.flush()  # what came before this observation survives a crash
+        self._flush()  # what came before this observation survives a crash
 
     def maps(self, quality, angle, width) -> None:
         """Log the network's quality / angle [rad] / width [px] maps (float32 HxW) of the last frame."""
@@ -479,7 +542,20 @@ class EpisodeRecorder:
             self._ch_chosen.log(PoseInFrame(timestamp=self._stamp(t_ns), frame_id="world",
                                             pose=Pose(position=Vector3(x=p[0], y=p[1], z=p[2]),
                                                       orientation=Quaternion(x=x, y=y, z=z, w=w))), log_time=t_ns)
-        self._writer.flush()
+        self._flush()
+
+    def _flush(self) -> None:
+        """Write the buffered messages out; a failed write (disk full, file size limit) is a :class:`LogError`
+        and the file keeps what was flushed before (it reads as a log cut short)."""
+        try:
+            self._writer.flush()
+        except Exception as exc:  # the SDK raises its own error types for I/O problems
+            self._write_failed = exc
+        if self._file.error is not None and self._write_failed is None:
+            self._write_failed = self._file.error
+        if self._write_failed is not None:
+            raise LogError(f"cannot write log {self.path!r} (disk full or file too large?): "
+                           f"{getattr(self._write_failed, 'strerror', None) or self._write_failed}") from None
 
     # -- closing ----------------------------------------------------------------------------------------
     def close(self, reason: str = "closed") -> None:
@@ -488,20 +564,32 @@ class EpisodeRecorder:
             return
         self._closed = True
         _OPEN.discard(self)
+        earlier = failed = self._write_failed  # a flush already failed: that error is reported
         try:
-            self._writer.write_metadata("episode_end", {
-                "status": reason, "steps": str(self.n_steps), "frames": str(self.n_frames),
-                "attempts": str(self.n_attempts), "resets": str(self.n_resets),
-                "auto_resets": str(self.n_auto_resets), "sim_time": repr(float(self.data.time)),
-            })
-        finally:
+            if failed is None:
+                self._writer.write_metadata("episode_end", {
+                    "status": reason, "steps": str(self.n_steps), "frames": str(self.n_frames),
+                    "attempts": str(self.n_attempts), "resets": str(self.n_resets),
+                    "auto_resets": str(self.n_auto_resets), "sim_time": repr(float(self.data.time)),
+                })
+        except Exception as exc:
+            failed = exc
+        try:
             self._writer.close()
+        except Exception as exc:
+            failed = failed or exc
+        finally:
+            self._file.close()
+            failed = failed or self._file.error
             if self._old_sigterm is not None:
                 try:
                     signal.signal(signal.SIGTERM, self._old_sigterm)
                 except (ValueError, OSError):
                     pass
                 self._old_sigterm = None
+        if failed is not None and earlier is None:
+            raise LogError(f"cannot finish log {self.path!r} (disk full or file too large?): "
+                           f"{getattr(failed, 'strerror', None) or failed}")
 
     def __enter__(self) -> EpisodeRecorder:
         return self
