@@ -15,6 +15,8 @@ from scipy.spatial import ConvexHull, QhullError
 from scenes.errors import SceneError
 
 MESH_EXTENSIONS = (".obj", ".stl")
+MAX_MESH_BYTES = 100_000_000  # files above this are refused before reading (a 1M-triangle binary STL is 50 MB)
+MAX_TRIANGLES = 1_000_000  # ~13 s and ~0.6 GB to load on the 2-core box; MuJoCo collides the convex hull anyway
 
 _STL_HEADER_BYTES = 84
 _STL_FACET_BYTES = 50
@@ -23,7 +25,12 @@ _STL_FACET_BYTES = 50
 def read_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """Read an ``.obj`` or ``.stl`` (ASCII or binary) file into ``(vertices, faces)``; SceneError if unreadable."""
     path = Path(path)
+    hint = "simplify it (its convex hull is what the simulation collides with) or decimate it first"
     try:
+        size = path.stat().st_size
+        if size > MAX_MESH_BYTES:
+            raise SceneError(f"mesh file {path} is {size / 1e6:.0f} MB, more than the {MAX_MESH_BYTES / 1e6:.0f} MB "
+                             f"accepted: {hint}")
         data = path.read_bytes()
     except OSError as exc:
         raise SceneError(f"cannot read mesh file {path}: {exc.strerror or exc}") from exc
@@ -36,6 +43,9 @@ def read_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         raise SceneError(f"unsupported mesh file {path}: expected one of {', '.join(MESH_EXTENSIONS)}")
     if not np.all(np.isfinite(vertices)):
         raise SceneError(f"mesh file {path} has non-finite vertex coordinates")
+    if len(faces) > MAX_TRIANGLES:
+        raise SceneError(f"mesh file {path} has {len(faces):,} triangles, more than the {MAX_TRIANGLES:,} accepted: "
+                         f"{hint}")
     faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])]
     if len(faces) == 0:
         raise SceneError(f"mesh file {path} has only degenerate triangles")
@@ -82,6 +92,9 @@ def _parse_stl(data: bytes, path: Path) -> tuple[np.ndarray, np.ndarray]:
     """STL: binary when the size matches the facet count in the header, else ASCII ``vertex`` lines."""
     if len(data) >= _STL_HEADER_BYTES:
         (n_facets,) = struct.unpack_from("<I", data, 80)
+        if n_facets > MAX_TRIANGLES and len(data) == _STL_HEADER_BYTES + _STL_FACET_BYTES * n_facets:
+            raise SceneError(f"mesh file {path} has {n_facets:,} triangles, more than the {MAX_TRIANGLES:,} "
+                             "accepted: simplify or decimate it first")
         if n_facets > 0 and len(data) == _STL_HEADER_BYTES + _STL_FACET_BYTES * n_facets:
             record = np.dtype([("normal", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
             facets = np.frombuffer(data, dtype=record, count=n_facets, offset=_STL_HEADER_BYTES)

@@ -57,6 +57,7 @@ MAX_GRASP_WIDTH = 0.070  # [m] widest top-down grasp an object must offer
 HEIGHT_RANGE = (0.020, 0.100)  # [m] resting height of the primitive families (household ones state their own)
 MASS_RANGE = (0.03, 0.3)  # [kg]
 MAX_MESH_EXTENT = 0.30  # [m] longest side of a user mesh's bounding box: the workspace's side
+MIN_MESH_EXTENT = 0.005  # [m] shortest longest side of a user mesh: smaller ones are a unit mistake
 CONTACT_SOLREF = (0.01, 1.0)  # (time constant [s], damping ratio): stiff, needs timestep <= 0.005 s
 CONTACT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
 # [N s/m] and [N m s/rad] on the free joint: a faint drag standing in for the rolling resistance that condim 4
@@ -524,6 +525,15 @@ def stable_orientation(obj: ObjectSpec) -> np.ndarray:
 # Mesh folders
 
 
+def _unit_hint(size_m: float, scale: float) -> str:
+    """``" (in millimetres? try --object-scale 0.001)"`` when another unit would give a graspable size."""
+    for unit, factor in (("millimetres", 1e-3), ("centimetres", 1e-2), ("metres", 1.0), ("kilometres", 1e3)):
+        s = size_m / scale * factor
+        if 0.01 <= s <= MAX_GRASP_WIDTH and factor != scale:
+            return f" (in {unit}? try --object-scale {factor:g})"
+    return ""
+
+
 def load_mesh_objects(directory: str | Path, scale: float = 1.0,
                       rng: np.random.Generator | None = None) -> list[ObjectSpec]:
     """One ``"mesh"`` object per ``.obj`` / ``.stl`` file of ``directory`` (sorted by file name).
@@ -549,12 +559,16 @@ def load_mesh_objects(directory: str | Path, scale: float = 1.0,
         thinnest = min_face_width(hull_v)
         if thinnest > MAX_GRASP_WIDTH:
             raise SceneError(f"mesh file {path} is {thinnest * 1000:.0f} mm across at its thinnest with "
-                             f"scale={scale}: too wide for a <= 70 mm grasp; use a smaller scale")
+                             f"scale={scale}: too wide for a <= 70 mm grasp; use a smaller scale"
+                             f"{_unit_hint(thinnest, scale)}")
         with np.errstate(over="ignore", invalid="ignore"):
             longest = float(np.max(np.ptp(hull_v, axis=0)))
         if not longest <= MAX_MESH_EXTENT:  # thin but absurdly long (a stray vertex): MuJoCo cannot weigh it
             raise SceneError(f"mesh file {path} is {longest:.3g} m long with scale={scale}: longer than the "
                              f"{MAX_MESH_EXTENT:.2f} m workspace (a stray vertex, or the wrong unit?)")
+        if longest < MIN_MESH_EXTENT:
+            raise SceneError(f"mesh file {path} is {longest * 1000:.3g} mm long with scale={scale}: smaller than "
+                             f"the {MIN_MESH_EXTENT * 1000:.0f} mm the gripper can take{_unit_hint(longest, scale)}")
         name = path.stem if path.stem not in names else path.name
         names.add(name)
         objects.append(ObjectSpec(name=name, shape="mesh", geoms=(GeomPart("mesh", vertices=vertices,
