@@ -1,7 +1,8 @@
 """Running rounds: in this process, in a pool of worker processes, or as Ray tasks; retries and isolation.
 
-A round whose worker fails (an exception, or the worker process dying) is retried once; if the retry fails too,
-it is recorded as an error entry (``"error"``, no attempts) and the batch goes on. A user error inside a round
+A round whose planner or simulation fails (an exception) is retried once; a round whose worker process dies is
+retried up to ``MAX_DEATHS`` times (the killer may be outside: the OOM killer, a kill storm); after that it is
+recorded as an error entry (``"error"``, no attempts) and the batch goes on. A user error inside a round
 (a bad checkpoint...) stops the batch with that error.
 """
 
@@ -11,8 +12,6 @@ import multiprocessing as mp
 import os
 from collections import deque
 from collections.abc import Callable
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 
 from pipelines.batch.errors import BatchError
@@ -23,7 +22,8 @@ from robot.errors import RobotError
 from scenes.errors import SceneError
 
 BACKENDS = ("local", "ray")
-MAX_TRIES = 2  # a failed round is retried once
+MAX_TRIES = 2  # a round whose planner or simulation fails is retried once
+MAX_DEATHS = 8  # a round whose worker process died is retried this many times (the killer may be outside)
 RAY_HINT = "--backend ray needs Ray, which is not installed: pip install -e '.[cluster]'"
 USER_ERRORS = (PipelineError, RanetError, RobotError, SceneError)
 
@@ -90,8 +90,8 @@ def error_entry(cfg: RoundConfig, error: str, tries: int) -> dict:
 class Job:
     cfg: RoundConfig
     log_path: str | None
-    tries: int = 0  # failed tries so far
-    isolate: bool = False  # run alone: it was in flight when a worker died, culprit unknown
+    tries: int = 0  # failed tries so far (exceptions)
+    deaths: int = 0  # times its worker process died under it
 
 
 @dataclass
@@ -102,6 +102,18 @@ class Batch:
     record: Callable[[dict], None]
     warn: Callable[[str], None]
 
+    def died(self, job: Job, exitcode: int | None) -> None:
+        """The worker running ``job`` died (exit code ``exitcode``; negative: the signal)."""
+        job.deaths += 1
+        why = f"worker process died ({'signal ' + str(-exitcode) if exitcode and exitcode < 0 else exitcode})"
+        if job.deaths < MAX_DEATHS:
+            self.warn(f"warning: round seed={job.cfg.seed}: {why}; retrying")
+            self.jobs.appendleft(job)
+        else:
+            self.warn(f"warning: round seed={job.cfg.seed}: its worker died {job.deaths} times ({why}); "
+                      "written as an error entry")
+            self.record(error_entry(job.cfg, why, job.tries + job.deaths))
+
     def handle(self, job: Job, out: dict) -> None:
         if "ok" in out:
             self.record(out["ok"])
@@ -109,7 +121,6 @@ class Batch:
         if "fatal" in out:
             raise BatchError(out["fatal"])
         job.tries += 1
-        job.isolate = False
         if job.tries < MAX_TRIES:
             self.warn(f"warning: round seed={job.cfg.seed} failed ({out['error']}); retrying")
             self.jobs.append(job)
@@ -125,47 +136,84 @@ def _run_inline(batch: Batch) -> None:
         batch.handle(job, _run_one(job.cfg, job.log_path, job.tries, in_worker=False))
 
 
-def _run_pool(batch: Batch, workers: int) -> None:
-    """Process pool with at most ``workers`` rounds in flight; a dead worker breaks the pool, which is rebuilt.
+def _worker_main(conn, workers: int) -> None:
+    """A pool worker: set up once (threads, imports; the planner is built at its first round and kept), say it is
+    ready, then run the rounds it is sent until it is sent ``None``."""
+    _init_worker(workers)
+    conn.send("ready")
+    while True:
+        try:
+            msg = conn.recv()
+        except EOFError:  # the parent is gone
+            return
+        if msg is None:
+            return
+        conn.send(_run_one(*msg, in_worker=True))
 
-    The rounds in flight when a worker died are suspects: alone, the one is charged with the failure; several are
-    rerun one at a time, so a further death names its round and no other round is charged for it.
-    """
+
+@dataclass
+class _Worker:
+    process: object  # multiprocessing.Process
+    conn: object  # the parent's end of its pipe
+    ready: bool = False
+    job: Job | None = None
+
+
+def _start_worker(ctx, workers: int) -> _Worker:
+    parent, child = ctx.Pipe()
+    proc = ctx.Process(target=_worker_main, args=(child, workers), daemon=True)
+    proc.start()
+    child.close()
+    return _Worker(proc, parent)
+
+
+def _run_pool(batch: Batch, workers: int) -> None:
+    """``workers`` long-lived worker processes, each running one round at a time. A worker that dies (a crash,
+    the OOM killer, a kill storm) costs only its own round, which is retried (up to ``MAX_DEATHS`` deaths,
+    then an error entry), and only that worker is restarted; a worker that dies while starting costs nothing."""
+    from multiprocessing.connection import wait as wait_any
+
     ctx = mp.get_context("spawn")
-    pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(workers,))
-    inflight: dict = {}
+    pool = [_start_worker(ctx, workers) for _ in range(workers)]
     try:
-        while batch.jobs or inflight:
-            while batch.jobs and len(inflight) < workers:
-                if inflight and (batch.jobs[0].isolate or any(j.isolate for j in inflight.values())):
-                    break
-                job = batch.jobs.popleft()
-                inflight[pool.submit(_run_one, job.cfg, job.log_path, job.tries, True)] = job
-            done, _ = wait(inflight, return_when=FIRST_COMPLETED)
-            if any(isinstance(f.exception(), BrokenProcessPool) for f in done):
-                wait(inflight)  # a broken pool fails every future it holds
-                done = set(inflight)
-            suspects = []
-            for fut in sorted(done, key=lambda f: inflight[f].cfg.seed):
-                job = inflight.pop(fut)
-                exc = fut.exception()
-                if isinstance(exc, BrokenProcessPool):
-                    suspects.append(job)
-                else:
-                    batch.handle(job, fut.result() if exc is None else {"error": _one_line(exc)})
-            if suspects:
-                pool.shutdown(wait=True, cancel_futures=True)
-                pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(workers,))
-                if len(suspects) == 1:
-                    batch.handle(suspects[0], {"error": "worker process died (BrokenProcessPool)"})
-                else:
-                    batch.warn(f"warning: a worker died during rounds seed={[j.cfg.seed for j in suspects]}; "
-                               "rerunning them one at a time")
-                    for job in reversed(suspects):
-                        job.isolate = True
-                        batch.jobs.appendleft(job)
+        while batch.jobs or any(w.job is not None for w in pool):
+            for w in pool:
+                if w.ready and w.job is None and batch.jobs:
+                    w.job = batch.jobs.popleft()
+                    try:
+                        w.conn.send((w.job.cfg, w.job.log_path, w.job.tries))
+                    except (BrokenPipeError, OSError):
+                        pass  # it died: its sentinel says so below
+            wait_any([w.conn for w in pool] + [w.process.sentinel for w in pool])
+            for i, w in enumerate(pool):
+                msg = None
+                try:
+                    if w.conn.poll():
+                        msg = w.conn.recv()
+                except (EOFError, OSError):
+                    msg = None
+                if msg == "ready":
+                    w.ready = True
+                elif msg is not None:
+                    job, w.job = w.job, None
+                    batch.handle(job, msg)
+                elif not w.process.is_alive():
+                    job, w.job = w.job, None
+                    w.process.join()
+                    w.conn.close()
+                    pool[i] = _start_worker(ctx, workers)
+                    if job is not None:
+                        batch.died(job, w.process.exitcode)
     finally:
-        pool.shutdown(wait=False, cancel_futures=True)
+        for w in pool:
+            try:
+                w.conn.send(None)
+            except (BrokenPipeError, OSError):
+                pass
+        for w in pool:
+            w.process.join(timeout=5)
+            if w.process.is_alive():
+                w.process.kill()
 
 
 def _import_ray():
@@ -197,7 +245,10 @@ def _run_ray(batch: Batch, workers: int) -> None:
                 job = inflight.pop(ref)
                 try:
                     out = ray.get(ref)
-                except Exception as exc:  # the worker died (WorkerCrashedError...) or the task could not run
+                except ray.exceptions.WorkerCrashedError:  # its worker process died: like a local worker's death
+                    batch.died(job, None)
+                    continue
+                except Exception as exc:  # the task could not run
                     out = {"error": _one_line(exc)}
                 batch.handle(job, out)
     finally:

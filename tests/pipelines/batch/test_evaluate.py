@@ -157,3 +157,12 @@ def test_ray_backend_gives_the_local_results_and_retries_a_killed_worker(tmp_pat
     ray = sorted((_strip_wall(e) for e in _lines(tmp_path / "ray")), key=lambda e: e["seed"])
     assert local == ray and all("error" not in e for e in ray)
     assert len(list((tmp_path / "fault_marks").iterdir())) == 1  # the kill fired once, the retry succeeded
+
+
+def test_kill_storm_loses_no_round_and_changes_no_figure(tmp_path):
+    """Workers SIGKILLed every ~1.5 s while 6 rounds run on 2 workers: each seed once, the clean run's summary."""
+    from pipelines.fuzzing.storm import StormConfig, kill_storm
+
+    r = kill_storm(StormConfig(out=str(tmp_path), rounds=6, interval_s=1.5, seed=310000))
+    assert r["kills"] >= 1 and r["exit_code"] == 0
+    assert r["lost"] == [] and r["duplicated"] == [] and r["summary_equal"], r
