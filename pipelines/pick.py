@@ -25,6 +25,7 @@ __all__ = ["DEFAULT_PLANNER", "PickConfig", "build_parser", "main", "pick"]
 class PickConfig(RoundConfig):
     """One closed-loop round (see :class:`pipelines.picking.RoundConfig` for the other fields)."""
 
+    place: str = "bin"  # pick carries each lifted object to the bin (evaluate parks it: the protocol's removal)
     log_dir: str | None = "logs"  # folder for the round's MCAP log; None: no log
     viewer: bool = False  # show the round in the MuJoCo viewer (needs a display)
 
@@ -52,7 +53,7 @@ def pick(cfg: PickConfig, out=None) -> RoundResult:
 
 def build_parser() -> argparse.ArgumentParser:
     p = ArgumentParser(prog="python -m pipelines.pick", description=__doc__.split("\n")[0])
-    add_config_flags(p, RoundConfig)
+    add_config_flags(p, RoundConfig, defaults={"place": "bin"})
     p.add_argument("--log-dir", default="logs", help="folder for the round's MCAP log (default: logs)")
     p.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
     p.add_argument("--viewer", action="store_true", help="show the round in the MuJoCo viewer (needs a display)")

@@ -60,6 +60,12 @@ PILE_WALLS_BODY = "pile_walls"  # mocap body holding the four wall geoms pile_wa
 # Where the removed walls wait [m]: below the floor, so the floor and the table hide them from the overhead
 # camera; a mocap body never collides with world geoms, and no object can get below the floor.
 PILE_WALLS_PARK_POS = (WORKSPACE_CENTER[0], WORKSPACE_CENTER[1], FLOOR_Z - 1.0)
+BIN_BODY = "bin"  # static open box beside the workspace (``build_scene(bin=True)``): where pick puts objects
+BIN_CENTER = (0.45, 0.40)  # [m] (x, y) on the table, outside the overhead camera's view (|y| <= 0.18 m)
+BIN_INNER_M = 0.20  # [m] inner side of its square floor
+BIN_WALL_HEIGHT_M = 0.06  # [m] above its floor
+BIN_WALL_M = 0.01  # [m] wall and floor thickness
+BIN_STACK_M = 0.10  # [m] an object this far above the rim, over the bin, still counts as in it (a heap)
 PACKED_GAP_M = (0.01, 0.03)  # [m] range of the gaps between neighbouring footprints of the "packed" layout
 
 
@@ -120,6 +126,30 @@ class Scene:
         self.data.qvel[dof : dof + 6] = 0.0
         obj.removed = True
         mujoco.mj_forward(self.model, self.data)
+
+
+    def in_bin(self, obj: SceneObject) -> bool:
+        """True if ``obj`` rests in the bin: its centre within the bin's inner square, above the bin's floor and
+        at most :data:`BIN_STACK_M` above the rim (objects heap up in it)."""
+        x, y, z = self.data.xpos[obj.body_id]
+        h = BIN_INNER_M / 2
+        return (abs(x - BIN_CENTER[0]) < h and abs(y - BIN_CENTER[1]) < h
+                and TABLE_TOP_Z + BIN_WALL_M < z < TABLE_TOP_Z + BIN_WALL_M + BIN_WALL_HEIGHT_M + BIN_STACK_M)
+
+
+def add_bin(spec) -> None:
+    """A static open box (floor and four walls, :data:`BIN_BODY`) standing on the table at :data:`BIN_CENTER`."""
+    import mujoco
+
+    body = spec.worldbody.add_body(name=BIN_BODY, pos=(BIN_CENTER[0], BIN_CENTER[1], TABLE_TOP_Z))
+    h, t, hw = BIN_INNER_M / 2, BIN_WALL_M, BIN_WALL_HEIGHT_M / 2
+    rgba = (0.30, 0.42, 0.58, 1.0)
+    body.add_geom(name="bin_floor", type=mujoco.mjtGeom.mjGEOM_BOX, size=(h + t, h + t, t / 2), pos=(0, 0, t / 2),
+                  rgba=rgba, condim=4)
+    for i, (x, y, sx, sy) in enumerate([(h + t / 2, 0, t / 2, h + t), (-h - t / 2, 0, t / 2, h + t),
+                                        (0, h + t / 2, h, t / 2), (0, -h - t / 2, h, t / 2)]):
+        body.add_geom(name=f"bin_wall{i}", type=mujoco.mjtGeom.mjGEOM_BOX, size=(sx, sy, hw),
+                      pos=(x, y, t + hw), rgba=rgba, condim=4)
 
 
 def scene_names() -> list[str]:
@@ -322,6 +352,7 @@ def build_scene(
     base_spec: Callable[[], object] | None = None,
     randomize: Callable[[object, np.random.Generator], None] | None = None,
     families: str | Sequence[str] | None = None,
+    bin: bool = False,
 ) -> Scene:
     """Build, compile and settle a registered scene.
 
@@ -337,6 +368,9 @@ def build_scene(
         randomize: called as ``randomize(spec, rng)`` before compiling (domain randomisation).
         families: object families of generated objects (``scenes.objects.resolve_families``; default: the
             primitive ``SHAPES``).
+        bin: add the bin beside the workspace (:func:`add_bin`), after everything else so that every other id
+            stays; it is outside the camera's view and static, so until an object is put in it the round is the
+            same as without it.
     """
     import mujoco
 
@@ -382,6 +416,8 @@ def build_scene(
             placed.append(SceneObject(obj, f"obj{i}"))
         if randomize is not None:
             randomize(spec, rng)
+        if bin:  # last, so every other body and geom keeps its id
+            add_bin(spec)
         model = spec.compile()
         data = mujoco.MjData(model)
         key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")

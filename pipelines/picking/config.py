@@ -17,6 +17,7 @@ from scenes.objects import resolve_families
 from scenes.scene import SCENES, check_scene_name, scene_names
 
 DEFAULT_PLANNER = "ranet"
+PLACES = ("park", "bin")
 
 
 @dataclass
@@ -41,6 +42,10 @@ class RoundConfig:
     runtime: str | None = field(default=None, metadata=flag(
         "inference runtime of the network (default: torch_bf16, the one the README's figures were measured with)",
         choices=lambda: RUNTIMES))
+    place: str = field(default="park", metadata=flag(
+        "what happens to a lifted object: park (taken out of the scene at once, the protocol's removal; "
+        "evaluate's default) or bin (carried to the bin beside the table and released; pick's default)",
+        choices=lambda: PLACES))
     max_failures_in_a_row: int = 2  # the round stops after this many failed attempts in a row
     max_attempts: int | None = None  # default: 2 x objects + 2
     speed_fraction: float = 0.6  # fraction of the Panda's velocity/acceleration/jerk limits
@@ -50,6 +55,8 @@ class RoundConfig:
         check_planner_name(self.planner)
         if self.runtime is not None:
             check_runtime(self.runtime)
+        if self.place not in PLACES:
+            raise PickingError(f"unknown --place {self.place!r}; valid: {', '.join(PLACES)}")
         if self.depth_noise not in DEPTH_NOISE:
             raise PickingError(f"unknown depth noise {self.depth_noise!r}; valid: {', '.join(DEPTH_NOISE)}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral) or self.seed < 0:

@@ -62,6 +62,10 @@ class Outcome:
     diagnosis: str = ""  # for a grasp that closed and failed: one of MISS_CAUSES
 
 
+BIN_DROP_HEIGHT_M = 0.22  # [m] the TCP above the table when an object is released over the bin
+BIN_SETTLE_S = 0.5  # [s] for the released object to fall and come to rest
+
+
 def new_timings() -> dict:
     return {"render": 0.0, "inference": 0.0, "ik": 0.0, "plan": 0.0, "sim": 0.0}
 
@@ -239,6 +243,20 @@ class GraspExecutor:
             if obj is not None and not obj.removed:
                 return obj
         return None
+
+    def place_in_bin(self, t: dict) -> bool:
+        """Carry what the gripper holds to :data:`BIN_DROP_HEIGHT_M` above the bin, open and let it fall; False
+        if the bin cannot be reached (the object is then released where it is)."""
+        from scenes.scene import BIN_CENTER, TABLE_TOP_Z
+
+        t0 = time.perf_counter()
+        above = np.array([BIN_CENTER[0], BIN_CENTER[1], TABLE_TOP_Z + BIN_DROP_HEIGHT_M])
+        sol, _ = self.ik.solve_top_down(above, 0.0, q_init=self.arm.q())
+        t["ik"] += time.perf_counter() - t0
+        ok = bool(sol.success) and self._move(sol.q, t)
+        self.gripper(self.arm.open_gripper, t)
+        self.gripper(self.arm.hold, t, BIN_SETTLE_S)
+        return ok
 
     def release_and_return(self, q_obs: np.ndarray, t: dict) -> None:
         """Open the gripper and go back to the observation pose."""

@@ -24,7 +24,7 @@ from pipelines.picking.planners import GraspPose, PlanResult, make_planner
 from pipelines.picking.protocol import Failure
 from scenes.camera import Camera, RgbdFrame
 from scenes.noise import apply_depth_noise
-from scenes.scene import CAMERA_NAME, IMAGE_SIZE, Scene, build_scene
+from scenes.scene import CAMERA_NAME, IMAGE_SIZE, TABLE_TOP_Z, Scene, build_scene
 
 __all__ = ["NOISE_STREAM", "OBSERVE_Q", "Attempt", "NoGrasp", "Round", "RoundConfig", "RoundResult", "log_file_name",
            "run_round"]
@@ -86,6 +86,7 @@ class RoundResult:
     sim_s: float
     shapes: list[str] = field(default_factory=list)
     depth_noise: str = "none"  # the sensor noise the planner saw (scenes.noise)
+    ended: list[dict] = field(default_factory=list)  # --place bin: where each object ended (object, shape, xyz, where)
 
     @property
     def successes(self) -> int:
@@ -101,9 +102,10 @@ class RoundResult:
     def summary_line(self) -> str:
         n = len(self.attempts)
         rate = self.successes / n if n else 0.0
+        in_bin = f", {sum(e['where'] == 'bin' for e in self.ended)} in the bin" if self.ended else ""
         return (
             f"round seed={self.seed}: {self.successes}/{n} grasps succeeded ({100 * rate:.0f}%),"
-            f" {self.removed}/{self.objects} objects cleared, stop: {self.stop_reason},"
+            f" {self.removed}/{self.objects} objects cleared{in_bin}, stop: {self.stop_reason},"
             f" wall {self.wall_s:.1f}s, sim {self.sim_s:.1f}s"
         )
 
@@ -135,7 +137,7 @@ class Round:
         self.noise_rng = np.random.default_rng([cfg.seed, NOISE_STREAM])  # its own stream: noise changes nothing else
         self.scene: Scene = scene if scene is not None else build_scene(
             cfg.scene, self.rng, n_objects=cfg.n_objects, objects_dir=cfg.objects_dir,
-            object_scale=cfg.object_scale, families=cfg.families,
+            object_scale=cfg.object_scale, families=cfg.families, bin=cfg.place == "bin",
         )
         self.camera = Camera(self.scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
         self.arm = ArmController(self.scene.model, self.scene.data)
@@ -208,9 +210,22 @@ class Round:
             if not self.scene.remaining():
                 stop = "table clear"
         removed = sum(o.removed for o in self.scene.objects)
+        ended = self.where_objects_ended() if cfg.place == "bin" else []
+        if ended and self.recorder is not None:
+            self.recorder.objects_ended(ended)
         return RoundResult(cfg.scene, cfg.planner, cfg.seed, len(self.scene.objects), attempts, removed, stop,
                            time.perf_counter() - wall0, float(self.scene.data.time) - sim0,
-                           [o.spec.shape for o in self.scene.objects], cfg.depth_noise)
+                           [o.spec.shape for o in self.scene.objects], cfg.depth_noise, ended)
+
+    def where_objects_ended(self) -> list[dict]:
+        """Each object's final position [m] and place: ``bin``, ``table`` (still on it: not cleared, or dropped
+        on the way) or ``floor``."""
+        out = []
+        for o in self.scene.objects:
+            xyz = [round(float(v), 4) for v in self.scene.data.xpos[o.body_id]]
+            where = "bin" if self.scene.in_bin(o) else ("table" if xyz[2] > TABLE_TOP_Z - 0.02 else "floor")
+            out.append({"object": o.body_name, "shape": o.spec.shape, "position": xyz, "where": where})
+        return out
 
     def attempt(self, index: int) -> Attempt | NoGrasp:
         """One observe-plan-execute-verify cycle; :class:`NoGrasp` when no candidate is reachable and collision-free."""
@@ -248,9 +263,13 @@ class Round:
             att.object, att.shape = out.held.body_name, out.held.spec.shape
         if out.success:
             att.success = True
-            self.scene.park(out.held)
-            if self.recorder is not None:
-                self.recorder.state_reset(self.scene.data)
+            if self.cfg.place == "bin":  # judged at the lift, as in the protocol; then carried and released
+                self.executor.place_in_bin(t)
+                out.held.removed = True
+            else:
+                self.scene.park(out.held)
+                if self.recorder is not None:
+                    self.recorder.state_reset(self.scene.data)
         else:
             self.failed.append(FailedGrasp.of(chosen.grasp, frame))
         self.executor.release_and_return(q_obs, t)

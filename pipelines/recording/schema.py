@@ -10,6 +10,7 @@ Topics (see ``docs/logs.md``)::
     /tf                                 foxglove.FrameTransforms (every body, every camera's optical frame)
     /joint_states                       JSON: names, positions, velocities of the 1-DoF joints
     /events                             JSON: one per attempt (result, reason, timings, ...)
+    /objects/ended                      JSON: where each object ended (``--place bin``), once at the end
     /sim/step                           binary (see STEP_LAYOUT): controls of every mj_step (+ state)
     /sim/reset                          JSON: a full state wherever something other than mj_step changed it
 
@@ -34,6 +35,7 @@ MODEL_ATTACHMENT = "model.mjb"
 INITIAL_STATE_ATTACHMENT = "initial_state.f64"
 STEP_TOPIC = "/sim/step"
 RESET_TOPIC = "/sim/reset"
+ENDED_TOPIC = "/objects/ended"
 STEP_ENCODING = "x-ranet-sim-step"
 STEP_SCHEMA = "ranet.SimStep"
 # One /sim/step message, little-endian: header (step index uint64, sim time f64 [s], flags uint16), then

@@ -20,6 +20,7 @@ from pipelines.recording.errors import LogError
 from pipelines.recording.schema import (
     _JSON_OBJECT,
     CHUNK_SIZE,
+    ENDED_TOPIC,
     FLAG_INPUTS,
     FLAG_STATE,
     FLUSH_EVERY_S,
@@ -263,6 +264,8 @@ class EpisodeRecorder:
         self._ch_joints = foxglove.Channel("/joint_states", schema=_JSON_OBJECT | {"title": "ranet.JointStates"},
                                            context=c)
         self._ch_events = foxglove.Channel("/events", schema=_JSON_OBJECT | {"title": "ranet.Attempt"}, context=c)
+        self._ch_ended = foxglove.Channel(ENDED_TOPIC, schema=_JSON_OBJECT | {"title": "ranet.ObjectsEnded"},
+                                          context=c)
         self._ch_reset = foxglove.Channel(RESET_TOPIC, schema=_JSON_OBJECT | {"title": "ranet.StateReset"},
                                           context=c)
         self._ch_step = foxglove.Channel(
@@ -556,6 +559,13 @@ class EpisodeRecorder:
         if self._write_failed is not None:
             raise LogError(f"cannot write log {self.path!r} (disk full or file too large?): "
                            f"{getattr(self._write_failed, 'strerror', None) or self._write_failed}") from None
+
+    def objects_ended(self, ended: list[dict]) -> None:
+        """Log where each object ended (``--place bin``: in the bin, on the table or on the floor)."""
+        if self._closed:
+            return
+        self._ch_ended.log({"objects": ended, "step": self.n_steps}, log_time=self._t_ns(self.data))
+        self._flush()
 
     # -- closing ----------------------------------------------------------------------------------------
     def close(self, reason: str = "closed") -> None:
