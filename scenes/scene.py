@@ -191,10 +191,35 @@ def add_environment(spec, camera_pos: Sequence[float] = CAMERA_POS, fovy_deg: fl
         name=CAMERA_NAME, pos=tuple(camera_pos), fovy=fovy_deg,
         quat=_quat_from_xyaxes((0.0, -1.0, 0.0), (1.0, 0.0, 0.0)),
     )
+    for name, view in SCENE_VIEWS.items():  # viewpoints for people (videos, Foxglove); never the network's input
+        pos, quat = view_camera_pose(*view)
+        wb.add_camera(name=name, pos=pos, quat=quat, fovy=VIEW_FOVY_DEG)
     wb.add_light(name="key", pos=(0.5, -0.5, 1.6), dir=(0.0, 0.3, -1.0), diffuse=(0.45, 0.45, 0.45),
                  castshadow=False)
     wb.add_light(name="fill", pos=(0.2, 0.6, 1.4), dir=(0.2, -0.4, -1.0), diffuse=(0.2, 0.2, 0.2),
                  castshadow=False)
+
+
+SCENE_VIEWS = {
+    # a 3/4 view from the front right of the table: the arm, the table and the workspace
+    "perspective": (140.0, -28.0, 1.45, (0.32, 0.0, 0.16)),
+    # from the side (-y), about level with the table: the gripper's descent and lift seen edge-on
+    "side": (90.0, -6.0, 0.95, (0.50, 0.0, 0.10)),
+}
+"""Cameras of every scene besides the overhead one: name -> (azimuth [deg], elevation [deg], distance [m],
+look-at point [m]), with MuJoCo's free-camera conventions (``mjvCamera``)."""
+VIEW_FOVY_DEG = 45.0  # MuJoCo's default free-camera field of view
+
+
+def view_camera_pose(azimuth: float, elevation: float, distance: float, lookat) -> tuple[tuple, tuple]:
+    """(pos, quat wxyz) of a fixed camera that sees what a MuJoCo free camera with these parameters sees."""
+    az, el = math.radians(azimuth), math.radians(elevation)
+    forward = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+    pos = np.asarray(lookat, dtype=float) - distance * forward
+    right = np.cross(forward, (0.0, 0.0, 1.0))
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    return tuple(float(v) for v in pos), _quat_from_xyaxes(tuple(right), tuple(up))
 
 
 def _quat_from_xyaxes(x, y) -> tuple[float, float, float, float]:

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipelines.recording.errors import LogError
+from scenes.scene import SCENE_VIEWS
 
 TCP_SITE = "tcp"
 # The workspace centre of the scenes (scenes.WORKSPACE_CENTER) on the table top (z = 0), see docs/CONVENTIONS.md.
@@ -35,13 +36,10 @@ class FreeView:
         return s + ("" if self.lookat is None else "," + ",".join(f"{v:g}" for v in self.lookat))
 
 
-# Virtual cameras (free cameras with fixed parameters); a model camera of the same name takes precedence.
-VIRTUAL_CAMERAS: dict[str, FreeView] = {
-    # a 3/4 view from the front right of the table: the arm, the table and the workspace
-    "perspective": FreeView(azimuth=140.0, elevation=-28.0, distance=1.45, lookat=(0.32, 0.0, 0.16)),
-    # from the side (-y), about level with the table: the gripper's descent and lift are seen edge-on
-    "side": FreeView(azimuth=90.0, elevation=-6.0, distance=0.95, lookat=(0.50, 0.0, 0.10)),
-}
+# Virtual cameras: the scenes' viewpoint cameras (scenes.scene.SCENE_VIEWS) as free cameras, for models recorded
+# before the scenes had them; a model camera of the same name takes precedence.
+VIRTUAL_CAMERAS: dict[str, FreeView] = {name: FreeView(az, el, dist, tuple(look))
+                                        for name, (az, el, dist, look) in SCENE_VIEWS.items()}
 FOLLOW_DEFAULT = FreeView(azimuth=140.0, elevation=-25.0, distance=0.55)
 
 

@@ -122,3 +122,26 @@ def test_image_angle_world_yaw_round_trip(yaw):
     img_dir = math.atan2(-(v1 - v0), u1 - u0)
     assert math.isclose(math.cos(2 * img_dir), math.cos(2 * ang), abs_tol=1e-6)
     cam.close()
+
+
+def test_viewpoint_cameras_see_what_the_free_cameras_see():
+    """The MJCF's perspective and side cameras render exactly the free cameras of the same parameters (replay's
+    fallback for older logs)."""
+    import mujoco
+
+    from pipelines.recording.views import VIRTUAL_CAMERAS, View
+    from scenes.scene import SCENE_VIEWS
+
+    scene = build_scene("single", 0)
+    renderer = mujoco.Renderer(scene.model, 60, 80)
+    try:
+        for name in SCENE_VIEWS:
+            cam = mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_CAMERA, name)
+            assert cam > 0  # the overhead camera stays camera 0
+            View(name, cam_id=cam).update(renderer, scene.data)
+            fixed = renderer.render().astype(int)
+            View(name, free=VIRTUAL_CAMERAS[name]).update(renderer, scene.data)
+            assert np.abs(fixed - renderer.render().astype(int)).max() <= 2
+            assert fixed.std() > 5
+    finally:
+        renderer.close()
