@@ -149,9 +149,14 @@ def label_scene(cfg: DatasetConfig, index: int) -> dict:
     t0 = time.process_time()
     rng = np.random.default_rng([cfg.seed, index])
     kind, n_objects = cfg.layout_of(rng)
-    scene = build_trial_scene(rng, n_objects, objects_dir=cfg.objects_dir, object_scale=cfg.object_scale,
-                              randomize=randomize_scene if cfg.randomize else None, scene=kind,
-                              families=cfg.families)
+    try:
+        scene = build_trial_scene(rng, n_objects, objects_dir=cfg.objects_dir, object_scale=cfg.object_scale,
+                                  randomize=randomize_scene if cfg.randomize else None, scene=kind,
+                                  families=cfg.families)
+    except SceneError as exc:  # e.g. objects that roll off the table on every try: no image, the dataset goes on
+        return {"scene": scene_name(index), "layout": kind, "skipped": str(exc), "object_ids": [], "shapes": [],
+                "grasp_objects": [], "candidates": 0, "centres": cfg.centres, "angles": cfg.angles, "trials": 0,
+                "grasps": 0, "retests": 0, "retest_successes": 0, "cpu_s": time.process_time() - t0}
     frame = render_observation(scene)
     cands = sample_candidates(frame, scene, rng, n_centres=cfg.centres, n_angles=cfg.angles)
     trials = GraspTrials(scene)
@@ -280,7 +285,8 @@ def summarize(scenes: dict, wall_s: float | None, workers: int, new: int) -> dic
         "scenes": n,
         "grasps_per_scene": sum(i["grasps"] for i in infos) / max(1, n),
         "trials_per_scene": sum(i["trials"] for i in infos) / max(1, n),
-        "scenes_without_grasps": sum(i["grasps"] == 0 for i in infos),
+        "scenes_without_grasps": sum(i["grasps"] == 0 and "skipped" not in i for i in infos),
+        "scenes_skipped": sum("skipped" in i for i in infos),  # could not be built (objects would not settle)
         "cpu_s_per_scene": cpu / max(1, n),
         "scenes_per_s_per_core": n / cpu if cpu else 0.0,
         "wall_s_this_run": wall_s,

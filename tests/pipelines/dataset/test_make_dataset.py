@@ -151,3 +151,23 @@ def test_dataset_options_check_families_and_scene_types(tmp_path):
         _small(tmp_path, scene_types="pile,heap")
     with pytest.raises(Exception, match="object range"):
         _small(tmp_path, objects_per_scene=2, min_objects=3)
+
+
+def test_a_scene_that_cannot_be_built_is_skipped_and_the_dataset_goes_on(tmp_path, monkeypatch):
+    import pipelines.picking.trials as trials
+    from scenes.errors import SceneError
+
+    real = trials.build_trial_scene
+    calls = []
+
+    def flaky(rng, n, **kw):  # the second scene's objects never settle
+        calls.append(n)
+        if len(calls) == 2:
+            raise SceneError("could not settle scene 'clutter' with all objects on the table after 5 tries")
+        return real(rng, n, **kw)
+
+    monkeypatch.setattr(trials, "build_trial_scene", flaky)
+    report = make_dataset(_small(tmp_path / "d", scenes=3))
+    index = json.loads((tmp_path / "d" / "index.json").read_text())["scenes"]
+    assert "could not settle" in index["s000001"]["skipped"] and report["scenes_skipped"] == 1
+    assert len(open_dataset(tmp_path / "d", "jacquard")) == 2  # no files for the skipped scene
