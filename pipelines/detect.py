@@ -53,7 +53,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--precision", default="bf16", help=f"one of {', '.join(PRECISIONS)}")
     p.add_argument("--max-grasps", type=int, default=3)
     p.add_argument("--runtime", default=None,
-                   help=f"inference runtime, one of {', '.join(RUNTIMES)} (default: torch_<precision>)")
+                   help=f"inference runtime, one of {', '.join(RUNTIMES)} (default: openvino_bf16 where installed, "
+                   "else torch_<precision>)")
     return p
 
 

@@ -3,7 +3,7 @@
 ``precision="bf16"`` runs the network channels-last under ``torch.autocast("cpu", torch.bfloat16)`` (the AMX
 units of recent Xeons); ``"fp32"`` is the reference. In both, batch norms are folded into the convolutions.
 ``runtime`` picks another inference engine (:mod:`ranet.runtimes`: ``torch_fp32``, ``torch_bf16``,
-``onnxruntime``, ``openvino``, ``openvino_bf16``); without it the runtime is ``torch_<precision>``.
+``onnxruntime``, ``openvino``, ``openvino_bf16``); without it :func:`ranet.runtimes.default_runtime` picks one.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from ranet.data import Normalization, base_transform, fill_depth, normalize, war
 from ranet.errors import RanetError
 from ranet.grasp import Grasp2D
 from ranet.postprocess import FilteredMaps, PostprocessConfig, filter_maps, grasps_from_maps
-from ranet.runtimes import TorchRuntime, make_runtime
+from ranet.runtimes import TorchRuntime, default_runtime, make_runtime
 
 PRECISIONS = ("bf16", "fp32")
 
@@ -55,8 +55,9 @@ class GraspDetector:
 
     ``checkpoint_path_or_model``: a run folder, a ``.safetensors`` file, ``None`` (the default shipped
     checkpoint) or an ``nn.Module`` built by :func:`ranet.model.build_model` (then ``normalization`` applies).
-    ``runtime``: one of :data:`ranet.runtimes.RUNTIMES` (default ``torch_<precision>``; it decides the
-    precision); ``num_threads``: the runtime's threads (default ``torch.get_num_threads()``).
+    ``runtime``: one of :data:`ranet.runtimes.RUNTIMES` (default :func:`ranet.runtimes.default_runtime`: for bf16
+    OpenVINO bf16 where it is installed, else torch bf16; it decides the precision); ``num_threads``: the
+    runtime's threads (default ``torch.get_num_threads()``).
     """
 
     def __init__(self, checkpoint_path_or_model: str | os.PathLike | nn.Module | None = None,
@@ -76,8 +77,8 @@ class GraspDetector:
         self.config = model.config
         self.device = torch.device(device)
         self.postprocess = postprocess or PostprocessConfig()
-        self.runtime = make_runtime(runtime or f"torch_{precision}", model, self.normalization.size, num_threads,
-                                    self.device)
+        self.runtime = make_runtime(runtime or default_runtime(precision, self.device), model,
+                                    self.normalization.size, num_threads, self.device)
         self.precision = self.runtime.precision
         self.model = self.runtime.model if isinstance(self.runtime, TorchRuntime) else fold_batchnorm(model)
 

@@ -37,7 +37,10 @@ from torch import nn
 from ranet.errors import RanetError
 
 RUNTIMES = ("torch_fp32", "torch_bf16", "onnxruntime", "openvino", "openvino_bf16")
-DEFAULT_RUNTIME = "torch_bf16"
+DEFAULT_RUNTIME = "torch_bf16"  # always available: the default where no faster runtime is installed
+PREFERRED_RUNTIMES = ("openvino_bf16", "torch_bf16")
+"""The bf16 default, fastest first (``python -m pipelines.bench`` on the 2-core AMX box: OpenVINO bf16 about
+2x torch bf16); both give torch fp32's best grasp on 100 of 100 rendered scenes (docs/bench.json)."""
 # runtime -> (module to import, what it is, the extra that installs it)
 _NEEDS = {
     "onnxruntime": (("onnxruntime", "ONNX Runtime"), ("onnx", "the onnx package")),
@@ -205,6 +208,16 @@ def check_runtime(name: str) -> str:
     if why:
         raise RanetError(why)
     return name
+
+
+def default_runtime(precision: str = "bf16", device: str | torch.device = "cpu") -> str:
+    """The runtime a detector uses when none is named: ``torch_fp32`` for fp32, else the first installed of
+    :data:`PREFERRED_RUNTIMES` on the CPU (torch for other devices)."""
+    if precision == "fp32":
+        return "torch_fp32"
+    if torch.device(device).type != "cpu":
+        return DEFAULT_RUNTIME
+    return next((n for n in PREFERRED_RUNTIMES if _missing(n) is None), DEFAULT_RUNTIME)
 
 
 def available_runtimes() -> tuple[str, ...]:

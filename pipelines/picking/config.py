@@ -40,7 +40,8 @@ class RoundConfig:
         "sensor noise on the depth the planner sees (gaussian: sigma 2 mm; stereo: the dataset's stereo-like depth)",
         choices=lambda: DEPTH_NOISE))
     runtime: str | None = field(default=None, metadata=flag(
-        "inference runtime of the network (default: torch_bf16, the one the README's figures were measured with)",
+        "inference runtime of the network (default: openvino_bf16 where the runtimes extra is installed, else "
+        "torch_bf16; the README's closed-loop figures were measured with torch_bf16)",
         choices=lambda: RUNTIMES))
     place: str = field(default="park", metadata=flag(
         "what happens to a lifted object: park (taken out of the scene at once, the protocol's removal; "

@@ -97,9 +97,9 @@ def frame_to_grasps_ms(n_frames: int, checkpoint=None, runtime: str | None = Non
     best of ``runs`` calls, and the network's share of it."""
     from pipelines.picking.planners import RanetPlanner
     from pipelines.study.runtimes import render_frames
-    from ranet.runtimes import DEFAULT_RUNTIME
+    from ranet.runtimes import default_runtime
 
-    name = runtime or DEFAULT_RUNTIME
+    name = runtime or default_runtime()
     planner = RanetPlanner(checkpoint, runtime=name)
     rng = np.random.default_rng(0)
     totals, nets = [], []

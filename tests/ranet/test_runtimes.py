@@ -108,3 +108,12 @@ def test_missing_runtime_names_the_extra(monkeypatch, name, extra):
 def test_onnx_runtimes_run_on_the_cpu_only(model):
     with pytest.raises(RanetError, match="CPU only"):
         make_runtime("onnxruntime", model, SIZE, device="meta")
+
+
+def test_the_default_is_the_fastest_installed_runtime_that_passes_agreement():
+    from ranet.runtimes import PREFERRED_RUNTIMES, default_runtime
+
+    first = next(n for n in PREFERRED_RUNTIMES if n in available_runtimes())
+    assert default_runtime() == first
+    assert default_runtime("fp32") == "torch_fp32"
+    assert default_runtime("bf16", "meta") == "torch_bf16"  # other devices: torch
