@@ -31,6 +31,8 @@ class StormConfig:
     workers: int = 2
     interval_s: float = 3.0  # mean time between kills (uniform in [0.5, 1.5] x this)
     storm_seed: int = 0  # which worker is killed when
+    max_storm_factor: float = 4.0  # the killing stops after this many times the clean run's wall time (a storm
+    # faster than a worker can start would otherwise never let the evaluation finish)
 
     def __post_init__(self):
         if self.rounds < 1 or self.workers < 1 or not self.interval_s > 0:
@@ -88,12 +90,13 @@ def kill_storm(cfg: StormConfig, log: Callable[[str], None] | None = None) -> di
     p = subprocess.Popen(_evaluate_cmd(cfg, storm), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                          text=True)
     kills = 0
+    storm_end = t0 + cfg.max_storm_factor * max(clean_s, 1.0)
     while p.poll() is None:
         deadline = time.perf_counter() + cfg.interval_s * rng.uniform(0.5, 1.5)
         while p.poll() is None and time.perf_counter() < deadline:
             time.sleep(0.05)
         workers = _children(p.pid)
-        if p.poll() is None and workers:
+        if p.poll() is None and workers and time.perf_counter() < storm_end:
             try:
                 os.kill(workers[int(rng.integers(len(workers)))], signal.SIGKILL)
                 kills += 1
@@ -110,6 +113,7 @@ def kill_storm(cfg: StormConfig, log: Callable[[str], None] | None = None) -> di
     with open(os.path.join(storm, "summary.json")) as f:
         b = comparable_figures(json.load(f))
     report = {"config": asdict(cfg), "kills": kills, "exit_code": p.returncode, "clean_wall_s": clean_s,
+              "storm_stopped_early": time.perf_counter() > storm_end,
               "storm_wall_s": storm_s, "episodes": len(lines),
               "lost": sorted(set(expected) - set(seeds)),
               "duplicated": sorted({s for s in seeds if seeds.count(s) > 1}),

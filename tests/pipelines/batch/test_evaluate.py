@@ -160,9 +160,9 @@ def test_ray_backend_gives_the_local_results_and_retries_a_killed_worker(tmp_pat
 
 
 def test_kill_storm_loses_no_round_and_changes_no_figure(tmp_path):
-    """Workers SIGKILLed every ~1.5 s while 6 rounds run on 2 workers: each seed once, the clean run's summary."""
+    """Workers SIGKILLed every ~3 s while 8 rounds run on 2 workers: each seed once, the clean run's summary."""
     from pipelines.fuzzing.storm import StormConfig, kill_storm
 
-    r = kill_storm(StormConfig(out=str(tmp_path), rounds=6, interval_s=1.5, seed=310000))
+    r = kill_storm(StormConfig(out=str(tmp_path), rounds=8, interval_s=3.0, seed=310000))
     assert r["kills"] >= 1 and r["exit_code"] == 0
     assert r["lost"] == [] and r["duplicated"] == [] and r["summary_equal"], r
