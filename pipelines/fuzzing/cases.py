@@ -239,7 +239,8 @@ _ROUND_FLAGS = (_F("--scene", "choice", "single", "pile", "packed", "clutter"),
                 _F("--planner", "planner", "naive", "oracle", "ranet"), _F("--seed", "int"),
                 _F("--objects", "cost"), _F("--objects-dir", "in_dir"), _F("--object-scale", "float"),
                 _F("--checkpoint", "in_file"), _F("--depth-noise", "choice", "none", "gaussian", "stereo"),
-                _F("--runtime", "choice", *_RUNTIMES))
+                _F("--runtime", "choice", *_RUNTIMES), _F("--families", "text", "primitive", "held-out"),
+                _F("--place", "choice", "park", "bin"))
 
 COMMANDS: dict[str, Command] = {
     "pick": Command("pipelines.pick", lambda s, d: ["--scene", "single", "--planner", "naive", "--no-log"],
@@ -259,7 +260,7 @@ COMMANDS: dict[str, Command] = {
                                                                   "stereo_depth"),
          _F("--seed", "int"), _F("--json", "out_file"), _F("--rgb", "in_file"), _F("--depth", "in_file"),
          _F("--out", "out_file"), _F("--precision", "choice", "fp32", "bf16"), _F("--max-grasps", "int"),
-         _F("--runtime", "choice", *_RUNTIMES))),
+         _F("--runtime", "choice", *_RUNTIMES), _F("--holdout-families", "text", "held-out", "cup,lid"))),
     "replay": Command("pipelines.replay", lambda s, d: [s.path("mcap", "tiny.mcap"), "--summary"],
                       (_F("--summary", "switch"), _F("--video", "out_file"),
                        _F("--camera", "text", "overhead", "perspective", "side"), _F("--view", "view"),
@@ -272,7 +273,8 @@ COMMANDS: dict[str, Command] = {
         "--angles", "1", "--no-randomize"],
         (_F("--out", "out_dir"), _F("--scenes", "cost"), _F("--seed", "int"), _F("--objects-per-scene", "cost"),
          _F("--workers", "cost"), _F("--objects-dir", "in_dir"), _F("--object-scale", "float"),
-         _F("--no-randomize", "switch"), _F("--centres", "cost"), _F("--angles", "cost"))),
+         _F("--no-randomize", "switch"), _F("--centres", "cost"), _F("--angles", "cost"),
+         _F("--scene-types", "text", "clutter", "pile,packed"), _F("--families", "text", "primitive", "seen"))),
     "train": Command("pipelines.train", lambda s, d: [
         "--dataset", s.path("jacquard"), "--out", os.path.join(d.out, "run"), "--epochs", "1", "--batch-size", "2",
         "--base-width", "8", "--size", "32", "--max-train-images", "2", "--no-progress", "--precision", "fp32"],
@@ -285,7 +287,8 @@ COMMANDS: dict[str, Command] = {
          _F("--ca", "switch"), _F("--no-ca", "switch"), _F("--seed", "int"),
          _F("--precision", "choice", "fp32", "bf16"), _F("--depth", "choice", "perfect_depth", "stereo_depth"),
          _F("--no-augment", "switch"), _F("--size", "cost"), _F("--max-train-images", "cost"),
-         _F("--resume", "switch"), _F("--no-progress", "switch")), pinned=("--precision",)),
+         _F("--resume", "switch"), _F("--no-progress", "switch"),
+         _F("--holdout-families", "text", "held-out", "cup,lid"), _F("--init", "in_file")), pinned=("--precision",)),
     "benchmark": Command("pipelines.benchmark", lambda s, d: [
         "--out", os.path.join(d.out, "grid"), "--scenes", "single", "--planners", "naive", "--depth-noise", "none",
         "--rounds", "1", "--seed-blocks", "1", "--objects", "1", "--workers", "1"],

@@ -171,7 +171,13 @@ def ensure_trained(tc) -> tuple[dict, str]:
     metrics = read_json(os.path.join(tc.out, "metrics.json"))
     if metrics is not None:
         saved, wanted = dict(metrics.get("config", {})), asdict(tc)
-        diff = [k for k in wanted if k not in _RUN_BOOKKEEPING and saved.get(k) != wanted[k]]
+        defaults = {"holdout_families": [], "init": None}  # runs written before these settings existed
+
+        def same(k):  # JSON has lists where the config has tuples
+            v = wanted[k]
+            return saved.get(k, defaults.get(k)) == (list(v) if isinstance(v, tuple) else v)
+
+        diff = [k for k in wanted if k not in _RUN_BOOKKEEPING and not same(k)]
         if diff:
             raise StudyError(f"run folder {tc.out!r} was trained with other settings ({', '.join(diff)}); "
                                 "use another --out for another schedule or dataset")

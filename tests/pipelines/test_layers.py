@@ -66,7 +66,9 @@ def test_pick_and_evaluate_take_the_same_round_flags_from_one_declaration():
     assert round_dests(pick.build_parser()) == round_dests(evaluate.build_parser()) == declared
     a = pick.build_parser().parse_args(["--scene", "pile", "--objects", "3", "--seed", "7"])
     b = evaluate.build_parser().parse_args(["--scene", "pile", "--objects", "3", "--seed", "7", "--out", "x"])
-    assert {k: getattr(a, k) for k in declared} == {k: getattr(b, k) for k in declared}
+    own = {"place"}  # pick carries lifted objects to the bin, evaluate parks them (the protocol's removal)
+    assert {k: getattr(a, k) for k in declared - own} == {k: getattr(b, k) for k in declared - own}
+    assert (a.place, b.place) == ("bin", "park")
     assert evaluate.build_parser().parse_args(["--out", "x"]).scene == "single"  # evaluate's own default
 
 
