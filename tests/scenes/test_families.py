@@ -10,7 +10,8 @@ import pytest
 
 from scenes.families import GROUPS, MAX_PARTS, NEW_FAMILIES, Family
 from scenes.meshes import min_face_width, min_horizontal_width
-from scenes.objects import HOUSEHOLD, HOUSEHOLD_GROUPS, GeomPart, ObjectSpec, add_object, generate_object
+from scenes.objects import HOUSEHOLD, HOUSEHOLD_GROUPS, GeomPart, ObjectSpec, generate_object
+from tests.scenes.test_objects import _drop_and_settle
 
 SEEDS = tuple(range(12))
 SIM_SEEDS = (0, 1, 2, 3)
@@ -116,28 +117,14 @@ def test_hollow_families_are_empty_on_the_axis(family):
         assert not any(_inside(g, centre) for g in obj.geoms), f"{family} seed {seed}: solid at mid-height"
 
 
-def _settle(obj: ObjectSpec, seconds: float = 1.0) -> mujoco.MjData:
-    spec = mujoco.MjSpec()
-    spec.option.timestep = 0.002
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
-    spec.option.impratio = 10
-    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[1, 1, 0.1])
-    add_object(spec, obj, "obj0", pos=(0.0, 0.0, obj.resting_bottom_offset() + 0.001))
-    model = spec.compile()
-    data = mujoco.MjData(model)
-    mujoco.mj_step(model, data, nstep=int(round(seconds / model.opt.timestep)))
-    return data
-
-
 @pytest.mark.parametrize("family", NAMES)
 def test_rests_upright_in_mujoco(family):
     for seed in SIM_SEEDS:
-        data = _settle(make(family, seed))
-        qpos, qvel = data.joint("obj0_joint").qpos, data.joint("obj0_joint").qvel
+        _, data, qpos = _drop_and_settle(make(family, seed))  # dropped 2 mm above a plane at x = 0.5 m
+        qvel = data.joint("obj0_joint").qvel
         assert np.all(np.isfinite(qpos)) and np.all(np.isfinite(qvel))
         mat = np.zeros(9)
         mujoco.mju_quat2Mat(mat, qpos[3:] / np.linalg.norm(qpos[3:]))
         tilt = np.degrees(np.arccos(np.clip(mat[8], -1.0, 1.0)))  # angle of the body z axis from vertical
         assert tilt < 8.0, f"{family} seed {seed}: tilted {tilt:.1f} deg"
-        assert np.hypot(qpos[0], qpos[1]) < 0.01, f"{family} seed {seed}: slid {qpos[:2]}"
+        assert np.hypot(qpos[0] - 0.5, qpos[1]) < 0.01, f"{family} seed {seed}: slid {qpos[:2]}"
