@@ -106,13 +106,8 @@ class Batch:
         """The worker running ``job`` died (exit code ``exitcode``; negative: the signal)."""
         job.deaths += 1
         why = f"worker process died ({'signal ' + str(-exitcode) if exitcode and exitcode < 0 else exitcode})"
-        if job.deaths < MAX_DEATHS:
-            self.warn(f"warning: round seed={job.cfg.seed}: {why}; retrying")
-            self.jobs.appendleft(job)
-        else:
-            self.warn(f"warning: round seed={job.cfg.seed}: its worker died {job.deaths} times ({why}); "
-                      "written as an error entry")
-            self.record(error_entry(job.cfg, why, job.tries + job.deaths))
+        self._retry_or_record(job, why, job.deaths < MAX_DEATHS, f": {why}",
+                              f": its worker died {job.deaths} times ({why})", job.tries + job.deaths, front=True)
 
     def handle(self, job: Job, out: dict) -> None:
         if "ok" in out:
@@ -121,13 +116,19 @@ class Batch:
         if "fatal" in out:
             raise BatchError(out["fatal"])
         job.tries += 1
-        if job.tries < MAX_TRIES:
-            self.warn(f"warning: round seed={job.cfg.seed} failed ({out['error']}); retrying")
-            self.jobs.append(job)
+        err = out["error"]
+        self._retry_or_record(job, err, job.tries < MAX_TRIES, f" failed ({err})",
+                              f" failed {job.tries} times ({err})", job.tries, front=False)
+
+    def _retry_or_record(self, job: Job, error: str, retry: bool, again: str, final: str, tries: int,
+                         front: bool) -> None:
+        """Queue ``job`` again (at the front: it was not to blame) or write its error entry, warning either way."""
+        if retry:
+            self.warn(f"warning: round seed={job.cfg.seed}{again}; retrying")
+            (self.jobs.appendleft if front else self.jobs.append)(job)
         else:
-            self.warn(f"warning: round seed={job.cfg.seed} failed {job.tries} times ({out['error']}); "
-                      "written as an error entry")
-            self.record(error_entry(job.cfg, out["error"], job.tries))
+            self.warn(f"warning: round seed={job.cfg.seed}{final}; written as an error entry")
+            self.record(error_entry(job.cfg, error, tries))
 
 
 def _run_inline(batch: Batch) -> None:
