@@ -459,6 +459,19 @@ def resolve_families(families: str | Sequence[str] | None) -> tuple[str, ...]:
     return tuple(f for f in FAMILIES if f in chosen)
 
 
+def families_problem(families: str | Sequence[str] | None, objects_dir=None) -> str | None:
+    """Why a ``--families`` request is invalid (with ``--objects-dir`` too, or an unknown name), or None."""
+    if families is None:
+        return None
+    if objects_dir is not None:
+        return "--families and --objects-dir exclude each other (a mesh folder is its own set)"
+    try:
+        resolve_families(families)
+    except SceneError as exc:
+        return str(exc)
+    return None
+
+
 def _builder(shape: str) -> tuple[Callable[[np.random.Generator], list[GeomPart]], tuple[float, float]]:
     if shape in _BUILDERS:
         return _BUILDERS[shape], HEIGHT_RANGE

@@ -20,7 +20,7 @@ from pipelines.common.files import ensure_writable_dir, folder_lock, write_json_
 from pipelines.dataset.errors import DatasetError
 from scenes.errors import SceneError
 from scenes.noise import stereo_like_depth
-from scenes.objects import load_mesh_objects, resolve_families
+from scenes.objects import families_problem, load_mesh_objects
 
 INDEX = "index.json"
 REPORT = "report.json"
@@ -58,13 +58,9 @@ class DatasetConfig:
         if bad or not types:
             raise DatasetError(f"unknown dataset scene type {','.join(bad) or self.scene_types!r}; valid: "
                                f"{', '.join(SCENE_TYPES)}")
-        if self.families is not None:
-            if self.objects_dir is not None:
-                raise DatasetError("--families and --objects-dir exclude each other (a mesh folder is its own set)")
-            try:
-                resolve_families(self.families)
-            except SceneError as exc:
-                raise DatasetError(str(exc)) from None
+        why = families_problem(self.families, self.objects_dir)
+        if why:
+            raise DatasetError(why)
         if self.workers < 1:
             raise DatasetError(f"--workers must be >= 1, got {self.workers}")
         if self.centres < 1 or self.angles < 1:

@@ -11,9 +11,8 @@ from pipelines.common.flags import flag
 from pipelines.picking.errors import PickingError
 from pipelines.picking.planners import PLANNERS, check_planner_name
 from ranet.runtimes import RUNTIMES, check_runtime
-from scenes.errors import SceneError
 from scenes.noise import DEPTH_NOISE
-from scenes.objects import resolve_families
+from scenes.objects import families_problem
 from scenes.scene import SCENES, check_scene_name, scene_names
 
 DEFAULT_PLANNER = "ranet"
@@ -70,13 +69,9 @@ class RoundConfig:
             raise PickingError(f"speed fraction must be in (0, 1], got {self.speed_fraction}")
         if self.objects_dir is not None and not os.path.isdir(self.objects_dir):
             raise PickingError(f"objects dir {self.objects_dir!r} does not exist")
-        if self.families is not None:
-            if self.objects_dir is not None:
-                raise PickingError("--families and --objects-dir exclude each other (a mesh folder is its own set)")
-            try:
-                resolve_families(self.families)
-            except SceneError as exc:
-                raise PickingError(str(exc)) from None
+        why = families_problem(self.families, self.objects_dir)
+        if why:
+            raise PickingError(why)
 
     @property
     def n_objects(self) -> int:
