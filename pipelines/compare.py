@@ -8,6 +8,8 @@ seeds, planner ``ranet`` with that checkpoint) and by latency (fp32, bf16).
 
 Examples::
 
+    python -m pipelines.compare --dataset data/fam --split family --fresh-dataset data/seen_test \\
+        --schedule protocol --seeds 0,1,2 --workers 2 --out docs/results      # the held-out-family protocol
     python -m pipelines.compare --dataset data/sim --out docs/results                       # quick schedule
     python -m pipelines.compare --dataset data/sim --fresh-dataset data/sim_test --out docs/results --workers 2
     python -m pipelines.compare --dataset data/sim --out runs/compare_full --schedule full  # a GPU-class machine
@@ -24,7 +26,7 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 
-from pipelines._cli import ArgumentParser, PipelineError, run_cli
+from pipelines._cli import ArgumentParser, PipelineError, families_arg, run_cli
 from pipelines.study.compare import SCHEDULES, CompareConfig, compare
 from pipelines.study.variants import RESULTS_MD, VARIANTS
 
@@ -40,6 +42,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--seeds", default="0,1",
                    help="comma-separated training seeds of the full RANET-RGBD row; the other rows use the first "
                         "(default: 0,1)")
+    p.add_argument("--split", default="image", choices=("image", "object", "family"),
+                   help="held-out split of --dataset: the training's validation split and the first rectangle "
+                        "column (family: train on the seen families, score the held-out ones; default: image)")
+    p.add_argument("--holdout-families", type=families_arg, default=(),
+                   help="the held-out families of --split family (default: scenes.objects.HELD_OUT_FAMILIES)")
+    p.add_argument("--no-shipped", dest="shipped", action="store_false",
+                   help="leave out the row of the shipped weights (ranet/weights)")
+    p.add_argument("--report-only", action="store_true",
+                   help="train and score nothing: tabulate what the run folders already hold")
     p.add_argument("--no-progress", dest="progress", action="store_false")
     args = p.parse_args(argv)
     variants = [v.strip() for v in args.variants.split(",") if v.strip()] if args.variants is not None else None
@@ -48,9 +59,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError:
         raise PipelineError(f"--seeds must be comma-separated integers, got {args.seeds!r}") from None
     cfg = CompareConfig(dataset=args.dataset, out=args.out, schedule=args.schedule, fresh_dataset=args.fresh_dataset,
-                        workers=args.workers, variants=variants, seeds=seeds, progress=args.progress)
+                        workers=args.workers, variants=variants, seeds=seeds, split=args.split,
+                        holdout_families=args.holdout_families, shipped=args.shipped, report_only=args.report_only,
+                        progress=args.progress)
     r = compare(cfg)
     c = r["counts"]
+    if c.get("missing"):
+        print(f"not trained yet (left out of the tables): {', '.join(c['missing'])}")
     print(f"{len(r['runs'])} runs ({len(c['trained'])} trained, {len(c['resumed'])} resumed, "
           f"{len(c['cached_runs'])} reused), {c['scores_computed']} scores computed, {c['scores_cached']} cached, "
           f"{r['schedule']} schedule -> {os.path.join(args.out, RESULTS_MD)}")

@@ -22,7 +22,8 @@ def dataset(tmp_path_factory):
 
 def _mtimes(out) -> dict:
     runs = os.path.join(out, "runs")
-    return {r: os.stat(os.path.join(runs, r, "model.safetensors")).st_mtime_ns for r in sorted(os.listdir(runs))}
+    return {r: os.stat(os.path.join(runs, r, "model.safetensors")).st_mtime_ns for r in sorted(os.listdir(runs))
+            if r != cmp.SHIPPED}
 
 
 def test_tiny_compare_writes_tables_and_plots_then_resumes(dataset, tmp_path):
