@@ -58,7 +58,7 @@ class ClosedLoop:
     families: str | None = None  # RoundConfig.families ("held-out", ...); None: the scene's default objects
     depth_noise: str = "none"
     planner: str = "ranet"
-    scope: str = "all"  # "all" runs, or "main": the full row's first seed, the two baselines and the shipped weights
+    scope: str = "all"  # "all" runs, or "main": the full row's first seed and the two baselines (MAIN_ROWS)
 
     def applies_to(self, run_variants: list[str], seed: int, first_seed: int) -> bool:
         if self.scope == "all":

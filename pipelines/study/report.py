@@ -224,8 +224,8 @@ def _closed_loop_text(results: dict) -> str:
         what = f"`{lp['scene']}`" + (f" with `--families {lp['families']}`" if lp.get("families") else "")
         if lp.get("depth_noise", "none") != "none":
             what += f" and `--depth-noise {lp['depth_noise']}`"
-        rows = "every row" if lp.get("scope", "all") == "all" else "the full RANET (first seed), the two " \
-                                                                      "baselines and the shipped weights"
+        rows = "every row" if lp.get("scope", "all") == "all" else "the full RANET (first seed) and the two " \
+                                                                      "baselines"
         parts.append(f"*{lp['title']}*: {lp['rounds']} rounds of {what}, seeds {lp['seed']}.."
                      f"{lp['seed'] + lp['rounds'] - 1}, planner `{lp['planner']}`, for {rows}")
     runtime = p.get("runtime") or "the default"

@@ -27,7 +27,7 @@ VARIANTS: dict[str, dict] = {
 FULL_ROW = "ranet_rgbd"  # trained with every seed of CompareConfig.seeds (the others with the first only)
 SHIPPED = "shipped"  # the shipped RANET weights (ranet/weights), scored as a row of their own, never trained here
 # the rows that also get the columns with scope "main" (packed, depth noise): the full RANET and the two baselines
-MAIN_ROWS = (FULL_ROW, "ggcnn2", "grconvnet", SHIPPED)
+MAIN_ROWS = (FULL_ROW, "ggcnn2", "grconvnet")
 
 # (variant, label) in the paper's row order.
 TABLE1 = [("ggcnn2", "GG-CNN-like baseline"), ("ca_only", "CA"), ("mac_ca", "MAC + CA"), ("hc_ca", "HC + CA"),
