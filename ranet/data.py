@@ -455,17 +455,27 @@ def warp(rgb: np.ndarray, depth: np.ndarray, m: np.ndarray, size: int) -> tuple[
 
 
 def normalize(rgb: np.ndarray, depth: np.ndarray, norm: Normalization) -> np.ndarray:
-    """(C, S, S) float32 network input from an (S, S) crop (depth holes must already be filled)."""
-    chans = []
-    if norm.input in ("d", "rgbd"):
-        d = depth.astype(np.float32)
-        d = np.clip((d - d.mean()) / norm.depth_scale_m, -norm.depth_clip, norm.depth_clip)
-        chans.append(d[None])
-    if norm.input in ("rgb", "rgbd"):
-        c = rgb.astype(np.float32) / 255.0
-        c -= c.reshape(-1, 3).mean(axis=0)
-        chans.append(c.transpose(2, 0, 1))
-    return np.ascontiguousarray(np.concatenate(chans, axis=0))
+    """(C, S, S) float32 network input from an (S, S) crop (depth holes must already be filled): depth minus
+    its mean, over ``depth_scale_m``, clipped to ±``depth_clip``; colour in [0, 1] minus each channel's mean.
+
+    Written into one preallocated array, channel means from OpenCV (exact sums): ~10x faster than stacking
+    float copies (1.3 ms at 224², the largest pre-processing cost before the network)."""
+    use_d, use_rgb = norm.input in ("d", "rgbd"), norm.input in ("rgb", "rgbd")
+    shape = depth.shape if use_d else rgb.shape[:2]
+    out = np.empty((int(use_d) + 3 * int(use_rgb), *shape), dtype=np.float32)
+    if use_d:
+        d = np.asarray(depth, dtype=np.float32)
+        np.subtract(d, np.float32(d.mean(dtype=np.float64)), out=out[0])
+        out[0] /= np.float32(norm.depth_scale_m)
+        np.clip(out[0], -norm.depth_clip, norm.depth_clip, out=out[0])
+    if use_rgb:
+        c = np.ascontiguousarray(rgb, dtype=np.uint8)
+        means = cv2.mean(c)[:3]  # float64 per-channel means of the uint8 image
+        dst = out[int(use_d):]
+        for k in range(3):
+            np.divide(c[..., k], np.float32(255.0), out=dst[k], dtype=np.float32)
+            dst[k] -= np.float32(means[k] / 255.0)
+    return out
 
 
 @dataclass

@@ -21,7 +21,15 @@ with an opset-18 attribute), it needs onnxscript, and it takes ~10x longer; the 
 
 Coordinate attention is exported with ``mean`` over a spatial axis (``ReduceMean``) instead of
 ``adaptive_avg_pool2d(x, (h, 1))``: the same function (pooling an h-row map to h rows averages each row), but
-the adaptive pool cannot be exported with a symbolic size. No other layer changes.
+the adaptive pool cannot be exported with a symbolic size. With a fixed image size (``dynamic_size=False``, what
+the inference runtimes compile) it is an ``AveragePool`` whose window is the whole row or column instead:
+OpenVINO's ``ReduceMean`` over the height of a blocked-layout tensor cost 1.9 of the network's 7.3 ms (bf16,
+2 threads, profiled per layer), its ``AveragePool`` a fraction of that.
+
+The four output maps leave the graph as one tensor: the heads' four channels go through one elementwise
+``sigmoid(k·x)·m + c`` (k = m = 1, c = 0 for quality and width; k = m = 2, c = -1 for cos and sin, since
+tanh(x) = 2 sigmoid(2x) - 1) instead of a split, four activations and a concatenation (which OpenVINO ran as
+reference f32 kernels: 0.55 ms). The same function up to float rounding.
 """
 
 from __future__ import annotations
@@ -33,11 +41,12 @@ import os
 import warnings
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from ranet.data import Normalization
 from ranet.errors import RanetError
-from ranet.model import CoordinateAttention
+from ranet.model import CoordinateAttention, Heads, HypercolumnHeads
 
 DEFAULT_OPSET = 17
 MIN_OPSET, MAX_OPSET = 11, 20  # TorchScript exporter's range (11: the oldest any current runtime loads)
@@ -47,25 +56,73 @@ MAP_NAMES = ("quality", "cos", "sin", "width")
 
 
 class _ExportCoordinateAttention(nn.Module):
-    """:class:`ranet.model.CoordinateAttention` with its pooling written as means (exportable at any size);
-    shares the original's layers."""
+    """:class:`ranet.model.CoordinateAttention` with its pooling written as means (exportable at any size), or
+    as whole-row / whole-column average pools (``static``: the traced size is baked in); shares the original's
+    layers."""
 
-    def __init__(self, ca: CoordinateAttention) -> None:
+    def __init__(self, ca: CoordinateAttention, static: bool = False) -> None:
         super().__init__()
         self.shared, self.att_h, self.att_w = ca.shared, ca.att_h, ca.att_w
+        self.static = static
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        h = x.shape[2]
-        pooled_h = x.mean(dim=3, keepdim=True)  # (B, C, H, 1)
-        pooled_w = x.mean(dim=2, keepdim=True).transpose(2, 3)  # (B, C, W, 1)
+        h, w = x.shape[2], x.shape[3]
+        if self.static:
+            pooled_h = F.avg_pool2d(x, (1, int(w)))  # (B, C, H, 1)
+            pooled_w = F.avg_pool2d(x, (int(h), 1)).transpose(2, 3)  # (B, C, W, 1)
+        else:
+            pooled_h = x.mean(dim=3, keepdim=True)
+            pooled_w = x.mean(dim=2, keepdim=True).transpose(2, 3)
         y = self.shared(torch.cat([pooled_h, pooled_w], dim=2))
         a_h = torch.sigmoid(self.att_h(y[:, :, :h]))
         a_w = torch.sigmoid(self.att_w(y[:, :, h:].transpose(2, 3)))
         return x * a_h * a_w
 
 
+# sigmoid(k x) m + c per map: quality and width sigmoid(x); cos and sin tanh(x) = 2 sigmoid(2x) - 1
+_ACT_K = (1.0, 2.0, 2.0, 1.0)
+_ACT_C = (0.0, -1.0, -1.0, 0.0)
+
+
+def _activate(out: torch.Tensor) -> torch.Tensor:
+    k = torch.tensor(_ACT_K, dtype=out.dtype).view(1, 4, 1, 1)
+    c = torch.tensor(_ACT_C, dtype=out.dtype).view(1, 4, 1, 1)
+    return torch.sigmoid(out * k) * k + c
+
+
+class _ExportHeads(nn.Module):
+    """:class:`ranet.model.Heads` as one 1×1 conv to the four channels and one elementwise activation: returns
+    the (B, 4, H, W) maps."""
+
+    def __init__(self, heads: Heads) -> None:
+        super().__init__()
+        convs = (heads.quality, heads.cos, heads.sin, heads.width)
+        self.conv = nn.Conv2d(convs[0].in_channels, 4, 1)
+        with torch.no_grad():
+            self.conv.weight.copy_(torch.cat([c.weight for c in convs], dim=0))
+            self.conv.bias.copy_(torch.cat([c.bias for c in convs], dim=0))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return _activate(self.conv(x))
+
+
+class _ExportHypercolumnHeads(nn.Module):
+    """:class:`ranet.model.HypercolumnHeads` with one elementwise activation: returns the (B, 4, H, W) maps."""
+
+    def __init__(self, heads: HypercolumnHeads) -> None:
+        super().__init__()
+        self.proj = heads.proj
+
+    def forward(self, feats: list[torch.Tensor]) -> torch.Tensor:
+        size = feats[0].shape[-2:]
+        out = self.proj[0](feats[0])
+        for proj, f in zip(self.proj[1:], feats[1:], strict=False):
+            out = out + F.interpolate(proj(f), size=size, mode="bilinear", align_corners=False)
+        return _activate(out)
+
+
 class MapsNetwork(nn.Module):
-    """The network with its four output maps concatenated: (B, C, S, S) → (B, 4, S, S)."""
+    """The network with its four output maps as one tensor: (B, C, S, S) → (B, 4, S, S)."""
 
     def __init__(self, model: nn.Module) -> None:
         super().__init__()
@@ -73,19 +130,24 @@ class MapsNetwork(nn.Module):
         self.config = model.config
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.cat(list(self.net(x)), dim=1)
+        out = self.net(x)
+        return out if isinstance(out, torch.Tensor) else torch.cat(list(out), dim=1)
 
 
-def exportable(model: nn.Module) -> MapsNetwork:
-    """Eval copy of ``model`` with batch norms folded, coordinate attention in its exportable form and the maps
-    concatenated (the graph that is exported)."""
+def exportable(model: nn.Module, static: bool = False) -> MapsNetwork:
+    """Eval copy of ``model`` with batch norms folded, coordinate attention and heads in their exportable forms
+    (``static``: for a fixed image size) and the maps as one tensor (the graph that is exported)."""
     from ranet.detector import fold_batchnorm
 
     model = fold_batchnorm(model)
     for module in list(model.modules()):
         for key, child in list(module._modules.items()):
             if isinstance(child, CoordinateAttention):
-                module._modules[key] = _ExportCoordinateAttention(child)
+                module._modules[key] = _ExportCoordinateAttention(child, static)
+            elif isinstance(child, HypercolumnHeads):
+                module._modules[key] = _ExportHypercolumnHeads(child)
+            elif isinstance(child, Heads):
+                module._modules[key] = _ExportHeads(child)
     return MapsNetwork(model).eval()
 
 
@@ -96,17 +158,18 @@ def check_opset(opset: int) -> int:
 
 
 def onnx_bytes(model: nn.Module, size: int = 224, opset: int = DEFAULT_OPSET, dynamic_size: bool = True,
-               metadata: dict[str, str] | None = None) -> bytes:
+               metadata: dict[str, str] | None = None, dynamic_batch: bool = False) -> bytes:
     """Serialised ONNX model of ``model`` (see the module docstring) for (1, C, ``size``, ``size``) inputs.
 
+    ``dynamic_batch`` (with ``dynamic_size=False``): the image size fixed, the batch symbolic.
     ``metadata`` (string → string) is stored in the model's ``metadata_props`` (needs the ``onnx`` package)."""
     check_opset(opset)
     if not isinstance(size, int) or size < 8 or size % 8:
         raise RanetError(f"export size must be a positive multiple of 8, got {size!r}")
     onnx = _import_onnx()  # torch's exporter needs it
-    net = exportable(model)
+    net = exportable(model, static=not dynamic_size)
     x = torch.zeros(1, net.config.in_channels, size, size)
-    axes = {0: "batch", 2: "height", 3: "width"}
+    axes = {0: "batch", 2: "height", 3: "width"} if dynamic_size else {0: "batch"}
     buf = io.BytesIO()
     with warnings.catch_warnings(), torch.inference_mode(False), torch.no_grad():
         warnings.filterwarnings("ignore", message=".*legacy TorchScript-based ONNX export.*")
@@ -114,7 +177,8 @@ def onnx_bytes(model: nn.Module, size: int = 224, opset: int = DEFAULT_OPSET, dy
         warnings.filterwarnings("ignore", category=torch.jit.TracerWarning)
         torch.onnx.export(net, (x,), buf, dynamo=False, opset_version=opset, input_names=[INPUT_NAME],
                           output_names=[OUTPUT_NAME], do_constant_folding=True,
-                          dynamic_axes={INPUT_NAME: axes, OUTPUT_NAME: axes} if dynamic_size else None)
+                          dynamic_axes={INPUT_NAME: axes, OUTPUT_NAME: axes}
+                          if dynamic_size or dynamic_batch else None)
     data = buf.getvalue()
     if metadata:
         proto = onnx.load_from_string(data)

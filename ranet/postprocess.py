@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
-from scipy import ndimage
 
 from ranet.grasp import Grasp2D
 from ranet.targets import angle_from_maps, decode_width
@@ -35,8 +35,13 @@ class FilteredMaps:
 
 
 def _smooth(a: np.ndarray, sigma: float) -> np.ndarray:
-    a = np.asarray(a, dtype=np.float32)
-    return ndimage.gaussian_filter(a, sigma, mode="nearest") if sigma > 0 else a
+    """Gaussian filter, edges replicated, the kernel cut at 4 σ (as ``scipy.ndimage.gaussian_filter`` with
+    ``mode="nearest"``); OpenCV's separable filter is several times faster on these small maps."""
+    a = np.ascontiguousarray(a, dtype=np.float32)
+    if sigma <= 0:
+        return a
+    k = 2 * int(4.0 * sigma + 0.5) + 1
+    return cv2.GaussianBlur(a, (k, k), sigma, sigmaY=sigma, borderType=cv2.BORDER_REPLICATE)
 
 
 def filter_maps(quality: np.ndarray, cos2: np.ndarray, sin2: np.ndarray, width: np.ndarray,
@@ -51,7 +56,11 @@ def find_peaks(quality: np.ndarray, min_distance: int = 10, threshold: float = 0
                max_peaks: int | None = None) -> list[tuple[int, int]]:
     """Local maxima ``(v, u)`` of ``quality`` ≥ ``threshold``, best first, at least ``min_distance`` apart."""
     size = 2 * min_distance + 1
-    local_max = quality == ndimage.maximum_filter(quality, size=size, mode="constant", cval=-np.inf)
+    q = np.ascontiguousarray(quality, dtype=np.float32)
+    # the maximum over a size x size window; pixels outside the map do not count (cf. ndimage.maximum_filter)
+    window_max = cv2.dilate(q, np.ones((size, size), np.uint8), borderType=cv2.BORDER_CONSTANT,
+                            borderValue=float(np.finfo(np.float32).min))
+    local_max = q == window_max
     vs, us = np.nonzero(local_max & (quality >= threshold))
     order = np.argsort(-quality[vs, us], kind="stable")
     peaks: list[tuple[int, int]] = []

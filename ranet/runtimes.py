@@ -106,10 +106,27 @@ class TorchRuntime(Runtime):
         return torch.cat([t.float() for t in out], dim=1)
 
 
-def _onnx_model(model: nn.Module, size: int) -> bytes:
+def runtime_onnx(model: nn.Module, size: int) -> bytes:
+    """The graph the ONNX runtimes compile: the image size fixed at ``size``² (which lets coordinate attention
+    pool with whole-row windows, see :mod:`ranet.export`), the batch symbolic. Inputs of another size go
+    through the size-agnostic graph (:func:`_any_size_onnx`), exported when first needed."""
+    from ranet.export import onnx_bytes
+
+    return onnx_bytes(copy.deepcopy(model), size, dynamic_size=False, dynamic_batch=True)
+
+
+def _any_size_onnx(model: nn.Module, size: int) -> bytes:
     from ranet.export import onnx_bytes
 
     return onnx_bytes(copy.deepcopy(model), size, dynamic_size=True)
+
+
+def _static_size(onnx_model: bytes) -> int | None:
+    """The fixed image side of an exported graph (None: symbolic)."""
+    import onnx
+
+    dims = onnx.load_from_string(onnx_model).graph.input[0].type.tensor_type.shape.dim
+    return dims[2].dim_value if len(dims) == 4 and dims[2].HasField("dim_value") else None
 
 
 class OnnxRuntimeRuntime(Runtime):
@@ -130,13 +147,23 @@ class OnnxRuntimeRuntime(Runtime):
         opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
         opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
         opts.log_severity_level = 3  # errors only
-        data = onnx_model if onnx_model is not None else _onnx_model(model, size)
+        data = onnx_model if onnx_model is not None else runtime_onnx(model, size)
+        self._opts, self._model, self._size = opts, model, _static_size(data)
         self.session = ort.InferenceSession(data, opts, providers=["CPUExecutionProvider"])
+        self._any_size = None  # the session for inputs of another size, made when first needed
         self._input, self._output = INPUT_NAME, OUTPUT_NAME
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
-        out = self.session.run([self._output], {self._input: _as_numpy(x)})[0]
-        return torch.from_numpy(out)
+        import onnxruntime as ort
+
+        a = _as_numpy(x)
+        session = self.session
+        if self._size is not None and a.shape[2:] != (self._size, self._size):
+            if self._any_size is None:
+                self._any_size = ort.InferenceSession(_any_size_onnx(self._model, self._size), self._opts,
+                                                      providers=["CPUExecutionProvider"])
+            session = self._any_size
+        return torch.from_numpy(session.run([self._output], {self._input: a})[0])
 
 
 def openvino_supports_bf16() -> bool:
@@ -165,7 +192,9 @@ class OpenVinoRuntime(Runtime):
         self.precision = "bf16" if bf16 else "fp32"
         self.num_threads = _threads(num_threads)
         self._core = ov.Core()
-        self._model = self._core.read_model(onnx_model if onnx_model is not None else _onnx_model(model, size))
+        data = onnx_model if onnx_model is not None else runtime_onnx(model, size)
+        self._model, self._size, self._net = self._core.read_model(data), _static_size(data), model
+        self._any_size = None  # the size-agnostic graph, read when an input of another size first comes
         self._config = {"INFERENCE_PRECISION_HINT": "bf16" if bf16 else "f32",
                         "INFERENCE_NUM_THREADS": self.num_threads, "PERFORMANCE_HINT": "LATENCY",
                         "NUM_STREAMS": 1, "ENABLE_CPU_PINNING": self.num_threads >= (os.cpu_count() or 1)}
@@ -175,7 +204,12 @@ class OpenVinoRuntime(Runtime):
     def _request(self, shape: tuple[int, ...]):
         req = self._requests.get(shape)
         if req is None:
-            m = self._model.clone()
+            graph = self._model
+            if self._size is not None and tuple(shape[2:]) != (self._size, self._size):
+                if self._any_size is None:
+                    self._any_size = self._core.read_model(_any_size_onnx(self._net, self._size))
+                graph = self._any_size
+            m = graph.clone()
             m.reshape({0: list(shape)})
             req = self._core.compile_model(m, "CPU", self._config).create_infer_request()
             self._requests[shape] = req

@@ -13,6 +13,7 @@ Conventions
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -167,6 +168,24 @@ class Camera:
         self._renderer.close()
 
 
+def world_height_image(depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray) -> np.ndarray:
+    """World z [m] of every pixel of a z-depth image: ``deproject_image(...)[..., 2]`` without the x and y."""
+    coef = _height_coefficients(tuple(depth.shape), np.asarray(K, np.float64).tobytes(),
+                                np.asarray(T_world_cam, np.float64)[2, :3].tobytes())
+    return depth.astype(np.float64) * coef + T_world_cam[2, 3]
+
+
+@functools.lru_cache(maxsize=8)
+def _height_coefficients(shape: tuple[int, int], K_bytes: bytes, r2_bytes: bytes) -> np.ndarray:
+    K = np.frombuffer(K_bytes, dtype=np.float64).reshape(3, 3)
+    r = np.frombuffer(r2_bytes, dtype=np.float64)
+    H, W = shape
+    uu, vv = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+    coef = r[0] * ((uu - K[0, 2]) / K[0, 0]) + r[1] * ((vv - K[1, 2]) / K[1, 1]) + r[2]
+    coef.setflags(write=False)
+    return coef
+
+
 def deproject_image(depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray) -> np.ndarray:
     """World points (H, W, 3) [m] of every pixel of a z-depth image."""
     H, W = depth.shape
@@ -177,15 +196,25 @@ def deproject_image(depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray) -
 
 
 def mask_extent(mask: np.ndarray, u: float, v: float, du: float, dv: float, max_px: int) -> tuple[float, float]:
-    """Distances [px] from (u, v) to the mask's boundary along +(du, dv) and -(du, dv)."""
+    """Distances [px] from (u, v) to the mask's boundary along +(du, dv) and -(du, dv), in 0.5 px steps."""
+    ext = mask_extents(mask, u, v, np.array([du]), np.array([dv]), max_px)
+    return float(ext[0, 0]), float(ext[0, 1])
+
+
+def mask_extents(mask: np.ndarray, u: float, v: float, du: np.ndarray, dv: np.ndarray, max_px: int) -> np.ndarray:
+    """:func:`mask_extent` for many directions at once: (N, 2) distances [px] along +(du, dv) and -(du, dv).
+
+    Walks in 0.5 px steps: the distance is 0.5 px times the number of consecutive samples at ``t + 0.5`` that lie
+    in the image and in the mask (pixel = the rounded sample position), at most ``max_px``."""
     H, W = mask.shape
-    out = []
-    for sgn in (1.0, -1.0):
-        t = 0.0
-        while t < max_px:
-            x, y = int(round(u + sgn * (t + 0.5) * du)), int(round(v + sgn * (t + 0.5) * dv))
-            if not (0 <= x < W and 0 <= y < H) or not mask[y, x]:
-                break
-            t += 0.5
-        out.append(t)
-    return out[0], out[1]
+    steps = 2 * int(math.ceil(max_px))
+    t = 0.5 * np.arange(steps, dtype=np.float64) + 0.5  # sample offsets t + 0.5 of the walk
+    sgn = np.array([1.0, -1.0])[None, :, None]
+    x = np.rint(u + sgn * t[None, None, :] * np.asarray(du, np.float64)[:, None, None])
+    y = np.rint(v + sgn * t[None, None, :] * np.asarray(dv, np.float64)[:, None, None])
+    inside = (x >= 0) & (x < W) & (y >= 0) & (y < H)
+    hit = np.zeros(inside.shape, dtype=bool)
+    hit[inside] = mask[y[inside].astype(np.intp), x[inside].astype(np.intp)]
+    # consecutive hits from the start: the index of the first miss (or all steps)
+    first_miss = np.where(hit.all(axis=-1), steps, np.argmin(hit, axis=-1))
+    return np.minimum(0.5 * first_miss, max_px)

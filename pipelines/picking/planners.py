@@ -27,8 +27,8 @@ from scenes.camera import (
     RgbdFrame,
     deproject,
     deproject_image,
-    image_angle_to_world_yaw,
-    mask_extent,
+    mask_extents,
+    world_height_image,
     wrap_half_pi,
 )
 from scenes.scene import TABLE_TOP_Z, WORKSPACE_CENTER, WORKSPACE_SIZE, Scene
@@ -222,17 +222,12 @@ class RanetPlanner:
         depth = fill_depth_or_raise(frame.depth)
         maps = self.detector.predict_maps(frame.rgb, depth)
         f = maps.filtered
-        out, below = [], 0
+        cands: list[tuple[float, float, float, float, float]] = []  # (u, v, angle, width_px, quality), in order
         H, W = depth.shape
-        above = deproject_image(depth, frame.K, frame.T_world_cam)[..., 2] > TABLE_TOP_Z + 0.004
+        above = world_height_image(depth, frame.K, frame.T_world_cam) > TABLE_TOP_Z + 0.004
 
         def add(u, v, angle, width_px, quality) -> None:
-            nonlocal below
-            pose = self._world_grasp(frame, depth, u, v, angle, width_px, quality)
-            if pose is not None:
-                out.append(pose)
-            else:
-                below += 1
+            cands.append((u, v, angle, width_px, quality))
 
         peaks = self.detector.grasps_in_image(maps, self.max_grasps)
         for g in peaks:
@@ -246,6 +241,8 @@ class RanetPlanner:
                 add(u, v, angle, width_px, float(g.quality))
         if self.refine:
             self._fallbacks(peaks, maps, depth, frame, add)
+        out = self._world_grasps(frame, depth, cands)
+        below = len(cands) - len(out)
         return PlanResult(out, PlanMaps(f.quality, f.angle, f.width_px), {"below table": below} if below else {})
 
     def _fallbacks(self, peaks, maps, depth, frame, add) -> None:
@@ -290,20 +287,36 @@ class RanetPlanner:
                     add(u + sgn * r * ju, v + sgn * r * jv, angle, width_px, q)
 
     @staticmethod
-    def _world_grasp(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, angle: float, width_px: float,
-                     quality: float) -> GraspPose | None:
-        """An image grasp deprojected to a top-down world grasp; None if it is not above the table."""
+    def _world_grasps(frame: RgbdFrame, depth: np.ndarray,
+                      cands: list[tuple[float, float, float, float, float]]) -> list[GraspPose]:
+        """Image grasps (u, v, angle, width_px, quality) deprojected to top-down world grasps, in order; those
+        not above the table are left out."""
+        if not cands:
+            return []
         H, W = depth.shape
-        ui, vi = int(round(min(max(u, 0), W - 1))), int(round(min(max(v, 0), H - 1)))
-        # The grasp's top: the nearest surface in a small window around the centre.
-        z_cam = float(np.min(depth[max(0, vi - 3) : vi + 4, max(0, ui - 3) : ui + 4]))
-        p = deproject(u, v, z_cam, frame.K, frame.T_world_cam)
-        if p[2] < TABLE_TOP_Z + 0.005:
-            return None
-        opening = float(np.clip(width_px * z_cam / frame.K[0, 0], 0.02, GRIPPER_MAX_OPENING_M))
-        yaw = image_angle_to_world_yaw(angle, frame.T_world_cam)
-        return GraspPose(np.array([p[0], p[1], tcp_height_for(p[2])]), yaw, opening, quality,
-                         {"u": u, "v": v, "angle": angle, "width_px": width_px})
+        c = np.asarray(cands, dtype=np.float64)
+        u, v, angle, width_px = c[:, 0], c[:, 1], c[:, 2], c[:, 3]
+        ui = np.rint(np.clip(u, 0, W - 1)).astype(np.intp)
+        vi = np.rint(np.clip(v, 0, H - 1)).astype(np.intp)
+        # The grasp's top: the nearest surface in a 7 x 7 window around the centre (clipped at the border).
+        off = np.arange(-3, 4)
+        rows = np.clip(vi[:, None] + off[None, :], 0, H - 1)
+        cols = np.clip(ui[:, None] + off[None, :], 0, W - 1)
+        z_cam = depth[rows[:, :, None], cols[:, None, :]].reshape(len(c), -1).min(axis=1).astype(np.float64)
+        K, T = frame.K, frame.T_world_cam
+        p_cam = np.stack([(u - K[0, 2]) / K[0, 0] * z_cam, (v - K[1, 2]) / K[1, 1] * z_cam, z_cam], axis=1)
+        p = p_cam @ T[:3, :3].T + T[:3, 3]
+        opening = np.clip(width_px * z_cam / K[0, 0], 0.02, GRIPPER_MAX_OPENING_M)
+        # the closing direction (cos a, -sin a, 0) in the camera, rotated into the world: its yaw
+        d = np.stack([np.cos(angle), -np.sin(angle), np.zeros_like(angle)], axis=1) @ T[:3, :3].T
+        yaw = np.arctan2(d[:, 1], d[:, 0])
+        out = []
+        for i in np.flatnonzero(p[:, 2] >= TABLE_TOP_Z + 0.005):
+            ci = cands[i]
+            out.append(GraspPose(np.array([p[i, 0], p[i, 1], tcp_height_for(float(p[i, 2]))]),
+                                 wrap_half_pi(float(yaw[i])), float(opening[i]), ci[4],
+                                 {"u": ci[0], "v": ci[1], "angle": ci[2], "width_px": ci[3]}))
+        return out
 
 
 def refine_grasp(above: np.ndarray, u: float, v: float, angle: float, width_px: float, margin_px: float,
@@ -320,18 +333,18 @@ def refine_grasp(above: np.ndarray, u: float, v: float, angle: float, width_px: 
     ui, vi = int(round(u)), int(round(v))
     if not (0 <= ui < W and 0 <= vi < H and above[vi, ui]):
         return u, v, angle, width_px
-    best = None
     n = int(search_rad / step_rad)
-    for k in range(-n, n + 1):
-        a = wrap_half_pi(angle + k * step_rad)
-        du, dv = math.cos(a), -math.sin(a)
-        lo, hi = mask_extent(above, u, v, du, dv, 120)
-        key = (lo + hi, abs(k))
-        if best is None or key < best[0]:
-            best = (key, a, lo, hi, du, dv)
-    (extent, _), a, lo, hi, du, dv = best
+    ks = list(range(-n, n + 1))
+    angles = [wrap_half_pi(angle + k * step_rad) for k in ks]
+    du = np.array([math.cos(a) for a in angles])
+    dv = np.array([-math.sin(a) for a in angles])
+    ext = mask_extents(above, u, v, du, dv, 120)
+    # the narrowest run; on a tie the smallest turn, then the first (most negative) k
+    i = min(range(len(ks)), key=lambda j: (float(ext[j, 0] + ext[j, 1]), abs(ks[j]), j))
+    lo, hi = float(ext[i, 0]), float(ext[i, 1])
     shift = 0.5 * (lo - hi)
-    return u + shift * du, v + shift * dv, a, max(width_px, extent + margin_px)
+    return (u + shift * float(du[i]), v + shift * float(dv[i]), angles[i],
+            max(width_px, lo + hi + margin_px))
 
 
 def fill_depth_or_raise(depth: np.ndarray) -> np.ndarray:

@@ -50,15 +50,14 @@ def render_frames(n_scenes: int, seed: int = 900000) -> Iterator[object]:
 def _setup(checkpoint, runtimes: Sequence[str]) -> _Setup:
     from ranet.checkpoint import load_checkpoint
     from ranet.detector import GraspDetector
-    from ranet.export import onnx_bytes
-    from ranet.runtimes import check_runtime
+    from ranet.runtimes import check_runtime, runtime_onnx
 
     for name in runtimes:
         check_runtime(name)
     ckpt = load_checkpoint(checkpoint)
     det = GraspDetector(ckpt.model, precision="fp32", normalization=ckpt.normalization)
     size = ckpt.normalization.size
-    onnx = onnx_bytes(ckpt.model, size) if any(not r.startswith("torch_") for r in runtimes) else None
+    onnx = runtime_onnx(ckpt.model, size) if any(not r.startswith("torch_") for r in runtimes) else None
     return _Setup(det, ckpt.model, size, onnx)
 
 

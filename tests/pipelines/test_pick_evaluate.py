@@ -122,3 +122,31 @@ def test_refine_grasp_aligns_with_the_narrow_side_of_a_rotated_box():
     # off the object: unchanged
     assert refine_grasp(above, 5.0, 5.0, 0.3, 20.0, margin_px=10.0) == (5.0, 5.0, 0.3, 20.0)
 
+
+
+def test_ranet_planner_world_grasps_are_the_deprojected_image_grasps():
+    # every candidate (peaks, refined grasps, fall-backs) is its image grasp deprojected one at a time
+    import math
+
+    from pipelines.picking.planners import RanetPlanner
+    from pipelines.picking.protocol import GRIPPER_MAX_OPENING_M, tcp_height_for
+    from scenes.camera import Camera, deproject, image_angle_to_world_yaw
+    from scenes.scene import CAMERA_NAME, IMAGE_SIZE, TABLE_TOP_Z
+
+    scene = build_scene("clutter", rng=4)
+    cam = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
+    frame = cam.render(scene.data)
+    cam.close()
+    plan = RanetPlanner(runtime="torch_fp32").plan(frame, scene, np.random.default_rng(0))
+    assert len(plan.grasps) > 10
+    H, W = frame.depth.shape
+    for g in plan.grasps:
+        u, v, angle, width_px = (g.image[k] for k in ("u", "v", "angle", "width_px"))
+        ui, vi = int(round(min(max(u, 0), W - 1))), int(round(min(max(v, 0), H - 1)))
+        z = float(np.min(frame.depth[max(0, vi - 3) : vi + 4, max(0, ui - 3) : ui + 4]))
+        p = deproject(u, v, z, frame.K, frame.T_world_cam)
+        assert p[2] >= TABLE_TOP_Z + 0.005
+        np.testing.assert_allclose(g.position, [p[0], p[1], tcp_height_for(p[2])], atol=1e-9)
+        assert g.yaw == pytest.approx(image_angle_to_world_yaw(angle, frame.T_world_cam), abs=1e-9)
+        assert g.width_m == pytest.approx(min(max(width_px * z / frame.K[0, 0], 0.02), GRIPPER_MAX_OPENING_M))
+        assert -math.pi / 2 < g.yaw <= math.pi / 2

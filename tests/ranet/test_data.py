@@ -12,6 +12,7 @@ from ranet.data import (
     fill_depth,
     image_angle_to_jacquard,
     jacquard_angle_to_image,
+    normalize,
     open_dataset,
     prepare,
     split_entries,
@@ -100,6 +101,22 @@ def test_splits(tiny_jacquard):
     assert test and not {o for e in train for o in e.object_ids} & {o for e in test for o in e.object_ids}
     _, everything = split_entries(ds.entries, "all")
     assert len(everything) == len(ds)
+
+
+@pytest.mark.parametrize("inp", ["rgbd", "rgb", "d"])
+def test_normalize_is_its_definition(inp):
+    rng = np.random.default_rng(2)
+    rgb = rng.integers(0, 256, (48, 40, 3), dtype=np.uint8)
+    depth = (0.55 + 0.05 * rng.random((48, 40))).astype(np.float32)
+    norm = Normalization(input=inp, size=48)
+    d = (depth.astype(np.float64) - depth.mean(dtype=np.float64)) / norm.depth_scale_m
+    chans = [np.clip(d, -norm.depth_clip, norm.depth_clip)[None]] if inp != "rgb" else []
+    if inp != "d":
+        c = rgb.astype(np.float64) / 255.0
+        chans.append((c - c.reshape(-1, 3).mean(axis=0)).transpose(2, 0, 1))
+    out = normalize(rgb, depth, norm)
+    assert out.dtype == np.float32 and out.flags.c_contiguous and out.shape == (len(inp), 48, 40)
+    np.testing.assert_allclose(out, np.concatenate(chans), atol=2e-6)
 
 
 def test_fill_depth():

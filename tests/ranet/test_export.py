@@ -39,6 +39,28 @@ def test_exportable_graph_is_the_same_function(model):
         torch.testing.assert_close(exportable(model)(x), ref, atol=1e-5, rtol=1e-4)
 
 
+@pytest.mark.parametrize("overrides", [{}, {"hc": False}, {"hc": False, "mac": False}, {"ca": False},
+                                       {"arch": "ggcnn2"}, {"arch": "grconvnet"}])
+def test_runtime_graph_is_the_same_function_for_every_variant(overrides):
+    # fixed size: whole-row / whole-column average pools in coordinate attention, one activation for the heads
+    from ranet.runtimes import runtime_onnx
+
+    torch.manual_seed(3)
+    m = build_model(RanetConfig(base_width=8, **overrides))
+    with torch.no_grad():
+        m.train()
+        m(torch.randn(2, 4, 64, 64))
+    m.eval()
+    x = torch.randn(3, 4, 64, 64, generator=torch.Generator().manual_seed(4))
+    with torch.no_grad():
+        ref = torch.cat(list(m(x)), dim=1)
+        torch.testing.assert_close(exportable(m, static=True)(x), ref, atol=1e-5, rtol=1e-4)
+    sess = ort.InferenceSession(runtime_onnx(m, 64), providers=["CPUExecutionProvider"])
+    shape = sess.get_inputs()[0].shape
+    assert shape[1:] == [4, 64, 64] and not isinstance(shape[0], int)  # the batch stays symbolic
+    assert np.abs(sess.run(None, {"input": x.numpy()})[0] - ref.numpy()).max() <= TOL
+
+
 def test_export_round_trips_through_onnxruntime(model, tmp_path):
     path = export_onnx(model, tmp_path / "m.onnx", normalization=Normalization(size=64))
     sess = _session(path)

@@ -53,3 +53,32 @@ def test_targets_and_width_roundtrip():
     assert t[1, 20, 30] == pytest.approx(math.cos(0.8)) and t[2, 20, 30] == pytest.approx(math.sin(0.8))
     assert decode_width(t[3, 20, 30]) == pytest.approx(30, rel=1e-5)
     assert t[0].sum() < 30 * 10 / 2  # only the central third of the opening is labelled
+
+
+@pytest.mark.parametrize("sigma", [1.0, 2.0, 8.0])
+def test_smoothing_is_scipys_gaussian_with_nearest_edges(sigma):
+    from scipy import ndimage
+
+    from ranet.postprocess import _smooth
+
+    q = planted(u=3, v=60)[0]  # a peak at the border: the edge handling matters
+    noisy = q + np.random.default_rng(0).normal(0, 0.05, q.shape).astype(np.float32)
+    for a in (q, noisy):
+        np.testing.assert_allclose(_smooth(a, sigma), ndimage.gaussian_filter(a, sigma, mode="nearest"), atol=1e-6)
+
+
+def test_peaks_are_scipys_local_maxima():
+    from scipy import ndimage
+
+    from ranet.postprocess import _smooth
+
+    q = _smooth(np.random.default_rng(1).random((96, 80)).astype(np.float32), 2.0)
+    for d in (3, 6, 10):
+        ref = q == ndimage.maximum_filter(q, size=2 * d + 1, mode="constant", cval=-np.inf)
+        vs, us = np.nonzero(ref)
+        order = np.argsort(-q[vs, us], kind="stable")
+        expect = []
+        for i in order:  # greedy, best first, at least d apart
+            if all((vs[i] - a) ** 2 + (us[i] - b) ** 2 >= d * d for a, b in expect):
+                expect.append((int(vs[i]), int(us[i])))
+        assert find_peaks(q, d, threshold=0.0) == expect

@@ -74,6 +74,18 @@ def test_onnx_runtimes_take_a_batch_and_other_threads(model, name):
     assert float((rt(xb) - ref).abs().max()) <= tol
 
 
+@pytest.mark.parametrize("name", [n for n in available_runtimes() if not n.startswith("torch_")])
+def test_onnx_runtimes_compiled_for_one_size_still_take_others(model, name):
+    # the runtime graph fixes the image size (whole-row pooling); another size goes through the any-size graph
+    rt = make_runtime(name, model, SIZE)
+    tol = FP32_TOL if rt.precision == "fp32" else BF16_TOL
+    for shape in ((1, 4, 96, 96), (1, 4, 64, 80), (1, 4, SIZE, SIZE)):
+        xs = torch.randn(*shape, generator=torch.Generator().manual_seed(sum(shape)))
+        out = rt(xs)
+        assert out.shape == (1, 4, *shape[2:])
+        assert float((out - make_runtime("torch_fp32", model, SIZE)(xs)).abs().max()) <= tol
+
+
 def test_torch_runtime_sets_the_threads(model):
     before = torch.get_num_threads()
     try:

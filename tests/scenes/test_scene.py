@@ -7,9 +7,13 @@ import pytest
 from scenes.camera import (
     Camera,
     deproject,
+    deproject_image,
     image_angle_to_world_yaw,
     intrinsics_from_fovy,
+    mask_extent,
+    mask_extents,
     project,
+    world_height_image,
     world_yaw_to_image_angle,
 )
 from scenes.errors import SceneError
@@ -145,3 +149,42 @@ def test_viewpoint_cameras_see_what_the_free_cameras_see():
             assert fixed.std() > 5
     finally:
         renderer.close()
+
+
+def _walk(mask, u, v, du, dv, max_px):
+    """The boundary walk written out step by step (the definition mask_extents vectorises)."""
+    H, W = mask.shape
+    out = []
+    for sgn in (1.0, -1.0):
+        t = 0.0
+        while t < max_px:
+            x, y = int(round(u + sgn * (t + 0.5) * du)), int(round(v + sgn * (t + 0.5) * dv))
+            if not (0 <= x < W and 0 <= y < H) or not mask[y, x]:
+                break
+            t += 0.5
+        out.append(t)
+    return out
+
+
+def test_height_image_and_mask_extents_on_a_rendered_clutter_scene():
+    scene = build_scene("clutter", rng=3)
+    cam = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
+    frame = cam.render(scene.data)
+    cam.close()
+    z = world_height_image(frame.depth, frame.K, frame.T_world_cam)
+    np.testing.assert_allclose(z, deproject_image(frame.depth, frame.K, frame.T_world_cam)[..., 2], atol=1e-12)
+    above = z > TABLE_TOP_Z + 0.004
+    assert 0 < above.sum() < above.size
+    rng = np.random.default_rng(0)
+    vs, us = np.nonzero(above)
+    angles = np.linspace(-math.pi / 2, math.pi / 2, 37)
+    for i in rng.choice(len(us), 12, replace=False):
+        u, v = float(us[i]) + rng.uniform(-0.5, 0.5), float(vs[i]) + rng.uniform(-0.5, 0.5)
+        ext = mask_extents(above, u, v, np.cos(angles), -np.sin(angles), 40)
+        for k, a in enumerate(angles):
+            assert list(ext[k]) == _walk(above, u, v, math.cos(a), -math.sin(a), 40)
+    # at the border and off the mask
+    assert mask_extent(above, -3.0, -3.0, 1.0, 0.0, 40) == (0.0, 0.0)
+    full = np.ones((20, 20), bool)
+    assert mask_extent(full, 10.0, 10.0, 1.0, 0.0, 4) == (4.0, 4.0)  # capped at max_px
+    assert mask_extent(full, 10.0, 10.0, 1.0, 0.0, 40) == tuple(_walk(full, 10.0, 10.0, 1.0, 0.0, 40))
