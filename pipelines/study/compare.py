@@ -58,6 +58,7 @@ class ClosedLoop:
     families: str | None = None  # RoundConfig.families ("held-out", ...); None: the scene's default objects
     depth_noise: str = "none"
     planner: str = "ranet"
+    objects: int | None = None  # objects per round (None: the scene's default, 5 for pile and packed)
     scope: str = "all"  # "all" runs, or "main": the full row's first seed and the two baselines (MAIN_ROWS)
 
     def applies_to(self, run_variants: list[str], seed: int, first_seed: int) -> bool:
@@ -95,13 +96,14 @@ def _legacy_loops(single: int, clutter: int) -> tuple[ClosedLoop, ...]:
     return tuple(loops)
 
 
-def _protocol_loops(rounds: int) -> tuple[ClosedLoop, ...]:
+def _protocol_loops(rounds: int, objects: int | None = None) -> tuple[ClosedLoop, ...]:
     """The clutter-removal protocol on object families the networks never saw (docs/protocol.md)."""
-    return (ClosedLoop("pile_heldout", "pile, held-out families", "pile", rounds, PROTOCOL_SEED, "held-out"),
+    return (ClosedLoop("pile_heldout", "pile, held-out families", "pile", rounds, PROTOCOL_SEED, "held-out",
+                       objects=objects),
             ClosedLoop("packed_heldout", "packed, held-out families", "packed", rounds, PROTOCOL_SEED, "held-out",
-                       scope="main"),
+                       objects=objects, scope="main"),
             ClosedLoop("pile_heldout_noise", "pile, held-out families, gaussian depth noise", "pile", rounds,
-                       PROTOCOL_SEED, "held-out", depth_noise="gaussian", scope="main"))
+                       PROTOCOL_SEED, "held-out", depth_noise="gaussian", objects=objects, scope="main"))
 
 
 SCHEDULES: dict[str, Schedule] = {
@@ -127,6 +129,11 @@ SCHEDULES: dict[str, Schedule] = {
                      size=64,
                      closed_loop=_legacy_loops(1, 1), latency_runs=2, latency_warmup=1,
                      doc="plumbing test only (4 images, 1 epoch, width 8, 64 px): the figures mean nothing"),
+    "tiny-protocol": Schedule(epochs=1, batch_size=4, lr=1e-3, lr_schedule="constant", max_train_images=4,
+                              base_width=8, size=64, closed_loop=_protocol_loops(1, objects=2), latency_runs=2,
+                              latency_warmup=1, checkpoint="last", runtime="torch_fp32",
+                              doc="plumbing test of the protocol schedule only (4 images, 1 epoch, width 8, 64 px; "
+                                  "1 round of 2 objects per cell): the figures mean nothing"),
 }
 
 
@@ -302,9 +309,11 @@ def _closed_loop(checkpoint: str, run_dir: str, loop: ClosedLoop, workers: int, 
     ckpt = relative_path(checkpoint)
     s = evaluate(EvaluateConfig(out=out, round=RoundConfig(scene=loop.scene, planner=loop.planner, seed=loop.seed,
                                                            checkpoint=ckpt, families=loop.families,
-                                                           depth_noise=loop.depth_noise, runtime=runtime),
+                                                           objects=loop.objects, depth_noise=loop.depth_noise,
+                                                           runtime=runtime),
                                 rounds=loop.rounds, workers=workers, resume=resume))
-    flags = "".join(f" --{k} {v}" for k, v in (("families", loop.families), ("runtime", runtime)) if v)
+    flags = "".join(f" --{k} {v}" for k, v in (("families", loop.families), ("objects", loop.objects),
+                                                ("runtime", runtime)) if v)
     if loop.depth_noise != "none":
         flags += f" --depth-noise {loop.depth_noise}"
     return {"grasp_success_rate": s["grasp_success_rate"], "declutter_rate": s["declutter_rate"],
@@ -375,7 +384,8 @@ def score_run(cfg: CompareConfig, run: _Run, metrics: dict | None, counts: dict)
     for loop in p.closed_loop:
         if loop.applies_to(run.variants, run.seed, cfg.seeds[0]):
             key = {"rounds": loop.rounds, "seed": loop.seed, "scene": loop.scene, "families": loop.families,
-                   "depth_noise": loop.depth_noise, "planner": loop.planner, "runtime": p.runtime}
+                   "objects": loop.objects, "depth_noise": loop.depth_noise, "planner": loop.planner,
+                   "runtime": p.runtime}
             wanted[loop.stage] = (key, lambda lp=loop: _closed_loop(checkpoint, run_dir, lp, cfg.workers,
                                                                     same_checkpoint, p.runtime))
     wanted["latency"] = ({"runs": p.latency_runs}, lambda: _latency(checkpoint, p.latency_runs, p.latency_warmup))
@@ -400,7 +410,7 @@ def _same_key(saved: dict | None, wanted: dict) -> bool:
     default: no families, no depth noise, planner ranet, default runtime)."""
     if saved is None:
         return False
-    defaults = {"families": None, "depth_noise": "none", "planner": "ranet", "runtime": None}
+    defaults = {"families": None, "objects": None, "depth_noise": "none", "planner": "ranet", "runtime": None}
     return all(saved.get(k, defaults.get(k)) == v for k, v in wanted.items() if k != "scene") and \
         saved.get("scene", wanted.get("scene")) == wanted.get("scene")
 

@@ -163,9 +163,9 @@ def _row(results: dict, variant: str, label: str, seed: int) -> str:
 
 
 def _header(results: dict) -> str:
-    cols = ["variant", "run", "seed", _rect_label(results, "heldout").replace("rectangle metric", "rect.") + " %"]
+    cols = ["variant", "run", "seed", _rect_label(results, "heldout").replace("rectangle metric, ", "rect. ") + " %"]
     if results.get("fresh_dataset"):
-        cols.append(_rect_label(results, "fresh").replace("rectangle metric", "rect.") + " %")
+        cols.append(_rect_label(results, "fresh").replace("rectangle metric, ", "rect. ") + " %")
     for lp in _loops(results):
         if lp.get("planner") != "ranet-raw":
             cols.append(f"{lp['title']}: grasp success % [95 % CI]")
@@ -222,6 +222,8 @@ def _closed_loop_text(results: dict) -> str:
         if "scene" not in lp:  # results written before the columns were part of the schedule
             continue
         what = f"`{lp['scene']}`" + (f" with `--families {lp['families']}`" if lp.get("families") else "")
+        if lp.get("objects"):
+            what += f", {lp['objects']} objects"
         if lp.get("depth_noise", "none") != "none":
             what += f" and `--depth-noise {lp['depth_noise']}`"
         rows = "every row" if lp.get("scope", "all") == "all" else "the full RANET (first seed) and the two " \

@@ -108,3 +108,53 @@ def test_correlations_between_rectangle_metric_and_closed_loop():
     assert r["closed-loop grasp success, clutter"]["pearson_r"] == pytest.approx(-0.9607689, abs=1e-6)
     assert math.isnan(r["closed-loop grasp success, single"]["pearson_r"])  # constant: no correlation defined
     assert r["closed-loop declutter, single"]["runs"] == 0
+
+
+def test_protocol_schedule_on_a_family_split_with_the_shipped_row_and_report_only(tmp_path):
+    """The protocol's shape at plumbing size: train on the seen side of a family split, score the held-out
+    side (family-wise) and a fresh seen-family set (image-wise); the pile column for every row (shipped
+    weights included), packed and depth noise for the main rows only; every closed-loop cell with its interval;
+    the paper's tables beside ours; --report-only tabulates what is on disk and names what is missing."""
+    fam = tmp_path / "fam"
+    for side, families, n, seed in (("seen", "seen", 3, 0), ("held_out", "held-out", 2, 7)):
+        make_dataset(DatasetConfig(out=str(fam / side), scenes=n, seed=seed, objects_per_scene=2, min_objects=1,
+                                   scene_types="pile", families=families, centres=1, angles=2, retests=0))
+    fresh = tmp_path / "fresh"
+    make_dataset(DatasetConfig(out=str(fresh), scenes=2, seed=11, objects_per_scene=2, min_objects=1,
+                               scene_types="pile", families="seen", centres=1, angles=2, retests=0))
+    out = str(tmp_path / "results")
+    cfg = cmp.CompareConfig(dataset=str(fam), out=out, schedule="tiny-protocol", split="family",
+                            fresh_dataset=str(fresh), variants=["ranet_rgbd", "ggcnn2"], seeds=(0,), progress=False)
+    res = cmp.compare(cfg)
+    assert list(res["runs"])[0] == cmp.SHIPPED  # nothing to train: scored first
+    assert sorted(res["counts"]["trained"]) == ["ggcnn2_seed0", "ranet_rgbd_seed0"]
+    stages = {name: set(r["scores"]) for name, r in res["runs"].items()}
+    assert stages[cmp.SHIPPED] == {"heldout", "fresh", "pile_heldout", "latency"}
+    for name in ("ranet_rgbd_seed0", "ggcnn2_seed0"):
+        assert {"pile_heldout", "packed_heldout", "pile_heldout_noise"} <= stages[name]
+        assert res["runs"][name]["checkpoint"].endswith("last.safetensors")  # the family split is the test set
+    ranet = res["runs"]["ranet_rgbd_seed0"]["scores"]
+    assert ranet["heldout"]["split"] == "family" and ranet["heldout"]["images"] == 2
+    assert ranet["fresh"]["images"] == 2
+    noise = ranet["pile_heldout_noise"]
+    assert noise["depth_noise"] == "gaussian" and noise["families"] == "held-out" and noise["rounds"] == 1
+    lo, hi = noise["declutter_ci95"]
+    assert 0 <= lo <= noise["declutter_rate"] <= hi <= 1
+    assert "--families held-out --objects 2 --runtime torch_fp32 --depth-noise gaussian" in noise["command"]
+    md = open(os.path.join(out, cmp.RESULTS_MD)).read()
+    assert "rect. family-wise (held-out families) %" in md and "rect. image-wise (fresh scenes, seen families) %" in md
+    assert "pile, held-out families: grasp success % [95 % CI]" in md and "Table 1: 98.9" in md
+    assert "Cornell and Jacquard, not this benchmark" in md and "shipped weights" in md
+    assert os.path.getsize(os.path.join(out, cmp.TRAINING_CURVES)) > 0
+    # paths inside the repository are written relative to it (the shipped weights; tmp_path lies outside)
+    assert res["runs"][cmp.SHIPPED]["checkpoint"] == "ranet/weights/ranet_rgbd.safetensors"
+    assert "--checkpoint ranet/weights/ranet_rgbd.safetensors" in res["runs"][cmp.SHIPPED]["scores"]["pile_heldout"][
+        "command"]
+
+    again = cmp.compare(cmp.CompareConfig(dataset=str(fam), out=out, schedule="tiny-protocol", split="family",
+                                          fresh_dataset=str(fresh), variants=["ranet_rgbd", "ggcnn2"], seeds=(0, 1),
+                                          report_only=True, progress=False))
+    assert again["counts"]["missing"] == ["ranet_rgbd_seed1"] and again["counts"]["scores_computed"] == 0
+    assert again["runs"]["ggcnn2_seed0"]["scores"] == res["runs"]["ggcnn2_seed0"]["scores"]
+    assert "Not yet trained" in open(os.path.join(out, cmp.RESULTS_MD)).read()
+    assert not os.path.exists(os.path.join(out, "runs", "ranet_rgbd_seed1"))
