@@ -29,7 +29,9 @@ OpenVINO's ``ReduceMean`` over the height of a blocked-layout tensor cost 1.9 of
 The four output maps leave the graph as one tensor: the heads' four channels go through one elementwise
 ``sigmoid(k·x)·m + c`` (k = m = 1, c = 0 for quality and width; k = m = 2, c = -1 for cos and sin, since
 tanh(x) = 2 sigmoid(2x) - 1) instead of a split, four activations and a concatenation (which OpenVINO ran as
-reference f32 kernels: 0.55 ms). The same function up to float rounding.
+reference f32 kernels: 0.55 ms). With a fixed size, the hypercolumn's bilinear upsampling of the 4-channel
+projections is two constant matrix products (rows, columns), which OpenVINO runs on the matrix units. The same
+function up to float rounding.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ import json
 import os
 import warnings
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -106,18 +109,42 @@ class _ExportHeads(nn.Module):
         return _activate(self.conv(x))
 
 
-class _ExportHypercolumnHeads(nn.Module):
-    """:class:`ranet.model.HypercolumnHeads` with one elementwise activation: returns the (B, 4, H, W) maps."""
+def bilinear_matrix(n_in: int, n_out: int) -> np.ndarray:
+    """(n_out, n_in) float32 matrix of 1-D bilinear resizing as ``F.interpolate(..., mode="bilinear",
+    align_corners=False)`` does it along one axis (source clamped at the edges)."""
+    src = np.maximum((np.arange(n_out) + 0.5) * (n_in / n_out) - 0.5, 0.0)
+    i0 = np.minimum(np.floor(src).astype(np.int64), n_in - 1)
+    i1 = np.minimum(i0 + 1, n_in - 1)
+    w1 = src - i0
+    m = np.zeros((n_out, n_in), np.float64)
+    np.add.at(m, (np.arange(n_out), i0), 1.0 - w1)
+    np.add.at(m, (np.arange(n_out), i1), w1)
+    return m.astype(np.float32)
 
-    def __init__(self, heads: HypercolumnHeads) -> None:
+
+class _ExportHypercolumnHeads(nn.Module):
+    """:class:`ranet.model.HypercolumnHeads` with one elementwise activation: returns the (B, 4, H, W) maps.
+
+    ``static``: the bilinear upsampling of the 4-channel projections as two constant matrix products per map
+    (rows, then columns: bilinear resizing is separable), which OpenVINO runs on the matrix units (0.65 vs 1.0 ms
+    for the two upsamplings and the sum, bf16, 2 threads)."""
+
+    def __init__(self, heads: HypercolumnHeads, static: bool = False) -> None:
         super().__init__()
         self.proj = heads.proj
+        self.static = static
 
     def forward(self, feats: list[torch.Tensor]) -> torch.Tensor:
         size = feats[0].shape[-2:]
         out = self.proj[0](feats[0])
         for proj, f in zip(self.proj[1:], feats[1:], strict=False):
-            out = out + F.interpolate(proj(f), size=size, mode="bilinear", align_corners=False)
+            p = proj(f)
+            if self.static:
+                rows = torch.from_numpy(bilinear_matrix(int(p.shape[2]), int(size[0])))
+                cols = torch.from_numpy(bilinear_matrix(int(p.shape[3]), int(size[1])).T.copy())
+                out = out + torch.matmul(torch.matmul(rows, p), cols)
+            else:
+                out = out + F.interpolate(p, size=size, mode="bilinear", align_corners=False)
         return _activate(out)
 
 
@@ -145,7 +172,7 @@ def exportable(model: nn.Module, static: bool = False) -> MapsNetwork:
             if isinstance(child, CoordinateAttention):
                 module._modules[key] = _ExportCoordinateAttention(child, static)
             elif isinstance(child, HypercolumnHeads):
-                module._modules[key] = _ExportHypercolumnHeads(child)
+                module._modules[key] = _ExportHypercolumnHeads(child, static)
             elif isinstance(child, Heads):
                 module._modules[key] = _ExportHeads(child)
     return MapsNetwork(model).eval()

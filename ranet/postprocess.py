@@ -60,9 +60,10 @@ def find_peaks(quality: np.ndarray, min_distance: int = 10, threshold: float = 0
     # the maximum over a size x size window; pixels outside the map do not count (cf. ndimage.maximum_filter)
     window_max = cv2.dilate(q, np.ones((size, size), np.uint8), borderType=cv2.BORDER_CONSTANT,
                             borderValue=float(np.finfo(np.float32).min))
-    local_max = q == window_max
-    vs, us = np.nonzero(local_max & (quality >= threshold))
-    order = np.argsort(-quality[vs, us], kind="stable")
+    candidates = q == window_max
+    candidates &= q >= threshold
+    vs, us = np.nonzero(candidates)
+    order = np.argsort(-q[vs, us], kind="stable")
     peaks: list[tuple[int, int]] = []
     for i in order:
         v, u = int(vs[i]), int(us[i])
