@@ -99,3 +99,17 @@ def test_export_errors(model, tmp_path):
     (tmp_path / "bad.onnx").write_bytes(b"not a model")
     with pytest.raises(RanetError, match="not a readable ONNX model"):
         read_metadata(tmp_path / "bad.onnx")
+
+
+@pytest.mark.parametrize("n_in, n_out", [(112, 224), (56, 224), (7, 28), (5, 12), (8, 8)])
+def test_bilinear_matrix_is_torch_bilinear_resizing(n_in, n_out):
+    import torch.nn.functional as F
+
+    from ranet.export import bilinear_matrix
+
+    x = torch.randn(2, 3, n_in, n_in + 3, generator=torch.Generator().manual_seed(n_in))
+    ref = F.interpolate(x, size=(n_out, n_out + 5), mode="bilinear", align_corners=False)
+    rows = torch.from_numpy(bilinear_matrix(n_in, n_out))
+    cols = torch.from_numpy(bilinear_matrix(n_in + 3, n_out + 5))
+    assert rows.shape == (n_out, n_in) and torch.allclose(rows.sum(1), torch.ones(n_out))
+    torch.testing.assert_close(rows @ x @ cols.T, ref, atol=1e-4, rtol=1e-4)  # torch rounds its source index in fp32
