@@ -205,16 +205,29 @@ def mask_extents(mask: np.ndarray, u: float, v: float, du: np.ndarray, dv: np.nd
     """:func:`mask_extent` for many directions at once: (N, 2) distances [px] along +(du, dv) and -(du, dv).
 
     Walks in 0.5 px steps: the distance is 0.5 px times the number of consecutive samples at ``t + 0.5`` that lie
-    in the image and in the mask (pixel = the rounded sample position), at most ``max_px``."""
+    in the image and in the mask (pixel = the rounded sample position), at most ``max_px``. The walks go
+    ``_WALK_CHUNK`` samples at a time, and only those still inside the mask go on."""
     H, W = mask.shape
     steps = 2 * int(math.ceil(max_px))
-    t = 0.5 * np.arange(steps, dtype=np.float64) + 0.5  # sample offsets t + 0.5 of the walk
-    sgn = np.array([1.0, -1.0])[None, :, None]
-    x = np.rint(u + sgn * t[None, None, :] * np.asarray(du, np.float64)[:, None, None])
-    y = np.rint(v + sgn * t[None, None, :] * np.asarray(dv, np.float64)[:, None, None])
-    inside = (x >= 0) & (x < W) & (y >= 0) & (y < H)
-    hit = np.zeros(inside.shape, dtype=bool)
-    hit[inside] = mask[y[inside].astype(np.intp), x[inside].astype(np.intp)]
-    # consecutive hits from the start: the index of the first miss (or all steps)
-    first_miss = np.where(hit.all(axis=-1), steps, np.argmin(hit, axis=-1))
-    return np.minimum(0.5 * first_miss, max_px)
+    padded = np.zeros((H + 2, W + 2), dtype=bool)  # a False border: a sample off the image is a miss
+    padded[1:-1, 1:-1] = mask
+    d = np.stack([np.asarray(du, np.float64).ravel(), np.asarray(dv, np.float64).ravel()], axis=1)
+    n = len(d)
+    dirs, sgn = np.concatenate([d, d]), np.repeat([1.0, -1.0], n)  # 2N walks: along +d, then along -d
+    first_miss = np.full(2 * n, steps, dtype=np.int64)
+    active = np.arange(2 * n)
+    for start in range(0, steps, _WALK_CHUNK):
+        if not len(active):
+            break
+        t = 0.5 * np.arange(start, min(start + _WALK_CHUNK, steps), dtype=np.float64) + 0.5
+        st = sgn[active, None] * t[None, :]
+        x = np.clip(np.rint(u + st * dirs[active, 0:1]), -1, W) + 1
+        y = np.clip(np.rint(v + st * dirs[active, 1:2]), -1, H) + 1
+        hit = padded[y.astype(np.intp), x.astype(np.intp)]
+        missed = ~hit.all(axis=1)
+        first_miss[active[missed]] = start + np.argmin(hit[missed], axis=1)
+        active = active[~missed]
+    return np.minimum(0.5 * np.stack([first_miss[:n], first_miss[n:]], axis=1), max_px)
+
+
+_WALK_CHUNK = 32  # samples (16 px) per round of mask_extents' walks
