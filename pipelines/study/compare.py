@@ -98,11 +98,11 @@ def _legacy_loops(single: int, clutter: int) -> tuple[ClosedLoop, ...]:
 
 def _protocol_loops(rounds: int, objects: int | None = None) -> tuple[ClosedLoop, ...]:
     """The clutter-removal protocol on object families the networks never saw (docs/protocol.md)."""
-    return (ClosedLoop("pile_heldout", "pile, held-out families", "pile", rounds, PROTOCOL_SEED, "held-out",
+    return (ClosedLoop("pile_heldout", "pile, held-out", "pile", rounds, PROTOCOL_SEED, "held-out",
                        objects=objects),
-            ClosedLoop("packed_heldout", "packed, held-out families", "packed", rounds, PROTOCOL_SEED, "held-out",
+            ClosedLoop("packed_heldout", "packed, held-out", "packed", rounds, PROTOCOL_SEED, "held-out",
                        objects=objects, scope="main"),
-            ClosedLoop("pile_heldout_noise", "pile, held-out families, gaussian depth noise", "pile", rounds,
+            ClosedLoop("pile_heldout_noise", "pile, held-out, noisy depth", "pile", rounds,
                        PROTOCOL_SEED, "held-out", depth_noise="gaussian", objects=objects, scope="main"))
 
 
@@ -110,11 +110,9 @@ SCHEDULES: dict[str, Schedule] = {
     "protocol": Schedule(epochs=6, batch_size=8, lr=1e-3, lr_schedule="cosine", max_train_images=None,
                          base_width=24, size=224, closed_loop=_protocol_loops(300), latency_runs=20, latency_warmup=5,
                          checkpoint="last", runtime="torch_bf16",
-                         doc="about 4 hours of a 2-core CPU: every training image, 6 epochs, batch 8, cosine lr, "
-                             "the last epoch's weights scored (the validation split is the test set, so it "
-                             "must not pick the epoch); 300 rounds per closed-loop cell of the clutter-removal "
-                             "protocol on held-out object families. Still far shorter than the paper's 50 epochs "
-                             "of batch 64"),
+                         doc="about 4 hours of a 2-core CPU: every training image, 6 epochs, batch 8, cosine lr; "
+                             "300 rounds per closed-loop cell of the clutter-removal protocol on held-out object "
+                             "families. Still far shorter than the paper's 50 epochs of batch 64"),
     "full": Schedule(epochs=50, batch_size=64, lr=1e-3, lr_schedule="cosine", max_train_images=None, base_width=24,
                      size=224, closed_loop=_protocol_loops(500), latency_runs=50, latency_warmup=10,
                      checkpoint="last", runtime="torch_bf16",

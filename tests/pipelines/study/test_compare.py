@@ -143,7 +143,7 @@ def test_protocol_schedule_on_a_family_split_with_the_shipped_row_and_report_onl
     assert "--families held-out --objects 2 --runtime torch_fp32 --depth-noise gaussian" in noise["command"]
     md = open(os.path.join(out, cmp.RESULTS_MD)).read()
     assert "rect. family-wise (held-out families) %" in md and "rect. image-wise (fresh scenes, seen families) %" in md
-    assert "pile, held-out families: grasp success % [95 % CI]" in md and "Table 1: 98.9" in md
+    assert "pile, held-out: grasp success % [95 % CI]" in md and "Table 1: 98.9" in md
     assert "Cornell and Jacquard, not this benchmark" in md and "shipped weights" in md
     assert os.path.getsize(os.path.join(out, cmp.TRAINING_CURVES)) > 0
     # paths inside the repository are written relative to it (the shipped weights; tmp_path lies outside)
