@@ -25,13 +25,49 @@ class PostprocessConfig:
     jaw_ratio: float = 0.5  # jaw size of a detected grasp = jaw_ratio × opening width
 
 
-@dataclass
 class FilteredMaps:
-    """Filtered maps at the network resolution (H, W): quality, angle [rad], opening width [px]."""
+    """Filtered maps at the network resolution (H, W): quality, angle [rad], opening width [px].
 
-    quality: np.ndarray
-    angle: np.ndarray
-    width_px: np.ndarray
+    Made by :func:`filter_maps`, the angle and width maps are computed when first read: finding grasps needs
+    them only at the peaks (:meth:`angle_at`, :meth:`width_at`, the same Gaussian evaluated at those pixels),
+    and only a log or a plot needs the whole maps (0.2-0.3 ms of the frame-to-grasps path otherwise)."""
+
+    def __init__(self, quality: np.ndarray, angle: np.ndarray | None = None, width_px: np.ndarray | None = None,
+                 *, raw: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+                 config: PostprocessConfig | None = None) -> None:
+        if (angle is None or width_px is None) and raw is None:
+            raise ValueError("FilteredMaps needs the angle and width maps, or the raw maps to compute them from")
+        self.quality = quality
+        self._angle, self._width = angle, width_px
+        self._raw, self._config = raw, config or PostprocessConfig()  # raw: (cos 2θ, sin 2θ, encoded width)
+
+    @property
+    def angle(self) -> np.ndarray:
+        if self._angle is None:
+            c, s, _ = self._raw
+            sigma = self._config.sigma_angle
+            self._angle = angle_from_maps(_smooth(c, sigma), _smooth(s, sigma)).astype(np.float32)
+        return self._angle
+
+    @property
+    def width_px(self) -> np.ndarray:
+        if self._width is None:
+            self._width = decode_width(_smooth(self._raw[2], self._config.sigma_width))
+        return self._width
+
+    def angle_at(self, vs: np.ndarray, us: np.ndarray) -> np.ndarray:
+        """Filtered angle [rad] at pixels (vs, us)."""
+        if self._angle is not None:
+            return self._angle[vs, us]
+        c, s, _ = self._raw
+        sigma = self._config.sigma_angle
+        return angle_from_maps(_smooth_at(c, sigma, vs, us), _smooth_at(s, sigma, vs, us)).astype(np.float32)
+
+    def width_at(self, vs: np.ndarray, us: np.ndarray) -> np.ndarray:
+        """Filtered opening width [px] at pixels (vs, us)."""
+        if self._width is not None:
+            return self._width[vs, us]
+        return decode_width(_smooth_at(self._raw[2], self._config.sigma_width, vs, us))
 
 
 def _smooth(a: np.ndarray, sigma: float) -> np.ndarray:
@@ -44,12 +80,32 @@ def _smooth(a: np.ndarray, sigma: float) -> np.ndarray:
     return cv2.GaussianBlur(a, (k, k), sigma, sigmaY=sigma, borderType=cv2.BORDER_REPLICATE)
 
 
+def _gaussian_kernel(sigma: float) -> np.ndarray:
+    """The 1-D kernel of :func:`_smooth` (radius int(4 σ + 0.5), normalised), float64."""
+    r = int(4.0 * sigma + 0.5)
+    k = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2)
+    return k / k.sum()
+
+
+def _smooth_at(a: np.ndarray, sigma: float, vs: np.ndarray, us: np.ndarray) -> np.ndarray:
+    """:func:`_smooth` of ``a`` evaluated only at pixels (vs, us): the same kernel and replicated edges."""
+    a = np.asarray(a, dtype=np.float32)
+    vs, us = np.asarray(vs, np.intp), np.asarray(us, np.intp)
+    if sigma <= 0:
+        return a[vs, us]
+    k = _gaussian_kernel(sigma)
+    off = np.arange(len(k)) - len(k) // 2
+    rows = np.clip(vs[:, None] + off[None, :], 0, a.shape[0] - 1)
+    cols = np.clip(us[:, None] + off[None, :], 0, a.shape[1] - 1)
+    windows = a[rows[:, :, None], cols[:, None, :]].astype(np.float64)  # (N, k, k)
+    return np.einsum("nij,i,j->n", windows, k, k).astype(np.float32)
+
+
 def filter_maps(quality: np.ndarray, cos2: np.ndarray, sin2: np.ndarray, width: np.ndarray,
                 config: PostprocessConfig = PostprocessConfig()) -> FilteredMaps:
-    """Filter (H, W) network maps (width still encoded) and decode angle and width."""
-    q = _smooth(quality, config.sigma_quality)
-    ang = angle_from_maps(_smooth(cos2, config.sigma_angle), _smooth(sin2, config.sigma_angle))
-    return FilteredMaps(q, ang.astype(np.float32), decode_width(_smooth(width, config.sigma_width)))
+    """Filter (H, W) network maps (width still encoded) and decode angle and width (those two when first read:
+    see :class:`FilteredMaps`)."""
+    return FilteredMaps(_smooth(quality, config.sigma_quality), raw=(cos2, sin2, width), config=config)
 
 
 def find_peaks(quality: np.ndarray, min_distance: int = 10, threshold: float = 0.3,
@@ -81,12 +137,13 @@ def find_peaks(quality: np.ndarray, min_distance: int = 10, threshold: float = 0
 def grasps_from_maps(maps: FilteredMaps, config: PostprocessConfig = PostprocessConfig(),
                      max_grasps: int | None = 5) -> list[Grasp2D]:
     """Grasps at the peaks of the filtered quality map, best first, in map pixel coordinates."""
-    out = []
-    for v, u in find_peaks(maps.quality, config.min_distance, config.threshold, max_grasps):
-        width = float(maps.width_px[v, u])
-        out.append(Grasp2D((float(u), float(v)), float(maps.angle[v, u]), width, width * config.jaw_ratio,
-                           float(maps.quality[v, u])))
-    return out
+    peaks = find_peaks(maps.quality, config.min_distance, config.threshold, max_grasps)
+    if not peaks:
+        return []
+    vs, us = np.array(peaks, dtype=np.intp).T
+    angles, widths = maps.angle_at(vs, us), maps.width_at(vs, us)
+    return [Grasp2D((float(u), float(v)), float(a), float(w), float(w) * config.jaw_ratio, float(maps.quality[v, u]))
+            for (v, u), a, w in zip(peaks, angles, widths, strict=True)]
 
 
 def detect_grasps(quality: np.ndarray, cos2: np.ndarray, sin2: np.ndarray, width: np.ndarray,

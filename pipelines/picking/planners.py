@@ -23,6 +23,7 @@ from pipelines.picking.protocol import (
     opening_for,
     tcp_height_for,
 )
+from ranet.postprocess import FilteredMaps
 from scenes.camera import (
     RgbdFrame,
     deproject,
@@ -50,13 +51,9 @@ class GraspPose:
                 "quality": float(self.quality), **{k: float(v) for k, v in self.image.items()}}
 
 
-@dataclass(frozen=True)
-class PlanMaps:
-    """The filtered pixel-wise maps a network planner saw (image size of the observation)."""
-
-    quality: np.ndarray
-    angle: np.ndarray  # [rad]
-    width_px: np.ndarray  # [px]
+# The filtered pixel-wise maps a network planner saw: ``quality``, ``angle`` [rad], ``width_px`` [px] (angle and
+# width computed when first read, e.g. by the episode log).
+PlanMaps = FilteredMaps
 
 
 @dataclass
@@ -243,7 +240,7 @@ class RanetPlanner:
             self._fallbacks(peaks, maps, depth, frame, add)
         out = self._world_grasps(frame, depth, cands)
         below = len(cands) - len(out)
-        return PlanResult(out, PlanMaps(f.quality, f.angle, f.width_px), {"below table": below} if below else {})
+        return PlanResult(out, f, {"below table": below} if below else {})
 
     def _fallbacks(self, peaks, maps, depth, frame, add) -> None:
         """More candidates after the peaks' own, for observations where those collide or cannot be reached:

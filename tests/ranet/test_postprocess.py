@@ -82,3 +82,25 @@ def test_peaks_are_scipys_local_maxima():
             if all((vs[i] - a) ** 2 + (us[i] - b) ** 2 >= d * d for a, b in expect):
                 expect.append((int(vs[i]), int(us[i])))
         assert find_peaks(q, d, threshold=0.0) == expect
+
+
+def test_angle_and_width_at_the_peaks_are_the_full_maps_there():
+    from ranet.postprocess import filter_maps
+
+    rng = np.random.default_rng(3)
+    q, c, s, w = planted(u=2, v=62)  # peaks next to the border: the replicated edges matter
+    c = c + rng.normal(0, 0.2, c.shape).astype(np.float32)
+    s = s + rng.normal(0, 0.2, s.shape).astype(np.float32)
+    w = w + rng.normal(0, 0.05, w.shape).astype(np.float32)
+    lazy, full = filter_maps(q, c, s, w), filter_maps(q, c, s, w)
+    vs, us = np.array([0, 62, 63, 20, 5]), np.array([0, 2, 79, 50, 40])
+    a, b = lazy.angle_at(vs, us), lazy.width_at(vs, us)  # before any full map exists
+    np.testing.assert_allclose(a, full.angle[vs, us], atol=1e-5)
+    np.testing.assert_allclose(b, full.width_px[vs, us], atol=1e-3)
+    np.testing.assert_array_equal(full.angle_at(vs, us), full.angle[vs, us])  # once computed, read from the map
+    grasps = detect_grasps(q, c, s, w, PostprocessConfig(sigma_quality=2.0), max_grasps=3)
+    ref = filter_maps(q, c, s, w, PostprocessConfig(sigma_quality=2.0))
+    for g in grasps:
+        u, v = int(g.center[0]), int(g.center[1])
+        assert g.angle == pytest.approx(float(ref.angle[v, u]), abs=1e-5)
+        assert g.width_px == pytest.approx(float(ref.width_px[v, u]), abs=1e-3)
