@@ -1,5 +1,6 @@
 import json
 import os
+import pathlib
 
 import pytest
 import torch
@@ -83,3 +84,22 @@ def test_optimizer_roundtrip(tmp_path):
     s1, s2 = opt.state_dict(), opt2.state_dict()
     assert json.dumps(s1["param_groups"]) == json.dumps(s2["param_groups"])
     assert torch.equal(s1["state"][0]["exp_avg"], s2["state"][0]["exp_avg"])
+
+
+SHIPPED = sorted(str(p) for p in pathlib.Path(ck.DEFAULT_CHECKPOINT).parent.rglob("*.safetensors"))
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: os.path.relpath(p, os.path.dirname(ck.DEFAULT_CHECKPOINT)))
+def test_every_shipped_checkpoint_loads_and_finds_grasps_on_a_rendered_scene(path):
+    # the default weights, the candidates and the study's baselines (usable with --checkpoint PATH)
+    import numpy as np
+
+    from pipelines.study.runtimes import render_frames
+    from ranet.detector import GraspDetector
+
+    c = ck.load_checkpoint(path)
+    if "baselines" in path:
+        assert c.config.arch == os.path.basename(path).split("_")[0]
+    frame = next(iter(render_frames(1, seed=910001)))
+    grasps = GraspDetector(path, runtime="torch_fp32").detect(frame.rgb, frame.depth, max_grasps=3)
+    assert grasps and all(np.isfinite(g.quality) and g.quality >= 0.3 for g in grasps)
