@@ -27,7 +27,7 @@ OpenVINO's ``ReduceMean`` over the height of a blocked-layout tensor cost 1.9 of
 2 threads, profiled per layer), its ``AveragePool`` a fraction of that.
 
 The four output maps leave the graph as one tensor: the heads' four channels go through one elementwise
-``sigmoid(k·x)·m + c`` (k = m = 1, c = 0 for quality and width; k = m = 2, c = -1 for cos and sin, since
+``sigmoid(k·x)·k + c`` (k = 1, c = 0 for quality and width; k = 2, c = -1 for cos and sin, since
 tanh(x) = 2 sigmoid(2x) - 1) instead of a split, four activations and a concatenation (which OpenVINO ran as
 reference f32 kernels: 0.55 ms). With a fixed size, the hypercolumn's bilinear upsampling of the 4-channel
 projections is two constant matrix products (rows, columns), which OpenVINO runs on the matrix units. The same
@@ -82,7 +82,7 @@ class _ExportCoordinateAttention(nn.Module):
         return x * a_h * a_w
 
 
-# sigmoid(k x) m + c per map: quality and width sigmoid(x); cos and sin tanh(x) = 2 sigmoid(2x) - 1
+# sigmoid(k x) k + c per map: quality and width sigmoid(x); cos and sin tanh(x) = 2 sigmoid(2x) - 1
 _ACT_K = (1.0, 2.0, 2.0, 1.0)
 _ACT_C = (0.0, -1.0, -1.0, 0.0)
 

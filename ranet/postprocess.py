@@ -76,13 +76,18 @@ def _smooth(a: np.ndarray, sigma: float) -> np.ndarray:
     a = np.ascontiguousarray(a, dtype=np.float32)
     if sigma <= 0:
         return a
-    k = 2 * int(4.0 * sigma + 0.5) + 1
+    k = 2 * _radius(sigma) + 1
     return cv2.GaussianBlur(a, (k, k), sigma, sigmaY=sigma, borderType=cv2.BORDER_REPLICATE)
+
+
+def _radius(sigma: float) -> int:
+    """Kernel radius of :func:`_smooth`: cut at 4 σ, as scipy's ``gaussian_filter`` (``truncate=4``)."""
+    return int(4.0 * sigma + 0.5)
 
 
 def _gaussian_kernel(sigma: float) -> np.ndarray:
     """The 1-D kernel of :func:`_smooth` (radius int(4 σ + 0.5), normalised), float64."""
-    r = int(4.0 * sigma + 0.5)
+    r = _radius(sigma)
     k = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2)
     return k / k.sum()
 
