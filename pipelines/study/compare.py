@@ -34,6 +34,7 @@ from pipelines.study.variants import (  # noqa: F401 - re-exported for users of 
     PUBLISHED,
     RESULTS_JSON,
     RESULTS_MD,
+    SCOPES,
     SCORES_FILE,
     SHIPPED,
     SINGLE_SEED,
@@ -59,12 +60,12 @@ class ClosedLoop:
     depth_noise: str = "none"
     planner: str = "ranet"
     objects: int | None = None  # objects per round (None: the scene's default, 5 for pile and packed)
-    scope: str = "all"  # "all" runs, or "main": the full row's first seed and the two baselines (MAIN_ROWS)
+    scope: str = "all"  # "all" runs, or a key of SCOPES: the first-seed runs of those variants
 
     def applies_to(self, run_variants: list[str], seed: int, first_seed: int) -> bool:
         if self.scope == "all":
             return True
-        return seed == first_seed and any(v in MAIN_ROWS for v in run_variants)
+        return seed == first_seed and any(v in SCOPES[self.scope][0] for v in run_variants)
 
 
 @dataclass(frozen=True)
@@ -103,7 +104,7 @@ def _protocol_loops(rounds: int, objects: int | None = None) -> tuple[ClosedLoop
             ClosedLoop("packed_heldout", "packed, held-out", "packed", rounds, PROTOCOL_SEED, "held-out",
                        objects=objects, scope="main"),
             ClosedLoop("pile_heldout_noise", "pile, held-out, noisy depth", "pile", rounds,
-                       PROTOCOL_SEED, "held-out", depth_noise="gaussian", objects=objects, scope="main"))
+                       PROTOCOL_SEED, "held-out", depth_noise="gaussian", objects=objects, scope="noise"))
 
 
 SCHEDULES: dict[str, Schedule] = {

@@ -14,6 +14,7 @@ from pipelines.study.variants import (
     PLOT_LATENCY,
     PUBLISHED,
     PUBLISHED_NOTE,
+    SCOPES,
     SHIPPED,
     TABLE1,
     TABLE2,
@@ -226,8 +227,8 @@ def _closed_loop_text(results: dict) -> str:
             what += f", {lp['objects']} objects"
         if lp.get("depth_noise", "none") != "none":
             what += f" and `--depth-noise {lp['depth_noise']}`"
-        rows = "every row" if lp.get("scope", "all") == "all" else "the full RANET (first seed) and the two " \
-                                                                      "baselines"
+        scope = lp.get("scope", "all")
+        rows = "every row" if scope == "all" else SCOPES[scope][1]
         parts.append(f"*{lp['title']}*: {lp['rounds']} rounds of {what}, seeds {lp['seed']}.."
                      f"{lp['seed'] + lp['rounds'] - 1}, planner `{lp['planner']}`, for {rows}")
     runtime = p.get("runtime") or "the default"
@@ -328,8 +329,11 @@ def write_markdown(results: dict, path: str) -> None:
             lines.append(f"### `{name}` (the shipped weights `{r.get('checkpoint')}`, not trained by the study)\n\n")
         else:
             lines.append(f"### `{name}` (variants: {', '.join(r['variants'])}; training seed {r['seed']})\n\n")
-            lines.append(f"- training ({r['training']}, best epoch {r['best_epoch']}, scored weights "
-                         f"`{r.get('checkpoint', name)}`): `{_shown(r['train_command'])}`\n")
+            ckpt = str(r.get("checkpoint", name))
+            scored = (f"the last epoch's weights `{ckpt}` are scored (best validation epoch {r['best_epoch']}, "
+                      "not used)" if ckpt.endswith("last.safetensors")
+                      else f"the best validation epoch ({r['best_epoch']}) is scored, `{ckpt}`")
+            lines.append(f"- training ({r['training']}; {scored}): `{_shown(r['train_command'])}`\n")
         for stage, s in r["scores"].items():
             if "command" in s:
                 lines.append(f"- {stage}: `{_shown(s['command'])}`\n")

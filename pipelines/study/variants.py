@@ -28,6 +28,13 @@ FULL_ROW = "ranet_rgbd"  # trained with every seed of CompareConfig.seeds (the o
 SHIPPED = "shipped"  # the shipped RANET weights (ranet/weights), scored as a row of their own, never trained here
 # the rows that also get the columns with scope "main" (packed, depth noise): the full RANET and the two baselines
 MAIN_ROWS = (FULL_ROW, "ggcnn2", "grconvnet")
+# depth noise is asked of the modality rows too: does colour help once the depth image degrades?
+NOISE_ROWS = MAIN_ROWS + ("ranet_rgb", "ranet_d")
+# ClosedLoop.scope -> (the variants whose first-seed run gets the column, how the report names them)
+SCOPES: dict[str, tuple[tuple[str, ...], str]] = {
+    "main": (MAIN_ROWS, "the full RANET (first seed) and the two baselines"),
+    "noise": (NOISE_ROWS, "the full RANET (first seed), the two baselines and the RGB-only and depth-only rows"),
+}
 
 # (variant, label) in the paper's row order.
 TABLE1 = [("ggcnn2", "GG-CNN-like baseline"), ("ca_only", "CA"), ("mac_ca", "MAC + CA"), ("hc_ca", "HC + CA"),

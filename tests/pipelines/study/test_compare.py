@@ -110,6 +110,18 @@ def test_correlations_between_rectangle_metric_and_closed_loop():
     assert r["closed-loop declutter, single"]["runs"] == 0
 
 
+def test_protocol_columns_per_row_pile_for_all_packed_for_main_rows_noise_also_for_modality_rows():
+    loops = {lp.stage: lp for lp in cmp.SCHEDULES["protocol"].closed_loop}
+    pile, packed, noise = loops["pile_heldout"], loops["packed_heldout"], loops["pile_heldout_noise"]
+    cases = [(["ranet_rgbd", "hc_mac_ca"], 0, True, True), (["grconvnet"], 0, True, True),
+             (["ranet_d"], 0, False, True), (["ranet_rgb"], 0, False, True), (["ca_only"], 0, False, False),
+             (["ranet_rgbd", "hc_mac_ca"], 1, False, False), ([cmp.SHIPPED], 0, False, False)]
+    for variants, seed, want_packed, want_noise in cases:
+        assert pile.applies_to(variants, seed, 0)
+        assert packed.applies_to(variants, seed, 0) == want_packed, variants
+        assert noise.applies_to(variants, seed, 0) == want_noise, variants
+
+
 def test_protocol_schedule_on_a_family_split_with_the_shipped_row_and_report_only(tmp_path):
     """The protocol's shape at plumbing size: train on the seen side of a family split, score the held-out
     side (family-wise) and a fresh seen-family set (image-wise); the pile column for every row (shipped
