@@ -26,7 +26,7 @@ VARIANTS: dict[str, dict] = {
 }
 FULL_ROW = "ranet_rgbd"  # trained with every seed of CompareConfig.seeds (the others with the first only)
 SHIPPED = "shipped"  # the shipped RANET weights (ranet/weights), scored as a row of their own, never trained here
-# the rows that also get the columns with scope "main" (packed, depth noise): the full RANET and the two baselines
+# the rows that also get the columns with scope "main" (packed): the full RANET and the two baselines
 MAIN_ROWS = (FULL_ROW, "ggcnn2", "grconvnet")
 # depth noise is asked of the modality rows too: does colour help once the depth image degrades?
 NOISE_ROWS = MAIN_ROWS + ("ranet_rgb", "ranet_d")
