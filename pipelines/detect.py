@@ -26,7 +26,7 @@ from pipelines.study.detection import DetectConfig, detect, draw, score
 from ranet.data import DEPTH_FILES, FORMATS, SPLITS
 from ranet.detector import PRECISIONS
 from ranet.errors import RanetError
-from ranet.runtimes import RUNTIMES
+from ranet.runtimes import RUNTIMES, choose_runtime
 from scenes.objects import HELD_OUT_FAMILIES
 
 
@@ -50,16 +50,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rgb", default=None, help="RGB image (PNG)")
     p.add_argument("--depth", dest="depth_image", default=None, help="depth image (TIFF, metres)")
     p.add_argument("--out", default=None, help="figure PNG for --rgb/--depth")
-    p.add_argument("--precision", default="bf16", help=f"one of {', '.join(PRECISIONS)}")
+    p.add_argument("--precision", default="auto", help=f"one of {', '.join(PRECISIONS)} (auto: bf16 only where the "
+                   "CPU has native bf16)")
     p.add_argument("--max-grasps", type=int, default=3)
     p.add_argument("--runtime", default=None,
-                   help=f"inference runtime, one of {', '.join(RUNTIMES)} (default: openvino_bf16 where installed, "
-                   "else torch_<precision>)")
+                   help=f"inference runtime, one of {', '.join(RUNTIMES)} (default: the fastest installed "
+                   "one of the precision on this CPU, printed at start-up)")
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     cfg = DetectConfig(**vars(build_parser().parse_args(argv)))
+    if cfg.runtime is None:
+        print(choose_runtime(cfg.precision).line())
     result = detect(cfg)
     if isinstance(result, dict):
         print(f"{result['format']} {result['split']}: accuracy {result['accuracy']:.3f} "

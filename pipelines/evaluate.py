@@ -62,6 +62,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.out is None:
         parser.error("the following arguments are required: --out")
     cfg = EvaluateConfig(round=RoundConfig(**config_kwargs(args, RoundConfig)), **config_kwargs(args, EvaluateConfig))
+    choice = cfg.round.inference_choice()
+    if choice is not None:
+        print(choice.line())
     s = run(cfg)
     print(summary_line(s, os.path.join(args.out, SUMMARY_FILE)))
     return 0

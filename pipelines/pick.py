@@ -40,6 +40,9 @@ def pick(cfg: PickConfig, out=None) -> RoundResult:
     """Run one round, printing one line per attempt and a summary to ``out`` (default: stdout)."""
     out = out or sys.stdout
     print(f"scene={cfg.scene} planner={cfg.planner} seed={cfg.seed} objects={cfg.n_objects}", file=out)
+    choice = cfg.inference_choice()
+    if choice is not None:
+        print(choice.line(), file=out)
     log_path = None
     if cfg.log_dir is not None:
         log_path = os.path.join(ensure_writable_dir(cfg.log_dir), log_file_name(cfg))

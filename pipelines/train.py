@@ -55,7 +55,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"families on the test side of --split family (default {','.join(HELD_OUT_FAMILIES)})")
     p.add_argument("--init", default=None, help="start from this checkpoint's weights (fine-tuning)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--precision", default="bf16", help="bf16 (autocast) or fp32")
+    p.add_argument("--precision", default="auto", help="auto (bf16 autocast where the CPU has native bf16, else "
+                   "fp32), bf16 or fp32")
     p.add_argument("--depth", default="perfect_depth", help=f"Jacquard depth file: {', '.join(DEPTH_FILES)}")
     p.add_argument("--no-augment", dest="augment", action="store_false", help="no training augmentation")
     p.add_argument("--size", type=int, default=224, help="network input side [px]")

@@ -1,9 +1,11 @@
 """``GraspDetector``: RGB-D frame in, grasps (original image pixels) out.
 
-``precision="bf16"`` runs the network channels-last under ``torch.autocast("cpu", torch.bfloat16)`` (the AMX
-units of recent Xeons); ``"fp32"`` is the reference. In both, batch norms are folded into the convolutions.
-``runtime`` picks another inference engine (:mod:`ranet.runtimes`: ``torch_fp32``, ``torch_bf16``,
-``onnxruntime``, ``openvino``, ``openvino_bf16``); without it :func:`ranet.runtimes.default_runtime` picks one.
+``precision="auto"`` (the default) computes in bf16 where the CPU has native bf16 (AMX, AVX512-BF16:
+:mod:`ranet.cpu`) and in fp32 elsewhere, with the fastest installed runtime of that precision; ``"bf16"`` forces
+bf16 (channels-last under ``torch.autocast`` or OpenVINO bf16), ``"fp32"`` the torch fp32 reference. In all,
+batch norms are folded into the convolutions. ``runtime`` names an inference engine (:mod:`ranet.runtimes`:
+``torch_fp32``, ``torch_bf16``, ``onnxruntime``, ``openvino``, ``openvino_bf16``); without it
+:func:`ranet.runtimes.choose_runtime` picks one and says why (``GraspDetector.choice``).
 """
 
 from __future__ import annotations
@@ -18,13 +20,14 @@ from torch import nn
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from ranet.checkpoint import load_checkpoint
+from ranet.cpu import PRECISION_CHOICES
 from ranet.data import Normalization, base_transform, fill_depth, normalize, warp
 from ranet.errors import RanetError
 from ranet.grasp import Grasp2D
 from ranet.postprocess import FilteredMaps, PostprocessConfig, filter_maps, grasps_from_maps
-from ranet.runtimes import TorchRuntime, default_runtime, make_runtime
+from ranet.runtimes import RuntimeChoice, TorchRuntime, choose_runtime, make_runtime
 
-PRECISIONS = ("bf16", "fp32")
+PRECISIONS = PRECISION_CHOICES
 
 
 def fold_batchnorm(model: nn.Module) -> nn.Module:
@@ -55,13 +58,14 @@ class GraspDetector:
 
     ``checkpoint_path_or_model``: a run folder, a ``.safetensors`` file, ``None`` (the default shipped
     checkpoint) or an ``nn.Module`` built by :func:`ranet.model.build_model` (then ``normalization`` applies).
-    ``runtime``: one of :data:`ranet.runtimes.RUNTIMES` (default :func:`ranet.runtimes.default_runtime`: for bf16
-    OpenVINO bf16 where it is installed, else torch bf16; it decides the precision); ``num_threads``: the
-    runtime's threads (default ``torch.get_num_threads()``).
+    ``precision``: ``auto`` (bf16 only on CPUs with native bf16), ``bf16`` or ``fp32``; ``runtime``: one of
+    :data:`ranet.runtimes.RUNTIMES` (default: :func:`ranet.runtimes.choose_runtime` for the precision; a named
+    runtime decides the precision itself); ``num_threads``: the runtime's threads (default
+    ``torch.get_num_threads()``). ``choice``: the runtime used, its precision and why.
     """
 
     def __init__(self, checkpoint_path_or_model: str | os.PathLike | nn.Module | None = None,
-                 precision: str = "bf16", device: str = "cpu",
+                 precision: str = "auto", device: str = "cpu",
                  postprocess: PostprocessConfig | None = None,
                  normalization: Normalization | None = None, runtime: str | None = None,
                  num_threads: int | None = None) -> None:
@@ -77,9 +81,12 @@ class GraspDetector:
         self.config = model.config
         self.device = torch.device(device)
         self.postprocess = postprocess or PostprocessConfig()
-        self.runtime = make_runtime(runtime or default_runtime(precision, self.device), model,
-                                    self.normalization.size, num_threads, self.device)
+        self.choice = choose_runtime(precision, self.device) if runtime is None else None
+        self.runtime = make_runtime(runtime or self.choice.name, model, self.normalization.size, num_threads,
+                                    self.device)
         self.precision = self.runtime.precision
+        if self.choice is None:
+            self.choice = RuntimeChoice(self.runtime.name, self.precision, "asked for")
         self.model = self.runtime.model if isinstance(self.runtime, TorchRuntime) else fold_batchnorm(model)
 
     def _check(self, rgb: np.ndarray | None, depth: np.ndarray | None) -> tuple[int, int]:

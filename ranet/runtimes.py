@@ -29,6 +29,7 @@ from __future__ import annotations
 import copy
 import os
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -37,10 +38,13 @@ from torch import nn
 from ranet.errors import RanetError
 
 RUNTIMES = ("torch_fp32", "torch_bf16", "onnxruntime", "openvino", "openvino_bf16")
-DEFAULT_RUNTIME = "torch_bf16"  # always available: the default where no faster runtime is installed
-PREFERRED_RUNTIMES = ("openvino_bf16", "torch_bf16")
-"""The bf16 default, fastest first (``python -m pipelines.bench`` on the 2-core AMX box: OpenVINO bf16 about
-2x torch bf16); both give torch fp32's best grasp on 100 of 100 rendered scenes (docs/bench.json)."""
+DEFAULT_RUNTIME = "torch_fp32"  # always available: the default where no faster runtime is installed
+FASTEST_FIRST = {"bf16": ("openvino_bf16", "torch_bf16"), "fp32": ("openvino", "onnxruntime", "torch_fp32")}
+"""The runtimes of each precision, fastest first (``python -m pipelines.bench``, every installed runtime side by
+side in one run; docs/bench.json holds the figures per CPU kind): with native bf16 (AMX) OpenVINO bf16 is about
+2x torch bf16; in fp32 (a CPU without native bf16, or one under ``ONEDNN_MAX_CPU_ISA=AVX512_CORE``) OpenVINO
+is about 2x ONNX Runtime and 2.5x torch. Each gives torch fp32's best grasp on the bench's rendered scenes."""
+PREFERRED_RUNTIMES = FASTEST_FIRST["bf16"]
 # runtime -> (module to import, what it is, the extra that installs it)
 _NEEDS = {
     "onnxruntime": (("onnxruntime", "ONNX Runtime"), ("onnx", "the onnx package")),
@@ -244,14 +248,42 @@ def check_runtime(name: str) -> str:
     return name
 
 
-def default_runtime(precision: str = "bf16", device: str | torch.device = "cpu") -> str:
-    """The runtime a detector uses when none is named: ``torch_fp32`` for fp32, else the first installed of
-    :data:`PREFERRED_RUNTIMES` on the CPU (torch for other devices)."""
-    if precision == "fp32":
-        return "torch_fp32"
+@dataclass(frozen=True)
+class RuntimeChoice:
+    """The runtime a detector uses when none is named, its precision, and why (one line for start-up)."""
+
+    name: str
+    precision: str  # "bf16" or "fp32"
+    why: str
+
+    def line(self) -> str:
+        return f"inference: runtime {self.name} ({self.precision}): {self.why}"
+
+
+def choose_runtime(precision: str = "auto", device: str | torch.device = "cpu") -> RuntimeChoice:
+    """The runtime for ``precision`` (:data:`ranet.cpu.PRECISION_CHOICES`) on ``device`` when none is named.
+
+    ``auto``: bf16 only where the CPU has native bf16 (:func:`ranet.cpu.native_bf16`), fp32 elsewhere, then the
+    fastest installed runtime of that precision (:data:`FASTEST_FIRST`). ``bf16``: the fastest installed bf16
+    runtime, even where bf16 is emulated. ``fp32``: ``torch_fp32``, the reference every runtime is checked
+    against. Devices other than the CPU run torch."""
+    from ranet.cpu import resolve_precision
+
+    resolved, why = resolve_precision(precision, device)
     if torch.device(device).type != "cpu":
-        return DEFAULT_RUNTIME
-    return next((n for n in PREFERRED_RUNTIMES if _missing(n) is None), DEFAULT_RUNTIME)
+        return RuntimeChoice(f"torch_{resolved}", resolved, why)
+    if precision == "fp32":
+        return RuntimeChoice("torch_fp32", "fp32", "fp32 asked for: torch fp32, the reference")
+    ranked = FASTEST_FIRST[resolved]
+    name = next((n for n in ranked if _missing(n) is None), f"torch_{resolved}")
+    skipped = [n for n in ranked[:ranked.index(name)]]
+    more = f"; {', '.join(skipped)} not available here" if skipped else ""
+    return RuntimeChoice(name, resolved, f"{why}; the fastest installed {resolved} runtime{more}")
+
+
+def default_runtime(precision: str = "auto", device: str | torch.device = "cpu") -> str:
+    """The name of :func:`choose_runtime`'s runtime."""
+    return choose_runtime(precision, device).name
 
 
 def available_runtimes() -> tuple[str, ...]:

@@ -27,6 +27,7 @@ from ranet.checkpoint import (
     save_checkpoint,
     save_optimizer,
 )
+from ranet.cpu import PRECISION_CHOICES, resolve_precision
 from ranet.data import (
     DEPTH_FILES,
     FORMATS,
@@ -45,9 +46,10 @@ from ranet.errors import RanetError
 from ranet.grasp import grasp_match
 from ranet.model import ARCHS, MAX_BASE_WIDTH, RanetConfig, build_model
 from ranet.postprocess import PostprocessConfig, detect_grasps
+from ranet.provenance import provenance
 from ranet.targets import make_targets
 
-PRECISIONS = ("bf16", "fp32")
+PRECISIONS = PRECISION_CHOICES
 
 
 LR_SCHEDULES = ("constant", "cosine")
@@ -79,7 +81,7 @@ class TrainConfig:
     mac: bool = True
     ca: bool = True
     seed: int = 0
-    precision: str = "bf16"  # autocast dtype of forward/backward on the CPU ("fp32" to disable)
+    precision: str = "auto"  # bf16 autocast where the CPU has native bf16 (ranet.cpu), else fp32; or force one
     resume: bool = False  # continue from out/last.safetensors
     depth: str = "perfect_depth"  # Jacquard depth file: "perfect_depth" or "stereo_depth"
     test_fraction: float = 0.2
@@ -97,6 +99,9 @@ class TrainConfig:
                 raise RanetError(f"unknown {name} {value!r}; choose one of {', '.join(valid)}")
         if self.epochs < 1 or self.batch_size < 1:
             raise RanetError(f"epochs and batch size must be >= 1, got {self.epochs} and {self.batch_size}")
+        if self.batch_size > 1 and self.batch_size % 2:
+            raise RanetError(f"batch size must be 1 or even, got {self.batch_size} (odd mini-batches of 3 or more "
+                             "crash oneDNN's AVX-512 1x1 backward convolution: see ranet.train.epoch_batches)")
         if not self.lr > 0:
             raise RanetError(f"learning rate must be > 0, got {self.lr}")
         if self.lr_schedule not in LR_SCHEDULES:
@@ -128,11 +133,12 @@ def grasp_loss(pred, target: torch.Tensor) -> torch.Tensor:
 
 
 @torch.no_grad()
-def evaluate(model: torch.nn.Module, samples: list[Sample], norm: Normalization, precision: str = "bf16",
+def evaluate(model: torch.nn.Module, samples: list[Sample], norm: Normalization, precision: str = "auto",
              batch_size: int = 8, postprocess: PostprocessConfig | None = None) -> float:
     """Rectangle-metric accuracy of the best grasp per image (never augmented)."""
     if not samples:
         return float("nan")
+    precision = resolve_precision(precision)[0]
     postprocess = postprocess or PostprocessConfig()
     model.eval()
     correct = 0
@@ -165,6 +171,21 @@ def _plot(history: list[dict], path: str) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def epoch_batches(order: np.ndarray, batch_size: int) -> list[np.ndarray]:
+    """``order`` cut into batches of ``batch_size``; an odd last batch of 3 or more leaves its last image out
+    (for this epoch only: the order is reshuffled every epoch).
+
+    Why: oneDNN's AVX-512 1×1 backward-weights convolution (``jit_avx512_common_1x1_convolution_bwd_weights_t``
+    in fp32, ``jit_bf16_1x1:avx512_core`` for emulated bf16; torch 2.13.0) jumps to a null kernel on
+    channels-last tensors with few channels when a mini-batch of 3, 5, 7 ... is split over several threads
+    (gdb backtrace in docs/inference.md). Batches of 1, 2, 4, 6 run, so batches are kept even on every CPU —
+    the same batches, and so the same run, whatever kernels the CPU takes."""
+    batches = [order[i:i + batch_size] for i in range(0, len(order), batch_size)]
+    if batches and len(batches[-1]) % 2 and len(batches[-1]) > 1:
+        batches[-1] = batches[-1][:-1]
+    return batches
 
 
 def train(cfg: TrainConfig) -> dict:
@@ -209,7 +230,11 @@ def train(cfg: TrainConfig) -> dict:
     model = model.to(memory_format=torch.channels_last)
     aug = Augmentation(enabled=cfg.augment)
     best = max(history, key=lambda h: h["val_accuracy"], default=None)
-    info = {"config": asdict(cfg), "train_images": len(train_samples), "val_images": len(val_samples)}
+    precision, why = resolve_precision(cfg.precision)
+    if cfg.progress:
+        tqdm.write(f"training precision {precision}: {why}")
+    info = {"config": asdict(cfg), "train_images": len(train_samples), "val_images": len(val_samples),
+            "precision": precision, "precision_why": why, "provenance": provenance(precision=precision)}
     for epoch in range(len(history) + 1, cfg.epochs + 1):
         t0 = time.perf_counter()
         rng = np.random.default_rng([cfg.seed, epoch])
@@ -217,14 +242,14 @@ def train(cfg: TrainConfig) -> dict:
         for group in optimizer.param_groups:
             group["lr"] = epoch_lr(cfg, epoch)
         order = rng.permutation(len(train_samples))
-        batches = [order[i:i + cfg.batch_size] for i in range(0, len(order), cfg.batch_size)]
+        batches = epoch_batches(order, cfg.batch_size)
         model.train()
         total, n = 0.0, 0
         bar = tqdm(batches, desc=f"epoch {epoch}/{cfg.epochs}", disable=not cfg.progress, leave=False)
         for idx in bar:
             x, y, _ = _batch([train_samples[i] for i in idx], norm, rng, aug)
             x = x.contiguous(memory_format=torch.channels_last)
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.precision == "bf16"):
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
                 pred = model(x)
             loss = grasp_loss(pred, y)
             optimizer.zero_grad(set_to_none=True)
@@ -233,7 +258,7 @@ def train(cfg: TrainConfig) -> dict:
             total += loss.item() * len(idx)
             n += len(idx)
             bar.set_postfix(loss=f"{total / n:.4f}")
-        val_acc = evaluate(model, val_samples, norm, cfg.precision, cfg.batch_size)
+        val_acc = evaluate(model, val_samples, norm, precision, cfg.batch_size)
         row = {"epoch": epoch, "lr": epoch_lr(cfg, epoch), "train_loss": total / n, "val_accuracy": val_acc,
                "time_s": round(time.perf_counter() - t0, 2)}
         history.append(row)

@@ -25,6 +25,7 @@ from pipelines.batch.stats import summarize
 from pipelines.common.files import ensure_writable_dir, folder_lock, write_json_atomic
 from pipelines.common.flags import flag
 from pipelines.picking import RoundConfig, log_file_name, make_planner
+from ranet.provenance import provenance
 from scenes.objects import load_mesh_objects
 
 SUMMARY_FILE = "summary.json"
@@ -110,6 +111,8 @@ def _evaluate(cfg: EvaluateConfig, out: str, on_round, warn, on_start) -> dict:
         jobs = deque(Job(rc, os.path.join(log_dir, log_file_name(rc)) if log_dir else None) for rc in configs)
         run_jobs(Batch(jobs, record, warn), cfg.workers, cfg.backend)
     summary = summarize(cfg, select_episodes(episodes, cfg.seeds), time.perf_counter() - t0, resumed=len(done))
+    choice = cfg.round.inference_choice()
+    summary["provenance"] = provenance(choice and choice.name, choice and choice.precision)
     write_json_atomic(os.path.join(out, SUMMARY_FILE), summary)
     plot_success(summary, os.path.join(out, PLOT_FILE))
     return summary

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 
 from pipelines.errors import PipelineError
@@ -33,16 +34,30 @@ def require_file(path: str | os.PathLike, what: str) -> str:
     return path
 
 
+def finite_or_null(obj):
+    """``obj`` with every non-finite float (NaN, ±inf), also inside NumPy arrays, replaced by None."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite_or_null(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [finite_or_null(v) for v in obj]
+    if hasattr(obj, "tolist") and hasattr(obj, "dtype"):
+        return finite_or_null(obj.tolist())
+    return obj
+
+
 def write_json_atomic(path: str | os.PathLike, obj, indent: int | None = 2) -> str:
     """Write ``obj`` as JSON to ``path`` through a temporary file and a rename: readers never see half a file.
 
-    NumPy values and other objects are written with ``str`` (or ``tolist``) rather than failing.
+    NumPy values and other objects are written with ``str`` (or ``tolist``) rather than failing; NaN and
+    infinities are written as ``null`` (valid JSON: ``NaN`` is not).
     """
     path = os.fspath(path)
     tmp = path + ".tmp"
     try:
         with open(tmp, "w") as f:
-            json.dump(obj, f, indent=indent, default=_json_default)
+            json.dump(finite_or_null(obj), f, indent=indent, default=_json_default, allow_nan=False)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)

@@ -18,6 +18,7 @@ import numpy as np
 
 from pipelines.common.files import ensure_writable_dir, folder_lock, write_json_atomic
 from pipelines.dataset.errors import DatasetError
+from ranet.provenance import provenance
 from scenes.errors import SceneError
 from scenes.noise import stereo_like_depth
 from scenes.objects import families_problem, load_mesh_objects
@@ -268,6 +269,7 @@ def _make_dataset(cfg: DatasetConfig, out: str, on_scene, on_start) -> dict:
         _save_index(index_path, cfg, scenes)
     wall = time.perf_counter() - t0
     report = summarize(scenes, wall if todo else None, cfg.workers, len(todo))
+    report["provenance"] = provenance()
     write_json_atomic(os.path.join(out, REPORT), report)
     return report
 

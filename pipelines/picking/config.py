@@ -9,14 +9,16 @@ from dataclasses import dataclass, field
 
 from pipelines.common.flags import flag
 from pipelines.picking.errors import PickingError
-from pipelines.picking.planners import PLANNERS, check_planner_name
-from ranet.runtimes import RUNTIMES, check_runtime
+from pipelines.picking.information import COLLISION_CHECKS, OBSERVED
+from pipelines.picking.planners import CEILINGS, PLANNERS, check_planner_name
+from ranet.runtimes import RUNTIMES, RuntimeChoice, check_runtime, choose_runtime
 from scenes.noise import DEPTH_NOISE
 from scenes.objects import families_problem
 from scenes.scene import SCENES, check_scene_name, scene_names
 
 DEFAULT_PLANNER = "ranet"
 PLACES = ("park", "bin")
+NETWORK_RUNTIME_PLANNERS = ("ranet", "ranet-raw", "ranet-lookahead", "sim-oracle")  # planners that run RANET
 
 
 @dataclass
@@ -39,13 +41,19 @@ class RoundConfig:
         "sensor noise on the depth the planner sees (gaussian: sigma 2 mm; stereo: the dataset's stereo-like depth)",
         choices=lambda: DEPTH_NOISE))
     runtime: str | None = field(default=None, metadata=flag(
-        "inference runtime of the network (default: openvino_bf16 where the runtimes extra is installed, else "
-        "torch_bf16; the README's closed-loop figures were measured with torch_bf16)",
+        "inference runtime of the network (default: the fastest installed for this CPU: bf16 only where the CPU "
+        "has native bf16, e.g. openvino_bf16 on AMX, openvino in fp32 elsewhere; printed at start-up)",
         choices=lambda: RUNTIMES))
     place: str = field(default="park", metadata=flag(
         "what happens to a lifted object: park (taken out of the scene at once, the protocol's removal; "
         "evaluate's default) or bin (carried to the bin beside the table and released; pick's default)",
         choices=lambda: PLACES))
+    collision_check: str | None = field(default=None, metadata=flag(
+        "how the round drops colliding candidates: observed (the gripper, its approach included, against the "
+        "depth image and the table plane; what the camera missed is left to physics) or simulator (MuJoCo's "
+        "contacts with every object: the earlier figures); default: observed for network planners, simulator for "
+        "the privileged ones (oracle, sim-oracle, ranet-lookahead), which take no other",
+        choices=lambda: COLLISION_CHECKS))
     max_failures_in_a_row: int = 2  # the round stops after this many failed attempts in a row
     max_attempts: int | None = None  # default: 2 x objects + 2
     speed_fraction: float = 0.6  # fraction of the Panda's velocity/acceleration/jerk limits
@@ -57,6 +65,12 @@ class RoundConfig:
             check_runtime(self.runtime)
         if self.place not in PLACES:
             raise PickingError(f"unknown --place {self.place!r}; valid: {', '.join(PLACES)}")
+        if self.collision_check is not None and self.collision_check not in COLLISION_CHECKS:
+            raise PickingError(f"unknown --collision-check {self.collision_check!r}; valid: "
+                               f"{', '.join(COLLISION_CHECKS)}")
+        if self.collision_check == OBSERVED and self.planner in CEILINGS:
+            raise PickingError(f"--collision-check observed: {self.planner} is a privileged planner (a ceiling) and "
+                               "checks collisions in the simulator; leave the flag out")
         if self.depth_noise not in DEPTH_NOISE:
             raise PickingError(f"unknown depth noise {self.depth_noise!r}; valid: {', '.join(DEPTH_NOISE)}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral) or self.seed < 0:
@@ -72,6 +86,14 @@ class RoundConfig:
         why = families_problem(self.families, self.objects_dir)
         if why:
             raise PickingError(why)
+
+    def inference_choice(self) -> RuntimeChoice | None:
+        """The network's runtime, precision and why, for planners that run RANET (None for the others)."""
+        if self.planner not in NETWORK_RUNTIME_PLANNERS:
+            return None
+        if self.runtime is not None:
+            return RuntimeChoice(self.runtime, "bf16" if self.runtime.endswith("bf16") else "fp32", "asked for")
+        return choose_runtime()
 
     @property
     def n_objects(self) -> int:

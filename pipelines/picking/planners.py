@@ -1,9 +1,14 @@
-"""Grasp planners that share one harness: ``oracle`` (true object poses: the ceiling), ``naive`` (highest point,
+"""Grasp planners that share one harness: ``oracle`` (true object poses: a ceiling), ``naive`` (highest point,
 random angle: the floor) and ``ranet`` (the network).
 
 Every planner maps an observation to a :class:`PlanResult`: world-frame top-down grasps, best first, plus
 what it saw (the network's maps) and why candidates were dropped. A planner of your own is any object with
-``name`` and ``plan(frame, scene, rng) -> PlanResult``, given as ``--planner package.module:factory``.
+``name`` and ``plan(frame, world, rng) -> PlanResult``, given as ``--planner package.module:factory``.
+
+What a planner may know (``docs/protocol.md``): a network planner (``privileged = False``, the default of a
+planner of your own) gets the RGB-D frame and a :class:`~pipelines.picking.information.PlannerView` (table
+plane, workspace, the arm's joints), never the simulator; a privileged planner (``privileged = True``: the
+:data:`CEILINGS`) gets the :class:`~scenes.scene.Scene` and its figures are ceilings.
 """
 
 from __future__ import annotations
@@ -73,6 +78,7 @@ class OraclePlanner:
     """Grasps from the objects' true poses and surface points (reads the simulator state, not the image)."""
 
     name = "oracle"
+    privileged = True  # reads the Scene: a ceiling
 
     def __init__(self, n_yaw: int = 18, band_m: float = 0.012, max_opening_m: float = MAX_OBJECT_WIDTH_M,
                  per_object: int = 4):
@@ -163,8 +169,9 @@ class NaivePlanner:
     """Lower bound: the highest point inside the workspace, a random angle, full opening."""
 
     name = "naive"
+    privileged = False
 
-    def plan(self, frame: RgbdFrame, scene: Scene, rng: np.random.Generator) -> PlanResult:
+    def plan(self, frame: RgbdFrame, view, rng: np.random.Generator) -> PlanResult:
         depth = fill_depth_or_raise(frame.depth)
         ws = workspace_mask(frame)
         d = np.where(ws, depth, np.inf)
@@ -205,8 +212,9 @@ class RanetPlanner:
     FALLBACK_SHIFTS_M = (0.008, 0.016, 0.024)
 
     name = "ranet"
+    privileged = False
 
-    def __init__(self, checkpoint=None, precision: str = "bf16", max_grasps: int = 8, refine: bool = True,
+    def __init__(self, checkpoint=None, precision: str = "auto", max_grasps: int = 8, refine: bool = True,
                  runtime: str | None = None):
         from ranet.detector import GraspDetector
 
@@ -215,7 +223,7 @@ class RanetPlanner:
         self.refine = refine  # align each grasp with the object's narrowest local extent in the depth image
         self.name = "ranet" if refine else "ranet-raw"
 
-    def plan(self, frame: RgbdFrame, scene: Scene, rng: np.random.Generator) -> PlanResult:
+    def plan(self, frame: RgbdFrame, view, rng: np.random.Generator) -> PlanResult:
         depth = fill_depth_or_raise(frame.depth)
         maps = self.detector.predict_maps(frame.rgb, depth)
         f = maps.filtered
@@ -366,8 +374,11 @@ def workspace_mask(frame: RgbdFrame, margin_m: float = 0.0) -> np.ndarray:
     return (np.abs(pw[..., 0] - WORKSPACE_CENTER[0]) < half) & (np.abs(pw[..., 1] - WORKSPACE_CENTER[1]) < half)
 
 
-# ranet-raw: the network's grasps as they are, unrefined; sim-oracle: look-ahead in a copy of the world (ceiling)
-PLANNERS = ("ranet", "ranet-raw", "oracle", "sim-oracle", "naive")
+# ranet-raw: the network's grasps as they are, unrefined; sim-oracle: the oracle's and the network's candidates
+# looked ahead in a copy of the world; ranet-lookahead: the network's own candidates looked ahead (ceilings)
+PLANNERS = ("ranet", "ranet-raw", "oracle", "sim-oracle", "ranet-lookahead", "naive")
+# The privileged planners (they read the simulator): every table labels their figures as ceilings
+CEILINGS = ("oracle", "sim-oracle", "ranet-lookahead")
 
 
 def check_planner_name(name: str) -> str:
@@ -377,9 +388,11 @@ def check_planner_name(name: str) -> str:
     raise PickingError(f"unknown planner {name!r}; valid planners: {', '.join(PLANNERS)} (or module:factory)")
 
 
-def make_planner(name: str, checkpoint=None, round_cfg=None, runtime: str | None = None):
+def make_planner(name: str, checkpoint=None, round_cfg=None, runtime: str | None = None, executor=None):
     """The planner called ``name``; ``module:factory`` imports ``factory`` and calls ``factory(round_cfg)``
-    (the round's :class:`~pipelines.picking.RoundConfig`: seed, checkpoint, scene...)."""
+    (the round's :class:`~pipelines.picking.RoundConfig`: seed, checkpoint, scene...). ``executor`` (the round's
+    :class:`~pipelines.picking.GraspExecutor`) is the world the look-ahead ceilings copy; without it they can be
+    built (to check a checkpoint) but not run."""
     check_planner_name(name)
     runtime = runtime if runtime is not None else getattr(round_cfg, "runtime", None)
     if name == "oracle":
@@ -393,7 +406,11 @@ def make_planner(name: str, checkpoint=None, round_cfg=None, runtime: str | None
     if name == "sim-oracle":
         from pipelines.picking.sim_oracle import SimOraclePlanner
 
-        return SimOraclePlanner(checkpoint, runtime=runtime)
+        return SimOraclePlanner(checkpoint, runtime=runtime, executor=executor)
+    if name == "ranet-lookahead":
+        from pipelines.picking.sim_oracle import RanetLookaheadPlanner
+
+        return RanetLookaheadPlanner(checkpoint, runtime=runtime, executor=executor)
     module, attr = name.split(":")
     if not all(part.isidentifier() for part in module.split(".")):
         raise PickingError(f"cannot load planner {name!r}: {module!r} is not a module path (package.module)")
@@ -413,5 +430,8 @@ def make_planner(name: str, checkpoint=None, round_cfg=None, runtime: str | None
     planner = factory(round_cfg)
     if not (callable(getattr(planner, "plan", None)) and hasattr(planner, "name")):
         raise PickingError(f"planner factory {name!r} returned a {type(planner).__name__}, not a planner "
-                           "(an object with name and plan(frame, scene, rng))")
+                           "(an object with name and plan(frame, world, rng))")
+    from pipelines.picking.information import collision_rule
+
+    collision_rule(getattr(round_cfg, "collision_check", None), planner)  # a privileged one checks in the simulator
     return planner

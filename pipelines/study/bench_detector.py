@@ -15,6 +15,7 @@ from pipelines.study.errors import StudyError
 from ranet.detector import GraspDetector
 from ranet.model import RanetConfig, build_model, count_flops, count_parameters
 from ranet.postprocess import detect_grasps
+from ranet.provenance import provenance
 
 
 @dataclass
@@ -73,7 +74,7 @@ def bench(cfg: BenchConfig) -> dict:
               "ranet_fp32_ms": rows["ranet_rgbd"]["fp32_ms"], "ranet_bf16_ms": rows["ranet_rgbd"]["bf16_ms"],
               "ggcnn2_bf16_ms": rows["ggcnn2_rgbd"]["bf16_ms"],
               "grconvnet_bf16_ms": rows["grconvnet_rgbd"]["bf16_ms"],
-              "ranet_gflop": rows["ranet_rgbd"]["gflop"]}
+              "ranet_gflop": rows["ranet_rgbd"]["gflop"], "provenance": provenance()}
     if cfg.json:
         ensure_writable_dir(os.path.dirname(os.path.abspath(cfg.json)))
         write_json_atomic(cfg.json, result)

@@ -16,6 +16,7 @@ import numpy as np
 
 from pipelines.common.files import ensure_writable_dir, write_json_atomic
 from pipelines.study.errors import StudyError
+from ranet.provenance import provenance
 
 GOALS = {"ranet_bf16_ms": ("<=", 17.0), "clutter_round_s": ("<=", 10.0), "ranet_best_ms": ("<=", 4.0),
          "frame_to_grasps_ms": ("<=", 8.0), "best_grasp_agreement": (">=", 0.99),
@@ -218,6 +219,7 @@ def bench_suite(cfg: BenchSuiteConfig, log: Callable[[str], None] | None = None)
         log("ray is not installed (pip install -e '.[cluster]'): ray_speedup_2_workers not measured")
     res["goals"] = {k: {"goal": f"{op} {v}", "met": bool((res[k] <= v) if op == "<=" else (res[k] >= v))}
                     for k, (op, v) in GOALS.items()}
+    res["provenance"] = provenance(res.get("frame_to_grasps", {}).get("runtime"))
     if cfg.json:
         write_json_atomic(cfg.json, res)
     return res

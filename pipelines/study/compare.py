@@ -42,6 +42,7 @@ from pipelines.study.variants import (  # noqa: F401 - re-exported for users of 
     TABLE2,
     VARIANTS,
 )
+from ranet.provenance import provenance
 
 # Training keys that must match for a run folder to be reused (the rest are bookkeeping or may grow).
 _RUN_BOOKKEEPING = ("out", "resume", "progress", "num_threads", "epochs")
@@ -484,6 +485,7 @@ def compare(cfg: CompareConfig) -> dict:
     results["conclusions"] = conclusions(results)
     results["correlations"] = correlations(results)
     results["wall_s"] = round(time.perf_counter() - t0, 1)
+    results["provenance"] = provenance(cfg.plan.closed_loop[0].runtime if cfg.plan.closed_loop else None)
     write_json_atomic(os.path.join(out, RESULTS_JSON), results)
     write_markdown(results, os.path.join(out, RESULTS_MD))
     write_plots(results, out)

@@ -13,6 +13,7 @@ from pipelines.study.errors import StudyError
 from ranet.data import DEPTH_FILES, FORMATS, SPLITS, open_dataset, read_depth, read_rgb, split_entries
 from ranet.detector import PRECISIONS, GraspDetector
 from ranet.grasp import grasp_match
+from ranet.provenance import provenance
 from ranet.runtimes import check_runtime
 
 
@@ -30,9 +31,9 @@ class DetectConfig:
     rgb: str | None = None  # or draw one image ...
     depth_image: str | None = None
     out: str | None = None  # ... into this PNG
-    precision: str = "bf16"
+    precision: str = "auto"  # bf16 only where the CPU has native bf16 (ranet.cpu)
     max_grasps: int = 3
-    runtime: str | None = None  # inference runtime (ranet.runtimes.RUNTIMES; default torch_<precision>)
+    runtime: str | None = None  # inference runtime (ranet.runtimes.RUNTIMES; default ranet.runtimes.choose_runtime)
 
     def __post_init__(self) -> None:
         for name, value, valid in (("format", self.format, FORMATS), ("split", self.split, SPLITS),
@@ -64,7 +65,8 @@ def score(cfg: DetectConfig) -> dict:
                                      else {}), "format": cfg.format, "dataset": relative_path(cfg.dataset),
               "depth": cfg.depth, "precision": detector.precision,
               "runtime": detector.runtime.name, "checkpoint": detector_path(cfg.checkpoint),
-              "seconds": round(time.perf_counter() - t0, 2), "per_image": per_image}
+              "seconds": round(time.perf_counter() - t0, 2), "per_image": per_image,
+              "provenance": provenance(detector.runtime.name, detector.precision)}
     if cfg.json:
         ensure_writable_dir(os.path.dirname(os.path.abspath(cfg.json)))
         write_json_atomic(cfg.json, result)

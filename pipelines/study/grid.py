@@ -25,6 +25,7 @@ from pipelines.common.files import ensure_writable_dir, read_json, relative_path
 from pipelines.common.flags import flag
 from pipelines.picking import PLANNERS, PickingError, RoundConfig, check_planner_name, make_planner
 from pipelines.study.errors import StudyError
+from ranet.provenance import provenance
 from scenes.noise import DEPTH_NOISE
 from scenes.scene import SCENES, scene_names
 
@@ -277,6 +278,10 @@ def _grid(cfg: GridConfig, records: list[dict], pending: list[str]) -> dict:
 
 
 def write_outputs(grid: dict, out: str) -> None:
+    from ranet.runtimes import choose_runtime
+
+    choice = choose_runtime()  # the network planners' runtime (no cell names another)
+    grid["provenance"] = provenance(choice.name, choice.precision)
     write_json_atomic(os.path.join(out, GRID_JSON), grid)
     with open(os.path.join(out, GRID_MD + ".tmp"), "w") as f:
         f.write(grid_markdown(grid))

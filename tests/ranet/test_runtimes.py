@@ -122,10 +122,11 @@ def test_onnx_runtimes_run_on_the_cpu_only(model):
         make_runtime("onnxruntime", model, SIZE, device="meta")
 
 
-def test_the_default_is_the_fastest_installed_runtime_that_passes_agreement():
-    from ranet.runtimes import PREFERRED_RUNTIMES, default_runtime
+def test_the_default_is_the_fastest_installed_runtime_of_the_cpus_precision():
+    from ranet.cpu import native_bf16
+    from ranet.runtimes import FASTEST_FIRST, default_runtime
 
-    first = next(n for n in PREFERRED_RUNTIMES if n in available_runtimes())
+    first = next(n for n in FASTEST_FIRST["bf16" if native_bf16() else "fp32"] if n in available_runtimes())
     assert default_runtime() == first
     assert default_runtime("fp32") == "torch_fp32"
     assert default_runtime("bf16", "meta") == "torch_bf16"  # other devices: torch
