@@ -5,6 +5,11 @@ does not put the open fingers into anything) and runs it (open, approach, descen
 says whether an object is held and rose by the protocol's ``LIFT_SUCCESS_M``. The closed loop runs it on the
 real world; the ``sim-oracle`` planner runs it on a :meth:`GraspExecutor.shadow` copy to look ahead, which
 MuJoCo's determinism makes an exact preview of what the real execution will do.
+
+Which candidates collide is decided by a check passed in: by default the simulator's (the arm posed at the grasp
+in MuJoCo); the closed loop passes the observed one (:mod:`pipelines.picking.observed_collision`) for network
+planners. Whatever a check let through, physics decides; the contacts of the hand and fingers before the close
+are recorded (:class:`~pipelines.picking.contacts.GripperContacts`) and explain a failure as a collision.
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipelines.picking.contacts import APPROACH, CLOSE, GripperContacts
 from pipelines.picking.memory import REPEATED
 from pipelines.picking.planners import GraspPose
 from pipelines.picking.protocol import (
@@ -31,8 +37,10 @@ from robot.ik import top_down_quat
 from scenes.scene import Scene, SceneObject
 
 # Why a grasp that closed failed (harness-side diagnosis from the simulator's state; planners never see it).
-MISS_CAUSES = ("off-object", "pushed-by-approach", "pushed-by-closing", "below-fingertips", "slipped-in-lift",
-               "closed-on-nothing")
+# collision-on-approach: the hand or a finger touched an object before the close; collision-with-table: the table
+# (or another fixed part of the scene) and no object.
+MISS_CAUSES = ("collision-on-approach", "collision-with-table", "off-object", "pushed-by-approach",
+               "pushed-by-closing", "below-fingertips", "slipped-in-lift", "closed-on-nothing")
 MOVED_M = 0.008  # [m] an object moved by more than this (in x, y) was pushed
 OFF_OBJECT_M = 0.015  # [m] a grasp centre this far (in x, y) from every surface point of every object is off-object
 PAD_REACH_M = 0.01  # [m] the pads reach this far below the TCP
@@ -60,6 +68,16 @@ class Outcome:
     held: SceneObject | None  # the object between the pads after the lift, if any
     rise_m: float = 0.0  # [m] how far the held object rose
     diagnosis: str = ""  # for a grasp that closed and failed: one of MISS_CAUSES
+    touched: SceneObject | None = None  # the first object the hand or a finger touched, if any
+    target: SceneObject | None = None  # the object nearest (x, y) to the grasp centre when it started
+
+    def attributed(self) -> tuple[SceneObject | None, str]:
+        """The object the attempt is counted for and why: ``held``, else ``touched``, else ``nearest``."""
+        if self.held is not None:
+            return self.held, "held"
+        if self.touched is not None:
+            return self.touched, "touched"
+        return self.target, "nearest" if self.target is not None else ""
 
 
 BIN_DROP_HEIGHT_M = 0.22  # [m] the TCP above the table when an object is released over the bin
@@ -70,6 +88,10 @@ def new_timings() -> dict:
     return {"render": 0.0, "inference": 0.0, "ik": 0.0, "plan": 0.0, "sim": 0.0}
 
 
+# A collision check: (grasp, q_grasp [rad], opening [m]) -> True when the gripper there would hit something.
+Collides = Callable[[GraspPose, np.ndarray, float], bool]
+
+
 class GraspExecutor:
     """Plans and executes grasps on ``scene`` with ``arm`` (an ArmController on the scene's data) and ``ik``."""
 
@@ -78,6 +100,8 @@ class GraspExecutor:
         self.scene, self.arm, self.ik = scene, arm, ik
         self.speed_fraction = speed_fraction
         self.on_step = on_step
+        self.contacts = GripperContacts(scene.model, [o.body_id for o in scene.objects])
+        self._watch = False  # record the gripper's contacts at every step (while a grasp executes)
 
     def shadow(self) -> GraspExecutor:
         """An executor on a copy of the current world (MjData and object bookkeeping); the original is untouched."""
@@ -102,34 +126,43 @@ class GraspExecutor:
             t["ik"] += time.perf_counter() - t0
         return (pre.q, grasp.q, lift.q) if (pre.success and grasp.success and lift.success) else None
 
-    def _opening(self, g: GraspPose, q_grasp: np.ndarray, full: bool) -> float | None:
+    def simulator_collides(self, g: GraspPose, q_grasp: np.ndarray, opening_m: float) -> bool:
+        """The simulator's check: the arm at ``q_grasp`` open to ``opening_m`` touches the table or an object."""
+        return self.arm.in_collision(q_grasp, opening_m)
+
+    def _opening(self, g: GraspPose, q_grasp: np.ndarray, full: bool, collides: Collides) -> float | None:
         """The narrowest opening whose open fingers touch nothing at the grasp: the planned one or a little wider
         (``full=False``), or only the gripper's full stroke (``full=True``)."""
         widths = openings_to_try(g.width_m)
         widths = [w for w in widths if (w >= GRIPPER_MAX_OPENING_M) == full] or ([] if not full else widths[-1:])
-        return next((w for w in widths if not self.arm.in_collision(q_grasp, w)), None)
+        return next((w for w in widths if not collides(g, q_grasp, w)), None)
 
-    def motion(self, g: GraspPose, q_obs: np.ndarray, t: dict | None = None) -> Motion | Failure:
-        """Joint targets for ``g`` from the observation pose, or why there are none (unreachable / collision)."""
+    def motion(self, g: GraspPose, q_obs: np.ndarray, t: dict | None = None,
+               collides: Collides | None = None) -> Motion | Failure:
+        """Joint targets for ``g`` from the observation pose, or why there are none (unreachable / collision).
+        ``collides`` is the collision check (default: :meth:`simulator_collides`)."""
+        collides = collides or self.simulator_collides
         qs = self._ik(g, q_obs, t)
         if qs is None:
             return Failure.UNREACHABLE
-        opening = self._opening(g, qs[1], False)
-        opening = opening if opening is not None else self._opening(g, qs[1], True)
+        opening = self._opening(g, qs[1], False, collides)
+        opening = opening if opening is not None else self._opening(g, qs[1], True, collides)
         if opening is None:
             return Failure.COLLISION
         return Motion(dataclasses.replace(g, width_m=opening), *qs)
 
     def motions(self, candidates: list[GraspPose], q_obs: np.ndarray, t: dict | None = None,
                 rejected: dict | None = None, skip: Callable[[GraspPose], bool] | None = None,
-                prefer_narrow: bool = False):
+                prefer_narrow: bool = False, collides: Collides | None = None):
         """Executable motions of ``candidates`` as (index, Motion), in the planner's order, each with the
         narrowest free opening (planned, ``WIDEN_STEP_M`` more, or fully open). ``prefer_narrow`` yields first
         every candidate whose planned opening (or a little more) is free, then those that only fit fully open
         (the sim-oracle's look-ahead order; for the network's candidates it costs grasp success: a lower-ranked
         candidate at a narrow opening is worse than the best one fully open, measured on 200 ``single`` rounds).
-        ``rejected`` counts why the others were dropped; ``skip(g)`` drops a candidate before any IK."""
+        ``rejected`` counts why the others were dropped; ``skip(g)`` drops a candidate before any IK; ``collides``
+        is the collision check (default: :meth:`simulator_collides`)."""
         rejected = rejected if rejected is not None else {}
+        collides = collides or self.simulator_collides
 
         def reject(reason: str) -> None:
             rejected[reason] = rejected.get(reason, 0) + 1
@@ -143,24 +176,30 @@ class GraspExecutor:
             if qs is None:
                 reject(Failure.UNREACHABLE.value)
                 continue
-            opening = self._opening(g, qs[1], False)
+            opening = self._opening(g, qs[1], False, collides)
             if opening is None:
                 if prefer_narrow:
                     wide.append((i, g, qs))
                     continue
-                opening = self._opening(g, qs[1], True)
+                opening = self._opening(g, qs[1], True, collides)
                 if opening is None:
                     reject(Failure.COLLISION.value)
                     continue
             yield i, Motion(dataclasses.replace(g, width_m=opening), *qs)
         for i, g, qs in wide:
-            opening = self._opening(g, qs[1], True)
+            opening = self._opening(g, qs[1], True, collides)
             if opening is None:
                 reject(Failure.COLLISION.value)
                 continue
             yield i, Motion(dataclasses.replace(g, width_m=opening), *qs)
 
     # -- execution ---------------------------------------------------------------------------------------
+    def _step(self, data) -> None:
+        if self._watch:
+            self.contacts.record(data)
+        if self.on_step is not None:
+            self.on_step(data)
+
     def _move(self, q_target, t: dict) -> bool:
         from robot.trajectory import plan_joint_trajectory
 
@@ -169,14 +208,14 @@ class GraspExecutor:
                                      dt=self.scene.model.opt.timestep)
         t["plan"] += time.perf_counter() - t0
         t0 = time.perf_counter()
-        res = self.arm.execute(traj, on_step=self.on_step)
+        res = self.arm.execute(traj, on_step=self._step)
         t["sim"] += time.perf_counter() - t0
         return bool(res.ok)
 
     def gripper(self, fn, t: dict, *args):
         """Run a controller method that steps physics, accounting its sim and wall time."""
         t0 = time.perf_counter()
-        out = fn(*args, on_step=self.on_step)
+        out = fn(*args, on_step=self._step)
         t["sim"] += time.perf_counter() - t0
         return out
 
@@ -186,26 +225,39 @@ class GraspExecutor:
         data = self.scene.data
         target, gap = self._target(mo.grasp)
         xy0 = data.xpos[target.body_id][:2].copy() if target is not None else None
-        self.gripper(self.arm.move_gripper, t, mo.grasp.width_m, GRIPPER_PREOPEN_S)
-        ok = self._move(mo.q_pre, t)
-        ok = ok and self._move(mo.q_grasp, t)
-        heights = {o.body_name: float(data.xpos[o.body_id][2]) for o in self.scene.objects}
-        xy1 = data.xpos[target.body_id][:2].copy() if target is not None else None
-        held_closed = False
-        if ok:
-            self.gripper(self.arm.close_gripper, t)
-            held_closed = target is not None and target.body_id in self.arm.pad_contacts()
-            xy2 = data.xpos[target.body_id][:2].copy() if target is not None else None
-            ok = self._move(mo.q_lift, t)
-        if ok:
-            self.gripper(self.arm.hold, t, HOLD_S)
+        contacts = self.contacts
+        contacts.reset()
+        self._watch = True
+        try:
+            self.gripper(self.arm.move_gripper, t, mo.grasp.width_m, GRIPPER_PREOPEN_S)
+            ok = self._move(mo.q_pre, t)
+            ok = ok and self._move(mo.q_grasp, t)
+            contacts.phase = CLOSE
+            heights = {o.body_name: float(data.xpos[o.body_id][2]) for o in self.scene.objects}
+            xy1 = data.xpos[target.body_id][:2].copy() if target is not None else None
+            held_closed = False
+            if ok:
+                self.gripper(self.arm.close_gripper, t)
+                held_closed = target is not None and target.body_id in self.arm.pad_contacts()
+                xy2 = data.xpos[target.body_id][:2].copy() if target is not None else None
+                ok = self._move(mo.q_lift, t)
+            if ok:
+                self.gripper(self.arm.hold, t, HOLD_S)
+        finally:
+            self._watch = False
+        first = contacts.first_object()
+        touched = self.scene.object_by_body(first) if first is not None else None
         if not ok or not self.arm.stable():
-            return Outcome(False, Failure.UNSTABLE, None)
+            return Outcome(False, Failure.UNSTABLE, None, touched=touched, target=target)
         held = self.held_object()
         rise = 0.0 if held is None else float(data.xpos[held.body_id][2]) - heights[held.body_name]
         if held is not None and rise >= LIFT_SUCCESS_M:
-            return Outcome(True, "", held, rise)
-        if target is None or gap > OFF_OBJECT_M:
+            return Outcome(True, "", held, rise, touched=touched, target=target)
+        if contacts.objects[APPROACH]:
+            cause = "collision-on-approach"
+        elif contacts.fixed[APPROACH]:
+            cause = "collision-with-table"
+        elif target is None or gap > OFF_OBJECT_M:
             cause = "off-object"
         elif np.linalg.norm(xy1 - xy0) > MOVED_M:
             cause = "pushed-by-approach"
@@ -217,7 +269,7 @@ class GraspExecutor:
             cause = "below-fingertips"
         else:
             cause = "closed-on-nothing"
-        return Outcome(False, Failure.MISSED if held is None else Failure.SLIPPED, held, rise, cause)
+        return Outcome(False, Failure.MISSED if held is None else Failure.SLIPPED, held, rise, cause, touched, target)
 
     def _target(self, g: GraspPose) -> tuple[SceneObject | None, float]:
         """The object on the table nearest (in x, y) to the grasp centre, and that distance [m]."""

@@ -3,6 +3,7 @@
 observe -> plan grasps (best first) -> IK for pre-grasp / grasp / lift -> ruckig trajectories -> execute in
 MuJoCo -> verify (object lifted >= 10 cm and held between the pads) -> park the object -> re-observe.
 The round stops when the table is clear, when the planner has no grasp left, or after 2 failures in a row.
+What the planner is given and which collision check its candidates pass: :mod:`pipelines.picking.information`.
 """
 
 from __future__ import annotations
@@ -13,15 +14,17 @@ import math
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from pipelines.picking.config import RoundConfig, log_file_name
 from pipelines.picking.execute import GraspExecutor, new_timings
+from pipelines.picking.information import OBSERVED, collision_rule, is_privileged, network_frame, planner_view
 from pipelines.picking.memory import FailedGrasp
-from pipelines.picking.planners import GraspPose, PlanResult, make_planner
+from pipelines.picking.observed_collision import ObservedCollision
+from pipelines.picking.planners import PlanResult, make_planner
 from pipelines.picking.protocol import Failure
+from pipelines.picking.results import Attempt, NoGrasp, RoundResult
 from scenes.camera import Camera, RgbdFrame
 from scenes.noise import apply_depth_noise
 from scenes.scene import CAMERA_NAME, IMAGE_SIZE, TABLE_TOP_Z, Scene, build_scene
@@ -42,89 +45,6 @@ NOISE_STREAM = 7  # the depth noise draws from Generator([seed, NOISE_STREAM])
 OBSERVE_Q = (-math.pi / 2, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4)  # out of view
 
 
-@dataclass
-class Attempt:
-    index: int
-    success: bool
-    reason: Failure | str  # '' on success, else a Failure
-    object: str | None = None  # body name of the object held (or targeted)
-    shape: str | None = None
-    grasp: GraspPose | None = None  # the grasp executed (with the opening actually commanded)
-    candidates_tried: int = 0
-    diagnosis: str = ""  # a failed grasp's cause (pipelines.picking.execute.MISS_CAUSES), from the simulator
-    timings: dict = field(default_factory=dict)  # [s] render, inference, ik, plan, sim, total
-
-    def to_dict(self) -> dict:
-        """The JSON form of episodes.jsonl and the logs' /events (the grasp as :meth:`GraspPose.to_dict`)."""
-        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
-        d["reason"] = str(self.reason)
-        d["grasp"] = None if self.grasp is None else self.grasp.to_dict()
-        d["timings"] = dict(self.timings)
-        return d
-
-    def line(self) -> str:
-        res = "success" if self.success else f"failure ({self.reason})"
-        t = self.timings
-        return (
-            f"attempt {self.index}: {res:<22} object={self.object or '-'}"
-            f" shape={self.shape or '-'} tried={self.candidates_tried}"
-            f" t={t.get('total', 0):.2f}s (render {t.get('render', 0):.2f}, infer {t.get('inference', 0):.2f},"
-            f" ik {t.get('ik', 0):.2f}, plan {t.get('plan', 0):.2f}, sim {t.get('sim', 0):.2f})"
-        )
-
-
-@dataclass
-class RoundResult:
-    scene: str
-    planner: str
-    seed: int
-    objects: int
-    attempts: list[Attempt]
-    removed: int
-    stop_reason: str
-    wall_s: float
-    sim_s: float
-    shapes: list[str] = field(default_factory=list)
-    depth_noise: str = "none"  # the sensor noise the planner saw (scenes.noise)
-    ended: list[dict] = field(default_factory=list)  # --place bin: where each object ended (object, shape, xyz, where)
-
-    @property
-    def successes(self) -> int:
-        return sum(a.success for a in self.attempts)
-
-    def to_dict(self) -> dict:
-        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
-        d["attempts"] = [a.to_dict() for a in self.attempts]
-        d["shapes"] = list(self.shapes)
-        d["successes"] = self.successes
-        return d
-
-    def summary_line(self) -> str:
-        n = len(self.attempts)
-        rate = self.successes / n if n else 0.0
-        in_bin = f", {sum(e['where'] == 'bin' for e in self.ended)} in the bin" if self.ended else ""
-        return (
-            f"round seed={self.seed}: {self.successes}/{n} grasps succeeded ({100 * rate:.0f}%),"
-            f" {self.removed}/{self.objects} objects cleared{in_bin}, stop: {self.stop_reason},"
-            f" wall {self.wall_s:.1f}s, sim {self.sim_s:.1f}s"
-        )
-
-
-@dataclass(frozen=True)
-class NoGrasp:
-    """An observation that gave no executable grasp: the round stops."""
-
-    planned: int  # grasps the planner returned
-    rejected: dict[str, int]  # why each was dropped (planner's and feasibility checks' reasons)
-
-    def reason(self) -> str:
-        if not self.planned:
-            why = ", ".join(f"{n} {k}" for k, n in sorted(self.rejected.items()))
-            return f"no grasp left ({why})" if why else "no grasp left"
-        return f"no feasible grasp ({self.planned} candidates: " + ", ".join(
-            f"{n} {k}" for k, n in sorted(self.rejected.items())) + ")"
-
-
 class Round:
     """Executes one round; ``recorder`` (optional) receives frames, steps and attempts for logging."""
 
@@ -142,9 +62,10 @@ class Round:
         self.camera = Camera(self.scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
         self.arm = ArmController(self.scene.model, self.scene.data)
         self.executor = GraspExecutor(self.scene, self.arm, IKSolver(), cfg.speed_fraction, on_step=self._on_step)
-        self.planner = planner if planner is not None else make_planner(cfg.planner, cfg.checkpoint, cfg)
-        if hasattr(self.planner, "bind"):  # a planner that looks ahead in this round's world (sim-oracle)
-            self.planner.bind(self.executor)
+        # the look-ahead ceilings copy this round's world: they get its executor
+        self.planner = planner if planner is not None else make_planner(cfg.planner, cfg.checkpoint, cfg,
+                                                                        executor=self.executor)
+        collision_rule(cfg.collision_check, self.planner)  # a privileged planner takes no observed check
         self.recorder = recorder
         self.viewer = None  # a mujoco.viewer handle, synced while the physics steps
         self.failed: list[FailedGrasp] = []  # this round's failed grasps, not proposed again while nothing moved
@@ -154,6 +75,16 @@ class Round:
     @property
     def ik(self):
         return self.executor.ik
+
+    @property
+    def privileged(self) -> bool:
+        """The planner reads the simulator (a ceiling); else it gets only what a network planner may know."""
+        return is_privileged(self.planner)
+
+    @property
+    def collision_check(self) -> str:
+        """``observed`` or ``simulator``: the check this round's candidates pass (``RoundConfig.collision_check``)."""
+        return collision_rule(self.cfg.collision_check, self.planner)
 
     # -- helpers ---------------------------------------------------------------------------------------
     def _on_step(self, data) -> None:
@@ -215,7 +146,8 @@ class Round:
             self.recorder.objects_ended(ended)
         return RoundResult(cfg.scene, cfg.planner, cfg.seed, len(self.scene.objects), attempts, removed, stop,
                            time.perf_counter() - wall0, float(self.scene.data.time) - sim0,
-                           [o.spec.shape for o in self.scene.objects], cfg.depth_noise, ended)
+                           [o.spec.shape for o in self.scene.objects], cfg.depth_noise, ended,
+                           self.collision_check, self.privileged)
 
     def where_objects_ended(self) -> list[dict]:
         """Each object's final position [m] and place: ``bin``, ``table`` (still on it: not cleared, or dropped
@@ -235,7 +167,10 @@ class Round:
         frame = self.observe()
         t["render"] += time.perf_counter() - t0
         t0 = time.perf_counter()
-        plan: PlanResult = self.planner.plan(frame, self.scene, self.rng)
+        if self.privileged:
+            plan: PlanResult = self.planner.plan(frame, self.scene, self.rng)
+        else:  # the frame (no segmentation) and plain numbers: nothing of the simulator
+            plan = self.planner.plan(network_frame(frame), planner_view(self.arm.q()), self.rng)
         t["inference"] += time.perf_counter() - t0
         candidates = plan.grasps
         if not candidates:
@@ -248,7 +183,8 @@ class Round:
         rejected: dict[str, int] = dict(plan.rejected)
         skip = None if plan.verified else (
             lambda g: any(f.same_grasp(g) and not f.moved(frame) for f in self.failed))
-        found = next(self.executor.motions(candidates, q_obs, t, rejected, skip), None)
+        collides = ObservedCollision(frame).collides if self.collision_check == OBSERVED else None
+        found = next(self.executor.motions(candidates, q_obs, t, rejected, skip, collides=collides), None)
         if found is None:
             return NoGrasp(len(candidates), rejected)
         index_in_plan, chosen = found
@@ -256,11 +192,12 @@ class Round:
         att = Attempt(index, False, "", grasp=chosen.grasp, candidates_tried=tried, timings=t)
         out = self.executor.execute(chosen, t)
         att.reason, att.diagnosis = out.reason, out.diagnosis
+        counted_for, att.attribution = out.attributed()
+        if counted_for is not None:
+            att.object, att.shape = counted_for.body_name, counted_for.spec.shape
         if out.reason == Failure.UNSTABLE:
             t["total"] = time.perf_counter() - t_start
             return att
-        if out.held is not None:
-            att.object, att.shape = out.held.body_name, out.held.spec.shape
         if out.success:
             att.success = True
             if self.cfg.place == "bin":  # judged at the lift, as in the protocol; then carried and released

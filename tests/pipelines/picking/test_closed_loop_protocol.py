@@ -29,8 +29,8 @@ def _full_state(rnd: Round) -> np.ndarray:
 
 
 def test_sim_oracle_leaves_the_real_world_untouched_and_the_real_grasp_does_what_it_foresaw():
-    planner = SimOraclePlanner(network=False)
-    rnd = Round(RoundConfig(scene="clutter", objects=2, planner="oracle", seed=4), planner=planner)
+    rnd = Round(RoundConfig(scene="clutter", objects=2, planner="oracle", seed=4))
+    planner = rnd.planner = SimOraclePlanner(network=False, executor=rnd.executor)  # the round's world, explicitly
     try:
         before = _full_state(rnd)
         removed = [o.removed for o in rnd.scene.objects]
