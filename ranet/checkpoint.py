@@ -19,7 +19,9 @@ from torch import nn
 
 from ranet.data import INPUTS, Normalization
 from ranet.errors import RanetError
+from ranet.jsonio import finite_or_null
 from ranet.model import RanetConfig, build_model
+from ranet.provenance import provenance
 
 WEIGHTS_NAME = "model.safetensors"
 CONFIG_NAME = "config.json"
@@ -73,14 +75,16 @@ def save_checkpoint(out_dir: str | os.PathLike, model: nn.Module, normalization:
     config: RanetConfig = model.config
     tensors = {k: v.detach().to("cpu", torch.float32).contiguous() if v.is_floating_point()
                else v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    training = training or {}
     meta = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "model": config.to_dict(),
-            "normalization": normalization.to_dict(), "training": training or {}}
+            "normalization": normalization.to_dict(), "training": training,
+            "provenance": training.get("provenance") or provenance(precision=training.get("precision"))}
     weights = os.path.join(out_dir, weights_name)
     cfg_path = os.path.join(out_dir, config_name)
     try:  # both files written in full before either replaces the previous checkpoint
         save_file(tensors, weights + ".tmp", metadata={"format": CHECKPOINT_FORMAT})
         with open(cfg_path + ".tmp", "w") as f:
-            json.dump(meta, f, indent=2)
+            json.dump(finite_or_null(meta), f, indent=2, allow_nan=False)
     except (OSError, SafetensorError) as exc:
         for tmp in (weights + ".tmp", cfg_path + ".tmp"):
             with contextlib.suppress(OSError):

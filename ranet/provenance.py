@@ -19,7 +19,9 @@ from ranet.cpu import cpu_capability
 PACKAGES = ("ranet-grasp", "mujoco", "torch", "numpy", "opencv-python-headless", "mink", "ruckig", "mcap",
             "foxglove-sdk", "safetensors", "openvino", "onnxruntime", "onnx", "ray")
 """The distributions whose versions are recorded (those not installed are left out)."""
-PROVENANCE_KEYS = ("commit", "dirty", "versions", "runtime", "precision", "cpu")
+PROVENANCE_KEYS = ("recorded", "commit", "dirty", "versions", "runtime", "precision", "cpu")
+"""``recorded``: False only in the blocks added to files written before results recorded provenance (their
+commit is the file's last commit; versions and CPU are None: they were not recorded)."""
 _ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
@@ -57,5 +59,5 @@ def provenance(runtime: str | None = None, precision: str | None = None) -> dict
     """The provenance block of a result computed now (``runtime`` / ``precision``: of the network, if any)."""
     commit, dirty = project_commit()
     cap = cpu_capability()
-    return {"commit": commit, "dirty": dirty, "versions": versions(), "runtime": runtime, "precision": precision,
+    return {"recorded": True, "commit": commit, "dirty": dirty, "versions": versions(), "runtime": runtime, "precision": precision,
             "cpu": {**cap.as_dict(), "kind": cap.kind, "cores": os.cpu_count()}}

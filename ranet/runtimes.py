@@ -11,8 +11,9 @@ as a CPU tensor, exactly what ``GraspDetector.forward`` returns.
   fp32 (all graph optimisations on).
 - ``openvino``: the same ONNX graph compiled by OpenVINO for the CPU with ``INFERENCE_PRECISION_HINT=f32``
   (OpenVINO would otherwise pick bf16 by itself on CPUs with AMX).
-- ``openvino_bf16``: OpenVINO with ``INFERENCE_PRECISION_HINT=bf16``; only where OpenVINO reports bf16 support
-  for the CPU (``OPTIMIZATION_CAPABILITIES`` holds ``BF16``), else it is not available.
+- ``openvino_bf16``: OpenVINO with ``INFERENCE_PRECISION_HINT=bf16``; only where the CPU has native bf16
+  (:func:`ranet.cpu.native_bf16`, which obeys ``ONEDNN_MAX_CPU_ISA``) and OpenVINO reports bf16 support for it
+  (``OPTIMIZATION_CAPABILITIES`` holds ``BF16``), else it is not available.
 
 ONNX Runtime and OpenVINO are optional (extras ``onnx`` and ``openvino``); :func:`available_runtimes` lists
 the ones that can run here and asking for a missing one raises :class:`RanetError` naming the extra.
@@ -35,6 +36,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from ranet.cpu import native_bf16, resolve_precision
 from ranet.errors import RanetError
 
 RUNTIMES = ("torch_fp32", "torch_bf16", "onnxruntime", "openvino", "openvino_bf16")
@@ -232,9 +234,9 @@ def _missing(name: str) -> str | None:
     for module, what in _NEEDS.get(name, ()):
         if importlib.util.find_spec(module) is None:
             return f"runtime {name!r} needs {what}: pip install -e '.[{_EXTRA[name]}]'"
-    if name == "openvino_bf16" and not openvino_supports_bf16():
-        return ("runtime 'openvino_bf16' needs a CPU on which OpenVINO supports bf16 (OPTIMIZATION_CAPABILITIES "
-                "has no BF16 here); use 'openvino'")
+    if name == "openvino_bf16" and not (native_bf16() and openvino_supports_bf16()):
+        return ("runtime 'openvino_bf16' needs a CPU with native bf16 on which OpenVINO supports bf16 (see "
+                f"ranet.cpu: {resolve_precision('auto')[1]}); use 'openvino'")
     return None
 
 
@@ -267,8 +269,6 @@ def choose_runtime(precision: str = "auto", device: str | torch.device = "cpu") 
     fastest installed runtime of that precision (:data:`FASTEST_FIRST`). ``bf16``: the fastest installed bf16
     runtime, even where bf16 is emulated. ``fp32``: ``torch_fp32``, the reference every runtime is checked
     against. Devices other than the CPU run torch."""
-    from ranet.cpu import resolve_precision
-
     resolved, why = resolve_precision(precision, device)
     if torch.device(device).type != "cpu":
         return RuntimeChoice(f"torch_{resolved}", resolved, why)

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
 import os
 
 from pipelines.errors import PipelineError
+from ranet.jsonio import finite_or_null
 
 REPO_ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
@@ -32,19 +32,6 @@ def require_file(path: str | os.PathLike, what: str) -> str:
     if not os.access(path, os.R_OK):
         raise PipelineError(f"{what} {path!r} is not readable")
     return path
-
-
-def finite_or_null(obj):
-    """``obj`` with every non-finite float (NaN, ±inf), also inside NumPy arrays, replaced by None."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: finite_or_null(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [finite_or_null(v) for v in obj]
-    if hasattr(obj, "tolist") and hasattr(obj, "dtype"):
-        return finite_or_null(obj.tolist())
-    return obj
 
 
 def write_json_atomic(path: str | os.PathLike, obj, indent: int | None = 2) -> str:

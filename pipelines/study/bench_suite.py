@@ -14,13 +14,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipelines.common.files import ensure_writable_dir, write_json_atomic
+from pipelines.common.files import ensure_writable_dir, read_json, write_json_atomic
 from pipelines.study.errors import StudyError
 from ranet.provenance import provenance
 
 GOALS = {"ranet_bf16_ms": ("<=", 17.0), "clutter_round_s": ("<=", 10.0), "ranet_best_ms": ("<=", 4.0),
          "frame_to_grasps_ms": ("<=", 8.0), "best_grasp_agreement": (">=", 0.99),
-         "eval_speedup_2_workers": (">=", 1.9), "ray_speedup_2_workers": (">=", 1.8)}
+         "eval_speedup_2_workers": (">=", 1.9), "ray_speedup_2_workers": (">=", 1.8),
+         "default_runtime_ratio": ("<=", 1.1)}
+KIND_ROWS = (("default runtime", lambda r: f"{r['default_runtime']['name']} ({r['default_runtime']['precision']})"),
+             ("default runtime, network", lambda r: f"{r['default_runtime']['median_ms']:.1f} ms"),
+             ("fastest runtime, network", lambda r: f"{r['ranet_best_runtime']} {r['ranet_best_ms']:.1f} ms"),
+             ("default / fastest", lambda r: f"{r['default_runtime_ratio']:.2f}x"),
+             ("frame to world grasps",
+              lambda r: f"{r['frame_to_grasps_ms']:.1f} ms ({r['frame_to_grasps']['runtime']})"),
+             ("clutter round wall", lambda r: f"{r['clutter_round_s']:.2f} s"))
+"""The figures :func:`format_kinds` tabulates for every CPU kind docs/bench.json has seen."""
 
 
 @dataclass
@@ -156,7 +165,7 @@ def bench_suite(cfg: BenchSuiteConfig, log: Callable[[str], None] | None = None)
     from pipelines.study.bench_ik import BenchIKConfig, bench_ik
     from pipelines.study.runtimes import format_agreement, format_latency, runtime_agreement, runtime_latency
     from ranet.checkpoint import DEFAULT_CHECKPOINT
-    from ranet.runtimes import available_runtimes
+    from ranet.runtimes import available_runtimes, choose_runtime
 
     ckpt = cfg.checkpoint or (DEFAULT_CHECKPOINT if os.path.isfile(DEFAULT_CHECKPOINT) else None)
     if ckpt is None:
@@ -190,6 +199,12 @@ def bench_suite(cfg: BenchSuiteConfig, log: Callable[[str], None] | None = None)
     res["ranet_best_runtime"] = min(res["ranet_ms"], key=res["ranet_ms"].get)
     res["ranet_best_ms"] = res["ranet_ms"][res["ranet_best_runtime"]]
     log(format_latency(rl))
+    choice = choose_runtime()
+    res["default_runtime"] = {"name": choice.name, "precision": choice.precision, "why": choice.why,
+                              "median_ms": res["ranet_ms"][choice.name]}
+    res["default_runtime_ratio"] = res["ranet_ms"][choice.name] / res["ranet_best_ms"]
+    log(f"{choice.line()}: {res['ranet_ms'][choice.name]:.1f} ms, {res['default_runtime_ratio']:.2f}x the fastest "
+        f"({res['ranet_best_runtime']})")
     ftg = res["frame_to_grasps"] = frame_to_grasps_ms(10 if q else 40, ckpt)
     res["frame_to_grasps_ms"] = ftg["median_ms"]
     log(f"frame to world grasps ({ftg['runtime']}): median {ftg['median_ms']:.1f} ms, of which the network "
@@ -219,10 +234,47 @@ def bench_suite(cfg: BenchSuiteConfig, log: Callable[[str], None] | None = None)
         log("ray is not installed (pip install -e '.[cluster]'): ray_speedup_2_workers not measured")
     res["goals"] = {k: {"goal": f"{op} {v}", "met": bool((res[k] <= v) if op == "<=" else (res[k] >= v))}
                     for k, (op, v) in GOALS.items()}
-    res["provenance"] = provenance(res.get("frame_to_grasps", {}).get("runtime"))
+    res["provenance"] = provenance(choice.name, choice.precision)
+    res["cpu_kind"] = res["provenance"]["cpu"]["kind"]
     if cfg.json:
+        res["by_cpu_kind"] = by_cpu_kind(read_json(cfg.json), res)
         write_json_atomic(cfg.json, res)
     return res
+
+
+def by_cpu_kind(previous: dict | None, res: dict) -> dict:
+    """Every CPU kind's last full run: those of ``previous`` (the file being replaced) and this one.
+
+    A file written before runs recorded provenance is filed under ``amx``: every earlier run of the suite was on
+    the AMX machine (its OpenVINO bf16 figures prove native bf16)."""
+    kinds = dict((previous or {}).get("by_cpu_kind") or {})
+    if previous and not previous.get("by_cpu_kind") and "ranet_ms" in previous:
+        old = dict(previous)
+        if "default_runtime" not in old and "openvino_bf16" in old["ranet_ms"]:  # today's rule on native bf16
+            ms = old["ranet_ms"]["openvino_bf16"]
+            old["default_runtime"] = {"name": "openvino_bf16", "precision": "bf16", "median_ms": ms,
+                                      "why": "today's rule on native bf16, applied to this run's figures"}
+            old["default_runtime_ratio"] = ms / old["ranet_best_ms"]
+        kinds[(old.get("provenance") or {}).get("cpu", {}).get("kind", "amx")] = old
+    if not res.get("quick"):
+        kinds[res["cpu_kind"]] = {k: v for k, v in res.items() if k != "by_cpu_kind"}
+    return kinds
+
+
+def format_kinds(kinds: dict) -> str:
+    """A table of :data:`KIND_ROWS`, a column per CPU kind."""
+    names = sorted(kinds)
+    cells = [[label] + [_cell(get, kinds[k]) for k in names] for label, get in KIND_ROWS]
+    head = ["CPU kind"] + names
+    w = [max(len(r[i]) for r in [head, *cells]) for i in range(len(head))]
+    return "\n".join("  ".join(c.ljust(w[i]) for i, c in enumerate(r)) for r in [head, *cells])
+
+
+def _cell(get, r: dict) -> str:
+    try:
+        return get(r)
+    except (KeyError, TypeError):
+        return "not measured"
 
 
 def format_table(r: dict) -> str:
@@ -243,6 +295,8 @@ def format_table(r: dict) -> str:
          f"{r['eval_speedup_2_workers']:.2f}x / {r['eval_speedup_2_workers_with_startup']:.2f}x"),
         ("Ray evaluator speed-up, 2 workers", f"{r['ray_speedup_2_workers']:.2f}x"),
         ("fastest runtime", f"{r['ranet_best_runtime']} {r['ranet_best_ms']:.1f} ms"),
+        ("default runtime", f"{r['default_runtime']['name']} {r['default_runtime']['median_ms']:.1f} ms "
+                            f"({r['default_runtime_ratio']:.2f}x the fastest): {r['default_runtime']['why']}"),
         ("frame to world grasps", f"{r['frame_to_grasps_ms']:.1f} ms ({r['frame_to_grasps']['runtime']})"),
         ("lowest best-grasp agreement over runtimes", f"{100 * r['best_grasp_agreement']:.1f} %"),
     ]
@@ -254,4 +308,6 @@ def format_table(r: dict) -> str:
     lines = [f"{a:<{w}}  {b}" for a, b in rows]
     for k, g in r["goals"].items():
         lines.append(f"goal {k} {g['goal']}: {'met' if g['met'] else 'NOT met'}")
+    if r.get("by_cpu_kind"):
+        lines += ["", "every CPU kind seen (docs/bench.json):", format_kinds(r["by_cpu_kind"])]
     return "\n".join(lines)

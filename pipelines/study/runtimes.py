@@ -9,13 +9,13 @@ forward pass per runtime, all measured side by side in one process with the same
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
-from pipelines.common.timing import median_ms
 from pipelines.study.errors import StudyError
 
 AGREE_PX = 2.0  # best grasps agree when their centres are at most this far apart [px, original image]
@@ -130,8 +130,9 @@ def runtime_agreement(n_scenes: int, checkpoint=None, runtimes: Sequence[str] = 
 
 def runtime_latency(checkpoint=None, runtimes: Sequence[str] = ("torch_fp32", "torch_bf16"), runs: int = 50,
                     warmup: int = 10, num_threads: int | None = None, seed: int = 1) -> dict:
-    """Median and p90 latency [ms] of one forward pass (batch 1, the checkpoint's input size) per runtime,
-    measured one after the other in this process on the same input with the same number of threads."""
+    """Median and p90 latency [ms] of one forward pass (batch 1, the checkpoint's input size) per runtime, in
+    this process on the same input with the same number of threads; the runtimes take turns (one call each per
+    run), so a slower or busier stretch of the machine weighs on all of them alike."""
     if not isinstance(runs, int) or runs < 1 or not isinstance(warmup, int) or warmup < 0:
         raise StudyError(f"runs must be >= 1 and warmup >= 0, got {runs!r}, {warmup!r}")
     names = _check_names(runtimes)
@@ -139,10 +140,17 @@ def runtime_latency(checkpoint=None, runtimes: Sequence[str] = ("torch_fp32", "t
     rts = _runtimes(setup, names, num_threads)
     x = torch.randn(1, setup.model.config.in_channels, setup.size, setup.size,
                     generator=torch.Generator().manual_seed(seed))
-    rows = {}
-    for n, rt in rts.items():
-        med, p90 = median_ms(lambda r=rt: r(x), runs, warmup)
-        rows[n] = {"median_ms": med, "p90_ms": p90, "threads": rt.num_threads}
+    for rt in rts.values():
+        for _ in range(warmup):
+            rt(x)
+    times: dict[str, list[float]] = {n: [] for n in rts}
+    for _ in range(runs):
+        for n, rt in rts.items():
+            t0 = time.perf_counter()
+            rt(x)
+            times[n].append((time.perf_counter() - t0) * 1e3)
+    rows = {n: {"median_ms": float(np.median(t)), "p90_ms": float(np.percentile(t, 90)),
+                "threads": rts[n].num_threads} for n, t in times.items()}
     return {"size": setup.size, "batch": 1, "runs": runs, "warmup": warmup, "torch": torch.__version__,
             "runtimes": rows}
 
