@@ -8,7 +8,13 @@ the grasp protocol and the simulated grasp trials that label the dataset with th
 from pipelines.picking.config import DEFAULT_PLANNER, RoundConfig, log_file_name
 from pipelines.picking.errors import PickingError
 from pipelines.picking.execute import MISS_CAUSES, GraspExecutor, Motion, Outcome
-from pipelines.picking.information import COLLISION_CHECKS, PlannerView, is_privileged, planner_view
+from pipelines.picking.information import (
+    COLLISION_CHECKS,
+    PlannerView,
+    SimulatorWorld,
+    is_privileged,
+    planner_view,
+)
 from pipelines.picking.memory import FailedGrasp
 from pipelines.picking.observed_collision import ObservedCollision, gripper_boxes
 from pipelines.picking.planners import (
@@ -30,7 +36,8 @@ from pipelines.picking.round import OBSERVE_Q, Attempt, NoGrasp, Round, RoundRes
 from pipelines.picking.sim_oracle import RanetLookaheadPlanner, SimOraclePlanner
 
 __all__ = ["CEILINGS", "COLLISION_CHECKS", "DEFAULT_PLANNER", "MISS_CAUSES", "OBSERVE_Q", "ObservedCollision",
-           "PLANNERS", "PlannerView", "RanetLookaheadPlanner", "gripper_boxes", "is_privileged", "planner_view",
+           "PLANNERS", "PlannerView", "RanetLookaheadPlanner", "SimulatorWorld", "gripper_boxes", "is_privileged",
+           "planner_view",
            "Attempt", "Failure", "GraspPose", "NaivePlanner", "NoGrasp", "OraclePlanner", "PickingError", "PlanMaps",
            "PlanResult", "RanetPlanner", "Round", "RoundConfig", "RoundResult", "SimOraclePlanner", "GraspExecutor",
            "Motion", "Outcome", "FailedGrasp", "check_planner_name", "fill_depth_or_raise", "log_file_name",

@@ -9,8 +9,10 @@ contact can be reached through it. Its candidates are checked for collisions aga
 (``--collision-check simulator``, for comparison with the earlier figures).
 
 A **privileged planner** (class attribute ``privileged = True``: ``oracle``, ``sim-oracle``, ``ranet-lookahead``,
-the :data:`~pipelines.picking.planners.CEILINGS`) is called with the :class:`~scenes.scene.Scene` itself and its
-candidates are checked in the simulator; every table labels its figures as a ceiling.
+the :data:`~pipelines.picking.planners.CEILINGS`) is called with a :class:`SimulatorWorld`: the
+:class:`~scenes.scene.Scene` itself and the round's :class:`~pipelines.picking.execute.GraspExecutor` (whose world
+the look-ahead ceilings copy), passed explicitly at every call; its candidates are checked in the simulator and
+every table labels its figures as a ceiling.
 """
 
 from __future__ import annotations
@@ -28,6 +30,14 @@ from scenes.scene import TABLE_TOP_Z, WORKSPACE_CENTER, WORKSPACE_SIZE
 OBSERVED = "observed"  # the gripper against the depth image's points and the table plane
 SIMULATOR = "simulator"  # MuJoCo's contacts of the arm posed at the grasp (every object, seen or not)
 COLLISION_CHECKS = (OBSERVED, SIMULATOR)
+
+
+@dataclass(frozen=True)
+class SimulatorWorld:
+    """Everything a privileged planner gets besides the frame: the simulated world and the round's executor."""
+
+    scene: object  # scenes.scene.Scene: true object poses, geometry, MjData
+    executor: object  # pipelines.picking.execute.GraspExecutor on that world (GraspExecutor.shadow copies it)
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,8 @@ what it saw (the network's maps) and why candidates were dropped. A planner of y
 What a planner may know (``docs/protocol.md``): a network planner (``privileged = False``, the default of a
 planner of your own) gets the RGB-D frame and a :class:`~pipelines.picking.information.PlannerView` (table
 plane, workspace, the arm's joints), never the simulator; a privileged planner (``privileged = True``: the
-:data:`CEILINGS`) gets the :class:`~scenes.scene.Scene` and its figures are ceilings.
+:data:`CEILINGS`) gets a :class:`~pipelines.picking.information.SimulatorWorld` (the Scene and the round's executor)
+and its figures are ceilings.
 """
 
 from __future__ import annotations
@@ -78,7 +79,7 @@ class OraclePlanner:
     """Grasps from the objects' true poses and surface points (reads the simulator state, not the image)."""
 
     name = "oracle"
-    privileged = True  # reads the Scene: a ceiling
+    privileged = True  # reads the simulator (plan gets a SimulatorWorld): a ceiling
 
     def __init__(self, n_yaw: int = 18, band_m: float = 0.012, max_opening_m: float = MAX_OBJECT_WIDTH_M,
                  per_object: int = 4):
@@ -87,7 +88,8 @@ class OraclePlanner:
         self.max_opening = max_opening_m
         self.per_object = per_object
 
-    def plan(self, frame: RgbdFrame, scene: Scene, rng: np.random.Generator) -> PlanResult:
+    def plan(self, frame: RgbdFrame, world, rng: np.random.Generator) -> PlanResult:
+        scene: Scene = world.scene
         remaining = scene.remaining()
         clouds = {}
         for o in scene.objects:
@@ -388,11 +390,9 @@ def check_planner_name(name: str) -> str:
     raise PickingError(f"unknown planner {name!r}; valid planners: {', '.join(PLANNERS)} (or module:factory)")
 
 
-def make_planner(name: str, checkpoint=None, round_cfg=None, runtime: str | None = None, executor=None):
+def make_planner(name: str, checkpoint=None, round_cfg=None, runtime: str | None = None):
     """The planner called ``name``; ``module:factory`` imports ``factory`` and calls ``factory(round_cfg)``
-    (the round's :class:`~pipelines.picking.RoundConfig`: seed, checkpoint, scene...). ``executor`` (the round's
-    :class:`~pipelines.picking.GraspExecutor`) is the world the look-ahead ceilings copy; without it they can be
-    built (to check a checkpoint) but not run."""
+    (the round's :class:`~pipelines.picking.RoundConfig`: seed, checkpoint, scene...)."""
     check_planner_name(name)
     runtime = runtime if runtime is not None else getattr(round_cfg, "runtime", None)
     if name == "oracle":
@@ -406,11 +406,11 @@ def make_planner(name: str, checkpoint=None, round_cfg=None, runtime: str | None
     if name == "sim-oracle":
         from pipelines.picking.sim_oracle import SimOraclePlanner
 
-        return SimOraclePlanner(checkpoint, runtime=runtime, executor=executor)
+        return SimOraclePlanner(checkpoint, runtime=runtime)
     if name == "ranet-lookahead":
         from pipelines.picking.sim_oracle import RanetLookaheadPlanner
 
-        return RanetLookaheadPlanner(checkpoint, runtime=runtime, executor=executor)
+        return RanetLookaheadPlanner(checkpoint, runtime=runtime)
     module, attr = name.split(":")
     if not all(part.isidentifier() for part in module.split(".")):
         raise PickingError(f"cannot load planner {name!r}: {module!r} is not a module path (package.module)")

@@ -38,6 +38,7 @@ class Attempt:
         t = self.timings
         return (
             f"attempt {self.index}: {res:<22} object={self.object or '-'}"
+            f"{f' ({self.attribution})' if self.attribution not in ('', 'held') else ''}"
             f" shape={self.shape or '-'} tried={self.candidates_tried}"
             f" t={t.get('total', 0):.2f}s (render {t.get('render', 0):.2f}, infer {t.get('inference', 0):.2f},"
             f" ik {t.get('ik', 0):.2f}, plan {t.get('plan', 0):.2f}, sim {t.get('sim', 0):.2f})"

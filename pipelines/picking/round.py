@@ -19,7 +19,14 @@ import numpy as np
 
 from pipelines.picking.config import RoundConfig, log_file_name
 from pipelines.picking.execute import GraspExecutor, new_timings
-from pipelines.picking.information import OBSERVED, collision_rule, is_privileged, network_frame, planner_view
+from pipelines.picking.information import (
+    OBSERVED,
+    SimulatorWorld,
+    collision_rule,
+    is_privileged,
+    network_frame,
+    planner_view,
+)
 from pipelines.picking.memory import FailedGrasp
 from pipelines.picking.observed_collision import ObservedCollision
 from pipelines.picking.planners import PlanResult, make_planner
@@ -62,9 +69,7 @@ class Round:
         self.camera = Camera(self.scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
         self.arm = ArmController(self.scene.model, self.scene.data)
         self.executor = GraspExecutor(self.scene, self.arm, IKSolver(), cfg.speed_fraction, on_step=self._on_step)
-        # the look-ahead ceilings copy this round's world: they get its executor
-        self.planner = planner if planner is not None else make_planner(cfg.planner, cfg.checkpoint, cfg,
-                                                                        executor=self.executor)
+        self.planner = planner if planner is not None else make_planner(cfg.planner, cfg.checkpoint, cfg)
         collision_rule(cfg.collision_check, self.planner)  # a privileged planner takes no observed check
         self.recorder = recorder
         self.viewer = None  # a mujoco.viewer handle, synced while the physics steps
@@ -167,8 +172,8 @@ class Round:
         frame = self.observe()
         t["render"] += time.perf_counter() - t0
         t0 = time.perf_counter()
-        if self.privileged:
-            plan: PlanResult = self.planner.plan(frame, self.scene, self.rng)
+        if self.privileged:  # the world and this round's executor, whose world the look-ahead ceilings copy
+            plan: PlanResult = self.planner.plan(frame, SimulatorWorld(self.scene, self.executor), self.rng)
         else:  # the frame (no segmentation) and plain numbers: nothing of the simulator
             plan = self.planner.plan(network_frame(frame), planner_view(self.arm.q()), self.rng)
         t["inference"] += time.perf_counter() - t0

@@ -10,8 +10,9 @@ needing no full opening first; ``ranet-lookahead`` tries the network's candidate
 round tries them for ``ranet``. So the gap network -> ``ranet-lookahead`` is the network's ranking, and
 ``ranet-lookahead`` -> ``sim-oracle`` its candidates. Both are privileged: they read the simulator.
 
-Both take the round's :class:`~pipelines.picking.execute.GraspExecutor` as ``executor`` (``make_planner(...,
-executor=...)``; the :class:`~pipelines.picking.round.Round` passes its own); without one they cannot plan.
+Both are called with a :class:`~pipelines.picking.information.SimulatorWorld`: the round's Scene and its
+:class:`~pipelines.picking.execute.GraspExecutor`, whose world the look-ahead copies (the
+:class:`~pipelines.picking.round.Round` passes its own at every call, so one planner serves many rounds).
 """
 
 from __future__ import annotations
@@ -19,20 +20,19 @@ from __future__ import annotations
 import numpy as np
 
 from pipelines.picking.errors import PickingError
-from pipelines.picking.information import network_frame, planner_view
+from pipelines.picking.information import SimulatorWorld, network_frame, planner_view
 from pipelines.picking.planners import OraclePlanner, PlanResult, RanetPlanner
 from scenes.camera import RgbdFrame
-from scenes.scene import Scene
 
 LOOKAHEAD_FAILED = "fails in look-ahead"
 
 
-def require_executor(executor):
-    """``executor``, or the error of a look-ahead planner that was given no world to copy."""
-    if executor is None:
+def require_world(world) -> SimulatorWorld:
+    """``world``, or the error of a look-ahead planner that was given no world to copy."""
+    if not isinstance(world, SimulatorWorld):
         raise PickingError("the look-ahead planners run in a round's world: run them inside a Round "
-                           "(or build them with executor=)")
-    return executor
+                           f"(plan needs a SimulatorWorld, got {type(world).__name__})")
+    return world
 
 
 def first_that_lifts(executor, candidates, maps, rejected: dict, prefer_narrow: bool,
@@ -66,21 +66,19 @@ class SimOraclePlanner:
     name = "sim-oracle"
     privileged = True
 
-    def __init__(self, checkpoint=None, max_lookahead: int = 12, network: bool = True, runtime: str | None = None,
-                 executor=None):
+    def __init__(self, checkpoint=None, max_lookahead: int = 12, network: bool = True, runtime: str | None = None):
         self.oracle = OraclePlanner()
         self.network = RanetPlanner(checkpoint, runtime=runtime) if network else None
         self.max_lookahead = max_lookahead  # executed look-aheads per observation, at most
-        self.executor = executor  # the round's GraspExecutor: the world the look-ahead copies
         self.lookaheads = 0  # executed look-aheads so far (all observations)
 
-    def plan(self, frame: RgbdFrame, scene: Scene, rng: np.random.Generator) -> PlanResult:
-        require_executor(self.executor)
-        own = self.oracle.plan(frame, scene, rng)
+    def plan(self, frame: RgbdFrame, world: SimulatorWorld, rng: np.random.Generator) -> PlanResult:
+        executor = require_world(world).executor
+        own = self.oracle.plan(frame, world, rng)
         net = PlanResult([])
         if self.network is not None:  # the network gets what a network planner may know, nothing more
-            net = self.network.plan(network_frame(frame), planner_view(self.executor.arm.q()), rng)
-        plan, n = first_that_lifts(self.executor, own.grasps + net.grasps, net.maps, _merged(own, net), True,
+            net = self.network.plan(network_frame(frame), planner_view(executor.arm.q()), rng)
+        plan, n = first_that_lifts(executor, own.grasps + net.grasps, net.maps, _merged(own, net), True,
                                    self.max_lookahead)
         self.lookaheads += n
         return plan
@@ -92,16 +90,15 @@ class RanetLookaheadPlanner:
     name = "ranet-lookahead"
     privileged = True
 
-    def __init__(self, checkpoint=None, runtime: str | None = None, executor=None, max_lookahead: int | None = None,
+    def __init__(self, checkpoint=None, runtime: str | None = None, max_lookahead: int | None = None,
                  network: RanetPlanner | None = None):
         self.network = network if network is not None else RanetPlanner(checkpoint, runtime=runtime)
         self.max_lookahead = max_lookahead  # executed look-aheads per observation, at most (None: every candidate)
-        self.executor = executor  # the round's GraspExecutor: the world the look-ahead copies
         self.lookaheads = 0  # executed look-aheads so far (all observations)
 
-    def plan(self, frame: RgbdFrame, scene: Scene, rng: np.random.Generator) -> PlanResult:
-        require_executor(self.executor)
-        net = self.network.plan(network_frame(frame), planner_view(self.executor.arm.q()), rng)
-        plan, n = first_that_lifts(self.executor, net.grasps, net.maps, net.rejected, False, self.max_lookahead)
+    def plan(self, frame: RgbdFrame, world: SimulatorWorld, rng: np.random.Generator) -> PlanResult:
+        executor = require_world(world).executor
+        net = self.network.plan(network_frame(frame), planner_view(executor.arm.q()), rng)
+        plan, n = first_that_lifts(executor, net.grasps, net.maps, net.rejected, False, self.max_lookahead)
         self.lookaheads += n
         return plan

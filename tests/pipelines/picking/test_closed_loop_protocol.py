@@ -15,6 +15,7 @@ from pipelines.picking import (
     Round,
     RoundConfig,
     SimOraclePlanner,
+    SimulatorWorld,
 )
 from pipelines.picking.memory import REPEATED
 from scenes import GAUSSIAN_SIGMA_M
@@ -29,13 +30,13 @@ def _full_state(rnd: Round) -> np.ndarray:
 
 
 def test_sim_oracle_leaves_the_real_world_untouched_and_the_real_grasp_does_what_it_foresaw():
-    rnd = Round(RoundConfig(scene="clutter", objects=2, planner="oracle", seed=4))
-    planner = rnd.planner = SimOraclePlanner(network=False, executor=rnd.executor)  # the round's world, explicitly
+    planner = SimOraclePlanner(network=False)
+    rnd = Round(RoundConfig(scene="clutter", objects=2, planner="oracle", seed=4), planner=planner)
     try:
         before = _full_state(rnd)
         removed = [o.removed for o in rnd.scene.objects]
         frame = rnd.observe()
-        plan = planner.plan(frame, rnd.scene, rnd.rng)
+        plan = planner.plan(frame, SimulatorWorld(rnd.scene, rnd.executor), rnd.rng)
         assert planner.lookaheads >= 1 and plan.verified and len(plan.grasps) == 1
         np.testing.assert_array_equal(_full_state(rnd), before)  # bit for bit: the look-ahead ran on a copy
         assert [o.removed for o in rnd.scene.objects] == removed

@@ -22,6 +22,7 @@ from pipelines.picking import (
     PlanResult,
     Round,
     RoundConfig,
+    SimulatorWorld,
     is_privileged,
     make_planner,
 )
@@ -42,6 +43,20 @@ class _Spy:
     def plan(self, frame, world, rng):
         self.seen.append((frame, world))
         return PlanResult([GraspPose(np.array([*self.at_xy, 0.016]), self.yaw, 0.05, 1.0)])
+
+
+class _OracleSpy(OraclePlanner):
+    """A privileged planner of your own: it keeps what it was given."""
+
+    name = "oracle-spy"
+
+    def __init__(self):
+        super().__init__()
+        self.worlds = []
+
+    def plan(self, frame, world, rng):
+        self.worlds.append(world)
+        return super().plan(frame, world, rng)
 
 
 def _reachable(root, limit=10000):
@@ -89,11 +104,14 @@ def test_the_privileged_planners_are_the_ceilings_and_check_in_the_simulator():
         RoundConfig(planner="sim-oracle", collision_check="observed")
     with pytest.raises(PickingError, match="valid: observed, simulator"):
         RoundConfig(collision_check="ground-truth")
-    rnd = Round(RoundConfig(scene="single", planner="oracle", seed=2))
+    spy = _OracleSpy()
+    rnd = Round(RoundConfig(scene="single", planner="oracle", seed=2), planner=spy)
     try:
         res = rnd.run()
     finally:
         rnd.close()
+    [world] = spy.worlds  # the round's own world and executor, passed at the call
+    assert isinstance(world, SimulatorWorld) and world.scene is rnd.scene and world.executor is rnd.executor
     assert res.collision_check == "simulator" and res.ceiling is True and res.attempts[0].success
     assert (res.attempts[0].attribution, res.attempts[0].object) == ("held", "obj0")
 

@@ -5,7 +5,15 @@ import mujoco
 import numpy as np
 import pytest
 
-from pipelines.picking import CEILINGS, PickingError, RanetLookaheadPlanner, Round, RoundConfig, planner_view
+from pipelines.picking import (
+    CEILINGS,
+    PickingError,
+    RanetLookaheadPlanner,
+    Round,
+    RoundConfig,
+    SimulatorWorld,
+    planner_view,
+)
 from pipelines.picking.information import network_frame
 
 
@@ -23,7 +31,7 @@ def _check_one_observation(rnd: Round) -> None:
     planner = rnd.planner
     before, n0 = _state(rnd), planner.lookaheads
     frame = rnd.observe()
-    plan = planner.plan(frame, rnd.scene, rnd.rng)
+    plan = planner.plan(frame, SimulatorWorld(rnd.scene, rnd.executor), rnd.rng)
     np.testing.assert_array_equal(_state(rnd), before)  # bit for bit: the look-ahead ran on copies
     [chosen] = plan.grasps
     assert plan.verified
@@ -39,7 +47,7 @@ def test_ranet_lookahead_executes_the_first_of_the_networks_candidates_that_lift
     rnd = Round(RoundConfig(scene="pile", planner="ranet-lookahead", seed=1))
     try:
         planner = rnd.planner
-        assert isinstance(planner, RanetLookaheadPlanner) and planner.executor is rnd.executor
+        assert isinstance(planner, RanetLookaheadPlanner)
         assert planner.name in CEILINGS and rnd.privileged and rnd.collision_check == "simulator"
         attempts = []
         while rnd.scene.remaining():  # every observation of the round (one of them needs two look-aheads today)
@@ -55,3 +63,12 @@ def test_ranet_lookahead_executes_the_first_of_the_networks_candidates_that_lift
 def test_ranet_lookahead_without_a_round_is_a_clear_error():
     with pytest.raises(PickingError, match="inside a Round"):
         RanetLookaheadPlanner().plan(None, None, None)
+
+
+def test_one_lookahead_planner_serves_every_round_of_a_batch(tmp_path):
+    from pipelines.batch import EvaluateConfig, evaluate
+
+    # evaluate builds a process's planner once and passes it to every round: each call brings its own world
+    s = evaluate(EvaluateConfig(out=str(tmp_path), round=RoundConfig(scene="single", planner="ranet-lookahead",
+                                                                      seed=20), rounds=2, workers=1))
+    assert s["errors"] == 0 and s["attempts"] >= 2 and s["successes"] == s["attempts"]
