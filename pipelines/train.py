@@ -58,6 +58,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--precision", default="auto", help="auto (bf16 autocast where the CPU has native bf16, else "
                    "fp32), bf16 or fp32")
     p.add_argument("--depth", default="perfect_depth", help=f"Jacquard depth file: {', '.join(DEPTH_FILES)}")
+    p.add_argument("--negative-weight", type=float, default=4.0,
+                   help="quality-loss weight of the explicit negatives (_negatives.txt: failed trials; 1: weighed "
+                   "like unlabelled pixels)")
     p.add_argument("--no-augment", dest="augment", action="store_false", help="no training augmentation")
     p.add_argument("--size", type=int, default=224, help="network input side [px]")
     p.add_argument("--max-train-images", type=int, default=None)

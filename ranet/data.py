@@ -3,13 +3,16 @@
 Layouts read (the public ones):
 
 - Cornell: ``NN/pcdXXXXr.png`` (RGB), ``NN/pcdXXXXd.tiff`` (depth), ``NN/pcdXXXXcpos.txt`` (positive
-  grasps: four ``x y`` lines per rectangle, the first edge spanning the opening; rectangles with NaNs skipped).
+  grasps: four ``x y`` lines per rectangle, the first edge spanning the opening; rectangles with NaNs skipped),
+  and, if present, ``NN/pcdXXXXcneg.txt`` (negative grasps, the same format).
   Object ids come from an optional ``index.json`` (``{"scenes": {"pcd0100": {"object_ids": [...]}}}``).
 - Jacquard: ``<scene>_<id>_RGB.png`` (or the original ``<id>_<scene>_RGB.png`` inside a ``<scene>/``
   folder), ``_perfect_depth.tiff`` / ``_stereo_depth.tiff`` (metres), ``_mask.png``, ``_grasps.txt`` with
   ``x;y;θ;opening;jaw`` lines (θ in degrees, measured from +x towards +y of the image, i.e. clockwise on the
   screen because y points down). The object id of a scene is its name unless the folder root has an
-  ``index.json`` ``{"scenes": {"<scene>": {"object_ids": [...]}}}``.
+  ``index.json`` ``{"scenes": {"<scene>": {"object_ids": [...]}}}``. Our extra file: ``_negatives.txt``, in the
+  format of ``_grasps.txt``, holds the grasps whose trials failed (:attr:`Sample.negatives`); a dataset
+  without it reads as before (no negatives), and the rectangle metric scores positives only.
 
 Image angle convention: see :mod:`ranet.grasp` (counter-clockwise on screen, (-π/2, π/2]); Jacquard's θ is
 converted by :func:`jacquard_angle_to_image`.
@@ -44,6 +47,7 @@ from ranet.grasp import Grasp2D, wrap_angle
 FORMATS = ("jacquard", "cornell")
 SPLITS = ("image", "object", "family", "all")
 INPUTS = {"d": 1, "rgb": 3, "rgbd": 4}
+NEGATIVES_SUFFIX = "_negatives.txt"  # Jacquard layout: the failed trials of an image (our extra file)
 DEPTH_FILES = ("perfect_depth", "stereo_depth")
 MIN_SIZE, MAX_SIZE = 8, 4096  # network input side [px]: the encoder halves it three times
 
@@ -100,6 +104,7 @@ class Sample:
     depth: np.ndarray  # (H, W) float32 metres, holes filled
     grasps: list[Grasp2D]
     object_ids: tuple[str, ...] = ()
+    negatives: list[Grasp2D] = field(default_factory=list)  # grasps whose trials failed (explicit negatives)
 
 
 @dataclass(frozen=True)
@@ -252,9 +257,15 @@ class GraspDataset:
     def read_grasps(self, path: str) -> list[Grasp2D]:
         raise NotImplementedError
 
+    def negatives_path(self, grasp_path: str) -> str:
+        """The file of a label file's explicit negatives (it may not exist)."""
+        raise NotImplementedError
+
     def load(self, entry: Entry) -> Sample:
+        neg = self.negatives_path(entry.grasp_path)
         return Sample(entry.name, read_rgb(entry.rgb_path), read_depth(entry.depth_path),
-                      self.read_grasps(entry.grasp_path), entry.object_ids)
+                      self.read_grasps(entry.grasp_path), entry.object_ids,
+                      self.read_grasps(neg) if os.path.isfile(neg) else [])
 
 
 class CornellDataset(GraspDataset):
@@ -274,6 +285,9 @@ class CornellDataset(GraspDataset):
 
     def read_grasps(self, path: str) -> list[Grasp2D]:
         return read_cornell_grasps(path)
+
+    def negatives_path(self, grasp_path: str) -> str:
+        return grasp_path[: -len("cpos.txt")] + "cneg.txt"
 
 
 def _jacquard_scene(path: Path) -> tuple[str, str]:
@@ -316,6 +330,9 @@ class JacquardDataset(GraspDataset):
 
     def read_grasps(self, path: str) -> list[Grasp2D]:
         return read_jacquard_grasps(path)
+
+    def negatives_path(self, grasp_path: str) -> str:
+        return grasp_path[: -len("_grasps.txt")] + NEGATIVES_SUFFIX
 
 
 def open_dataset(root: str | os.PathLike, format: str, depth: str = "perfect_depth") -> GraspDataset:
@@ -485,6 +502,7 @@ class Prepared:
     transform: np.ndarray  # 3×3, original pixels → network input
     name: str = ""
     extra: dict = field(default_factory=dict)
+    negatives: list[Grasp2D] = field(default_factory=list)  # in network-input pixels
 
 
 def prepare(sample: Sample, norm: Normalization, rng: np.random.Generator | None = None,
@@ -495,7 +513,10 @@ def prepare(sample: Sample, norm: Normalization, rng: np.random.Generator | None
     if rng is not None and aug is not None and aug.enabled:
         m = augmentation_transform(norm.size, rng, aug) @ m
     rgb, depth = warp(sample.rgb, sample.depth, m, norm.size)
-    grasps = [transform_grasp(g, m) for g in sample.grasps]
-    grasps = [g for g in grasps if 0 <= g.center[0] < norm.size and 0 <= g.center[1] < norm.size]
-    return Prepared(normalize(rgb, depth, norm), grasps, m, sample.name)
+    def inside(gs):
+        gs = [transform_grasp(g, m) for g in gs]
+        return [g for g in gs if 0 <= g.center[0] < norm.size and 0 <= g.center[1] < norm.size]
+
+    return Prepared(normalize(rgb, depth, norm), inside(sample.grasps), m, sample.name,
+                    negatives=inside(sample.negatives))
 

@@ -52,6 +52,27 @@ def make_targets(grasps: Sequence[Grasp2D], shape: tuple[int, int],
     return out
 
 
+def _footprint(grasps: Sequence[Grasp2D], shape: tuple[int, int], center_fraction: float) -> np.ndarray:
+    """(H, W) bool: the pixels :func:`make_targets` labels for ``grasps``."""
+    out = np.zeros(shape, dtype=np.uint8)
+    for g in grasps:
+        small = Grasp2D(g.center, g.angle, max(g.width_px * center_fraction, 1.0), max(g.jaw_px, 1.0))
+        cv2.fillPoly(out, [np.round(small.rectangle()).astype(np.int32)], color=1)
+    return out.astype(bool)
+
+
+def quality_weights(grasps: Sequence[Grasp2D], negatives: Sequence[Grasp2D], shape: tuple[int, int],
+                    negative_weight: float, center_fraction: float = CENTER_FRACTION) -> np.ndarray:
+    """(H, W) float32 weights of the quality loss: ``negative_weight`` in the footprint of a failed trial
+    (where the quality target is 0, as on any unlabelled pixel) unless a successful grasp labels the same pixel
+    (the quality map is the best grasp's at a pixel: one that holds wins), 1 elsewhere."""
+    w = np.ones(shape, dtype=np.float32)
+    if negatives:
+        neg = _footprint(negatives, shape, center_fraction) & ~_footprint(grasps, shape, center_fraction)
+        w[neg] = negative_weight
+    return w
+
+
 def angle_from_maps(cos2: np.ndarray, sin2: np.ndarray) -> np.ndarray:
     """Grasp angle [rad] in (-π/2, π/2] from cos 2θ and sin 2θ maps."""
     ang = 0.5 * np.arctan2(sin2, cos2)

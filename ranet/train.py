@@ -47,7 +47,7 @@ from ranet.grasp import grasp_match
 from ranet.model import ARCHS, MAX_BASE_WIDTH, RanetConfig, build_model
 from ranet.postprocess import PostprocessConfig, detect_grasps
 from ranet.provenance import provenance
-from ranet.targets import make_targets
+from ranet.targets import make_targets, quality_weights
 
 PRECISIONS = PRECISION_CHOICES
 
@@ -82,6 +82,7 @@ class TrainConfig:
     ca: bool = True
     seed: int = 0
     precision: str = "auto"  # bf16 autocast where the CPU has native bf16 (ranet.cpu), else fp32; or force one
+    negative_weight: float = 4.0  # quality-loss weight of explicit negatives (failed trials); 1: as unlabelled
     resume: bool = False  # continue from out/last.safetensors
     depth: str = "perfect_depth"  # Jacquard depth file: "perfect_depth" or "stereo_depth"
     test_fraction: float = 0.2
@@ -102,6 +103,8 @@ class TrainConfig:
         if self.batch_size > 1 and self.batch_size % 2:
             raise RanetError(f"batch size must be 1 or even, got {self.batch_size} (odd mini-batches of 3 or more "
                              "crash oneDNN's AVX-512 1x1 backward convolution: see ranet.train.epoch_batches)")
+        if not (math.isfinite(self.negative_weight) and self.negative_weight >= 0):
+            raise RanetError(f"negative weight must be a finite number >= 0, got {self.negative_weight}")
         if not self.lr > 0:
             raise RanetError(f"learning rate must be > 0, got {self.lr}")
         if self.lr_schedule not in LR_SCHEDULES:
@@ -117,19 +120,35 @@ class TrainConfig:
 
 
 def _batch(samples: list[Sample], norm: Normalization, rng: np.random.Generator | None,
-           aug: Augmentation | None) -> tuple[torch.Tensor, torch.Tensor, list]:
-    xs, ys, gts = [], [], []
+           aug: Augmentation | None, negative_weight: float = 1.0
+           ) -> tuple[torch.Tensor, torch.Tensor, list, torch.Tensor | None]:
+    """Inputs, targets, ground-truth grasps and the quality-loss weights (None: no explicit negatives in the
+    batch, every pixel weighs 1)."""
+    xs, ys, gts, ws = [], [], [], []
+    shape = (norm.size, norm.size)
     for s in samples:
         p = prepare(s, norm, rng, aug)
         xs.append(p.x)
-        ys.append(make_targets(p.grasps, (norm.size, norm.size)))
+        ys.append(make_targets(p.grasps, shape))
         gts.append(p.grasps)
-    return torch.from_numpy(np.stack(xs)), torch.from_numpy(np.stack(ys)), gts
+        ws.append(quality_weights(p.grasps, p.negatives, shape, negative_weight) if p.negatives else None)
+    weights = None
+    if negative_weight != 1.0 and any(w is not None for w in ws):
+        weights = torch.from_numpy(np.stack([np.ones(shape, np.float32) if w is None else w for w in ws]))[:, None]
+    return torch.from_numpy(np.stack(xs)), torch.from_numpy(np.stack(ys)), gts, weights
 
 
-def grasp_loss(pred, target: torch.Tensor) -> torch.Tensor:
-    """Sum over the four maps of the mean smooth-L1 (Huber) loss."""
-    return sum(F.smooth_l1_loss(p.float(), target[:, i:i + 1]) for i, p in enumerate(pred))
+def grasp_loss(pred, target: torch.Tensor, quality_weight: torch.Tensor | None = None) -> torch.Tensor:
+    """Sum over the four maps of the mean smooth-L1 (Huber) loss; ``quality_weight`` (B, 1, H, W) weighs the
+    quality map's pixels (explicit negatives), normalised by the pixel count so that weights of 1 are the
+    unweighted loss."""
+    losses = []
+    for i, p in enumerate(pred):
+        if i == 0 and quality_weight is not None:
+            losses.append((F.smooth_l1_loss(p.float(), target[:, :1], reduction="none") * quality_weight).mean())
+        else:
+            losses.append(F.smooth_l1_loss(p.float(), target[:, i:i + 1]))
+    return sum(losses)
 
 
 @torch.no_grad()
@@ -143,7 +162,7 @@ def evaluate(model: torch.nn.Module, samples: list[Sample], norm: Normalization,
     model.eval()
     correct = 0
     for i in range(0, len(samples), batch_size):
-        x, _, gts = _batch(samples[i:i + batch_size], norm, None, None)
+        x, _, gts, _ = _batch(samples[i:i + batch_size], norm, None, None)
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
             out = model(x.contiguous(memory_format=torch.channels_last) if precision == "bf16" else x)
         maps = torch.cat([t.float() for t in out], dim=1).numpy()
@@ -247,11 +266,11 @@ def train(cfg: TrainConfig) -> dict:
         total, n = 0.0, 0
         bar = tqdm(batches, desc=f"epoch {epoch}/{cfg.epochs}", disable=not cfg.progress, leave=False)
         for idx in bar:
-            x, y, _ = _batch([train_samples[i] for i in idx], norm, rng, aug)
+            x, y, _, qw = _batch([train_samples[i] for i in idx], norm, rng, aug, cfg.negative_weight)
             x = x.contiguous(memory_format=torch.channels_last)
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
                 pred = model(x)
-            loss = grasp_loss(pred, y)
+            loss = grasp_loss(pred, y, qw)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()

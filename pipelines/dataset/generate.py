@@ -141,7 +141,7 @@ def label_scene(cfg: DatasetConfig, index: int) -> dict:
     import cv2
 
     from pipelines.picking.trials import GraspTrials, build_trial_scene, jitter, render_observation, sample_candidates
-    from ranet.data import image_angle_to_jacquard
+    from ranet.data import NEGATIVES_SUFFIX, image_angle_to_jacquard
 
     t0 = time.process_time()
     rng = np.random.default_rng([cfg.seed, index])
@@ -157,7 +157,9 @@ def label_scene(cfg: DatasetConfig, index: int) -> dict:
     frame = render_observation(scene)
     cands = sample_candidates(frame, scene, rng, n_centres=cfg.centres, n_angles=cfg.angles)
     trials = GraspTrials(scene)
-    kept = [c for c in cands if trials.robust_trial(c, rng)]
+    held = [trials.robust_trial(c, rng) for c in cands]
+    kept = [c for c, ok in zip(cands, held, strict=True) if ok]
+    failed = [c for c, ok in zip(cands, held, strict=True) if not ok]  # explicit negatives
     # Repeatability: re-test a few kept grasps with a new pose jitter (up to 1.5 mm, 3 deg) from another seed.
     rrng = np.random.default_rng([cfg.seed, index, 1])
     retest_ok = 0
@@ -175,14 +177,12 @@ def label_scene(cfg: DatasetConfig, index: int) -> dict:
     _write_image(stem + "_perfect_depth.tiff", frame.depth.astype(np.float32))
     _write_image(stem + "_stereo_depth.tiff", stereo_like_depth(frame.depth, rng))
     _write_image(stem + "_mask.png", mask)
-    lines = [
-        f"{c.u:.2f};{c.v:.2f};{image_angle_to_jacquard(c.angle):.2f};{c.opening_px:.2f};{c.jaw_px:.2f}"
-        for c in kept
-    ]
-    tmp = stem + "_grasps.txt.tmp"
-    with open(tmp, "w") as f:
-        f.write("\n".join(lines) + ("\n" if lines else ""))
-    os.replace(tmp, stem + "_grasps.txt")
+    for suffix, cs in (("_grasps.txt", kept), (NEGATIVES_SUFFIX, failed)):
+        lines = [f"{c.u:.2f};{c.v:.2f};{image_angle_to_jacquard(c.angle):.2f};{c.opening_px:.2f};{c.jaw_px:.2f}"
+                 for c in cs]
+        with open(stem + suffix + ".tmp", "w") as f:
+            f.write("\n".join(lines) + ("\n" if lines else ""))
+        os.replace(stem + suffix + ".tmp", stem + suffix)
     body_to_obj = {o.body_id: f"{name}_{o.body_name}" if cfg.objects_dir is None else o.spec.name
                    for o in scene.objects}
     return {
@@ -196,6 +196,7 @@ def label_scene(cfg: DatasetConfig, index: int) -> dict:
         "angles": cfg.angles,
         "trials": trials.trials - len(sample),
         "grasps": len(kept),
+        "negatives": len(failed),
         "retests": len(sample),
         "retest_successes": int(retest_ok),
         "cpu_s": time.process_time() - t0,
@@ -282,6 +283,10 @@ def summarize(scenes: dict, wall_s: float | None, workers: int, new: int) -> dic
     return {
         "scenes": n,
         "grasps_per_scene": sum(i["grasps"] for i in infos) / max(1, n),
+        "negatives_per_scene": sum(i.get("negatives", 0) for i in infos) / max(1, n),
+        # trial labels (positives and explicit negatives) per CPU-second: the cost of labelling
+        "labels_per_cpu_s": sum(i["grasps"] + i.get("negatives", 0) for i in infos) / cpu if cpu else 0.0,
+        "positives_per_cpu_s": sum(i["grasps"] for i in infos) / cpu if cpu else 0.0,
         "trials_per_scene": sum(i["trials"] for i in infos) / max(1, n),
         "scenes_without_grasps": sum(i["grasps"] == 0 and "skipped" not in i for i in infos),
         "scenes_skipped": sum("skipped" in i for i in infos),  # could not be built (objects would not settle)

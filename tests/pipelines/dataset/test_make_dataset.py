@@ -171,3 +171,18 @@ def test_a_scene_that_cannot_be_built_is_skipped_and_the_dataset_goes_on(tmp_pat
     index = json.loads((tmp_path / "d" / "index.json").read_text())["scenes"]
     assert "could not settle" in index["s000001"]["skipped"] and report["scenes_skipped"] == 1
     assert len(open_dataset(tmp_path / "d", "jacquard")) == 2  # no files for the skipped scene
+
+
+def test_failed_trials_are_written_as_explicit_negatives(small_dataset):
+    out, report = small_dataset
+    index = json.loads((out / "index.json").read_text())["scenes"]
+    ds = open_dataset(out, "jacquard")
+    total = 0
+    for e in ds.entries:
+        s = ds.load(e)
+        info = index[e.name.rsplit("_", 1)[0]]
+        assert len(s.negatives) == info["negatives"] and len(s.grasps) == info["grasps"]
+        assert info["grasps"] + info["negatives"] == info["candidates"]  # every candidate tried is a label
+        total += info["negatives"]
+    assert total > 0 and report["negatives_per_scene"] == pytest.approx(total / 3)
+    assert report["labels_per_cpu_s"] > report["positives_per_cpu_s"] > 0
