@@ -59,5 +59,5 @@ def provenance(runtime: str | None = None, precision: str | None = None) -> dict
     """The provenance block of a result computed now (``runtime`` / ``precision``: of the network, if any)."""
     commit, dirty = project_commit()
     cap = cpu_capability()
-    return {"recorded": True, "commit": commit, "dirty": dirty, "versions": versions(), "runtime": runtime, "precision": precision,
-            "cpu": {**cap.as_dict(), "kind": cap.kind, "cores": os.cpu_count()}}
+    return {"recorded": True, "commit": commit, "dirty": dirty, "versions": versions(), "runtime": runtime,
+            "precision": precision, "cpu": {**cap.as_dict(), "kind": cap.kind, "cores": os.cpu_count()}}
