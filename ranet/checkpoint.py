@@ -39,6 +39,22 @@ class Checkpoint:
     weights_path: str = ""
 
 
+def checkpoint_sha256(path: str | os.PathLike | None) -> str:
+    """sha256 (hex) of a checkpoint's weights file (run folder, ``.safetensors`` or None: the default): what ties
+    a result to the exact weights that produced it."""
+    import hashlib
+
+    weights, _ = resolve_paths(path)
+    h = hashlib.sha256()
+    try:
+        with open(weights, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
+    except OSError as exc:
+        raise RanetError(f"cannot read checkpoint {weights!r}: {exc.strerror}") from None
+    return h.hexdigest()
+
+
 def resolve_paths(path: str | os.PathLike | None) -> tuple[str, str]:
     """(weights, config) paths for a run folder, a ``.safetensors`` file or ``None`` (the default)."""
     if path is None:

@@ -25,6 +25,7 @@ from pipelines.batch.stats import summarize
 from pipelines.common.files import ensure_writable_dir, folder_lock, write_json_atomic
 from pipelines.common.flags import flag
 from pipelines.picking import RoundConfig, log_file_name, make_planner
+from ranet.checkpoint import checkpoint_sha256
 from ranet.provenance import provenance
 from scenes.objects import load_mesh_objects
 
@@ -113,6 +114,8 @@ def _evaluate(cfg: EvaluateConfig, out: str, on_round, warn, on_start) -> dict:
     summary = summarize(cfg, select_episodes(episodes, cfg.seeds), time.perf_counter() - t0, resumed=len(done))
     choice = cfg.round.inference_choice()
     summary["provenance"] = provenance(choice and choice.name, choice and choice.precision)
+    if choice is not None:  # the network's exact weights
+        summary["checkpoint_sha256"] = checkpoint_sha256(cfg.round.checkpoint)
     write_json_atomic(os.path.join(out, SUMMARY_FILE), summary)
     plot_success(summary, os.path.join(out, PLOT_FILE))
     return summary

@@ -10,6 +10,7 @@ import numpy as np
 
 from pipelines.common.files import ensure_writable_dir, relative_path, require_file, write_json_atomic
 from pipelines.study.errors import StudyError
+from ranet.checkpoint import checkpoint_sha256
 from ranet.data import DEPTH_FILES, FORMATS, SPLITS, open_dataset, read_depth, read_rgb, split_entries
 from ranet.detector import PRECISIONS, GraspDetector
 from ranet.grasp import grasp_match
@@ -66,7 +67,8 @@ def score(cfg: DetectConfig) -> dict:
               "depth": cfg.depth, "precision": detector.precision,
               "runtime": detector.runtime.name, "checkpoint": detector_path(cfg.checkpoint),
               "seconds": round(time.perf_counter() - t0, 2), "per_image": per_image,
-              "provenance": provenance(detector.runtime.name, detector.precision)}
+              "provenance": provenance(detector.runtime.name, detector.precision),
+              "checkpoint_sha256": checkpoint_sha256(cfg.checkpoint)}
     if cfg.json:
         ensure_writable_dir(os.path.dirname(os.path.abspath(cfg.json)))
         write_json_atomic(cfg.json, result)
