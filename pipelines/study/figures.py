@@ -1,0 +1,194 @@
+"""The README's measured tables, written from the committed JSON: figures are generated, never copied.
+
+A table lives in the README between ``<!-- figures:NAME -->`` and ``<!-- /figures:NAME -->``; :data:`BLOCKS`
+maps each name to the function that writes it from its source files. ``python -m pipelines.figures`` rewrites
+every block; ``--check`` (and ``tests/test_readme_figures.py``) fails when a block differs from its sources.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from collections.abc import Callable
+
+from pipelines.study.errors import StudyError
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+HONEST_RUNS = "docs/honest/runs"
+BENCH = "docs/bench.json"
+_BLOCK = re.compile(r"(<!-- figures:(?P<name>[a-z0-9-]+) -->\n)(?P<body>.*?)(<!-- /figures:(?P=name) -->)", re.S)
+
+
+def _load(root: str, rel: str) -> dict:
+    path = os.path.join(root, rel)
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (OSError, ValueError) as exc:
+        raise StudyError(f"cannot read {rel!r} for the README's figures: {exc}") from None
+
+
+def _pct(rate, ci=None) -> str:
+    if rate is None:
+        return "–"
+    s = f"{100 * rate:.1f}"
+    return s + (f" [{100 * ci[0]:.1f}, {100 * ci[1]:.1f}]" if ci else "")
+
+
+def cpu_kinds(root: str) -> str:
+    """Inference on every CPU kind docs/bench.json has seen: the default runtime against the fastest."""
+    kinds = _load(root, BENCH).get("by_cpu_kind") or {}
+    rows = ["| CPU kind (`ranet.cpu`) | default runtime (precision) | network, default | fastest installed | default / "
+            "fastest | frame to world grasps | every runtime's network median |",
+            "|---|---|---|---|---|---|---|"]
+    for kind in sorted(kinds):
+        r = kinds[kind]
+        d = r.get("default_runtime") or {}
+        every = ", ".join(f"{n} {ms:.1f}" for n, ms in sorted(r["ranet_ms"].items(), key=lambda kv: kv[1]))
+        rows.append(f"| {kind} | {d.get('name', '–')} ({d.get('precision', '–')}) | {d.get('median_ms', 0):.1f} ms | "
+                    f"{r['ranet_best_runtime']} {r['ranet_best_ms']:.1f} ms | {r.get('default_runtime_ratio', 0):.2f}x"
+                    f" | {r['frame_to_grasps_ms']:.1f} ms ({r['frame_to_grasps']['runtime']}) | {every} ms |")
+    return "\n".join(rows) + "\n"
+
+
+def _suite_rows(r: dict) -> list[tuple[str, str, str]]:
+    """(figure, measured, goal) rows of one full run of the benchmark suite."""
+    goals = r.get("goals", {})
+
+    def goal(key):
+        g = goals.get(key)
+        return "—" if g is None else f"{g['goal']}: {'met' if g['met'] else '**not met**'}"
+
+    ftg, ag = r["frame_to_grasps"], r["agreement"]
+    every = " / ".join(f"{n} {ms:.1f}" for n, ms in r["ranet_ms"].items())
+    return [
+        ("RANET-RGBD torch fp32 median / p90", f"{r['ranet_fp32_ms']:.1f} / {r['ranet_fp32_p90_ms']:.1f} ms", "—"),
+        ("RANET-RGBD torch bf16 channels-last median / p90",
+         f"{r['ranet_bf16_ms']:.1f} / {r['ranet_bf16_p90_ms']:.1f} ms", goal("ranet_bf16_ms")),
+        ("GR-ConvNet-like / GG-CNN2-like torch bf16", f"{r['grconvnet_bf16_ms']:.1f} / {r['ggcnn2_bf16_ms']:.1f} ms",
+         "—"),
+        ("every installed runtime, network median (taken in turns)", every + " ms", "—"),
+        ("fastest runtime", f"{r['ranet_best_runtime']} {r['ranet_best_ms']:.1f} ms", goal("ranet_best_ms")),
+        ("frame to world grasps (the loop's planner, best of 3 per frame)",
+         f"{ftg['median_ms']:.1f} ms ({ftg['runtime']}), network {ftg['network_median_ms']:.1f} ms",
+         goal("frame_to_grasps_ms")),
+        ("best grasp of every runtime = torch fp32's (lowest; 2 px / 10°)",
+         f"{100 * r['best_grasp_agreement']:.1f} % of {ag['scenes']} scenes", goal("best_grasp_agreement")),
+        ("RANET GFLOP per pass; bf16 matmul peak in the same run; share of it",
+         f"{r['ranet_gflop']:.2f}; {r['peak_gflops']:.0f} GFLOP/s; {100 * r['fraction_of_peak']:.1f} %", "—"),
+        ("IK median / trajectory planning median", f"{r['ik_median_ms']:.2f} / {r['trajectory_median_ms']:.2f} ms",
+         "—"),
+        ("simulation (5-object clutter scene)", f"{r['sim_steps_per_s']:,.0f} steps/s", "—"),
+        ("one clutter round (RANET)", f"{r['clutter_round_s']:.2f} s", goal("clutter_round_s")),
+        ("evaluator, 2 workers over 1 (steady / with start-up)",
+         f"{r['eval_speedup_2_workers']:.2f}x / {r['eval_speedup_2_workers_with_startup']:.2f}x",
+         goal("eval_speedup_2_workers")),
+        ("Ray evaluator, 2 workers over 1 (steady / with start-up)",
+         f"{r['ray_speedup_2_workers']:.2f}x / {r.get('ray_speedup_2_workers_with_startup', 0):.2f}x",
+         goal("ray_speedup_2_workers")),
+    ]
+
+
+def bench_suite(root: str) -> str:
+    """The benchmark suite's last full run on every CPU kind, a column each."""
+    kinds = _load(root, BENCH).get("by_cpu_kind") or {}
+    names = sorted(kinds)
+    per = {k: _suite_rows(kinds[k]) for k in names}
+    rows = ["| figure | " + " | ".join(f"{k}: measured | goal" for k in names) + " |",
+            "|---|" + "---|---|" * len(names)]
+    for i, (label, _, _) in enumerate(per[names[0]] if names else []):
+        rows.append(f"| {label} | " + " | ".join(f"{per[k][i][1]} | {per[k][i][2]}" for k in names) + " |")
+    return "\n".join(rows) + "\n"
+
+
+HONEST_CELLS = (("pile_primitive", "`pile`, primitives"), ("packed_primitive", "`packed`, primitives"),
+                ("single", "`single`, primitives"), ("pile_heldout", "`pile`, held-out household families"),
+                ("packed_heldout", "`packed`, held-out household families"))
+"""The re-measured cells (``docs/honest/measure.sh``) in table order."""
+
+
+SIM_ORACLE = {"pile_primitive": "docs/protocol/summaries/protocol_pile_sim-oracle_none.json",
+              "packed_primitive": "docs/protocol/summaries/protocol_packed_sim-oracle_none.json",
+              "single": "docs/protocol/summaries/simoracle_single_500.json",
+              "pile_heldout": "docs/families/pile_simoracle.json",
+              "packed_heldout": "docs/families/packed_simoracle.json"}
+"""The sim-oracle ceiling of each cell: its committed runs from the same first seed (it reads the simulator by
+definition, so the collision rule does not change it; not re-run)."""
+
+
+def _summary(root: str, name: str) -> dict | None:
+    cell, _, planner = name.rpartition("_")
+    rel = SIM_ORACLE[cell] if planner == "sim-oracle" and cell in SIM_ORACLE else \
+        os.path.join(HONEST_RUNS, name, "summary.json")
+    return _load(root, rel) if os.path.isfile(os.path.join(root, rel)) else None
+
+
+def honest(root: str) -> str:
+    """Every closed-loop cell: the network under the observed collision check, the two ceilings, the gap split
+    into ranking and candidates, and the network under the simulator's check beside them."""
+    head = ("| cell (rounds) | RANET, observed check: GSR % [95 % CI] | DR % | **ceiling** ranet-lookahead GSR / DR"
+            " | **ceiling** sim-oracle GSR / DR | gap: ranking / candidates (DR points) | RANET, simulator check "
+            "(earlier rule): GSR / DR |")
+    rows = [head, "|---|---|---|---|---|---|---|"]
+    for key, label in HONEST_CELLS:
+        s = {p: _summary(root, f"{key}_{p}") for p in ("ranet_observed", "ranet-lookahead", "sim-oracle",
+                                                        "ranet_simulator")}
+        net = s["ranet_observed"]
+        if net is None:
+            rows.append(f"| {label} | not measured | | | | | |")
+            continue
+
+        def both(x):
+            return "–" if x is None else (f"{_pct(x['grasp_success_rate'], x['grasp_success_ci95'])} / "
+                                          f"{_pct(x['declutter_rate'], x['declutter_ci95'])} ({x['rounds']})")
+
+        la, so = s["ranet-lookahead"], s["sim-oracle"]
+        gap = "–"
+        if la is not None and so is not None:
+            gap = (f"{100 * (la['declutter_rate'] - net['declutter_rate']):+.1f} / "
+                   f"{100 * (so['declutter_rate'] - la['declutter_rate']):+.1f}")
+        rows.append(f"| {label} ({net['rounds']}) | {_pct(net['grasp_success_rate'], net['grasp_success_ci95'])} | "
+                    f"{_pct(net['declutter_rate'], net['declutter_ci95'])} | {both(la)} | {both(so)} | {gap} | "
+                    f"{both(s['ranet_simulator'])} |")
+    return "\n".join(rows) + "\n"
+
+
+def per_family(root: str) -> str:
+    """Grasp success per object family on the held-out household families (`pile`, RANET under the observed
+    check): every attempt counts for the object it touched or, for a miss, the object nearest its centre."""
+    cols = (("ranet_observed", "RANET, observed check"), ("ranet_simulator", "RANET, simulator check"),
+            ("ranet-lookahead", "ranet-lookahead (ceiling)"), ("sim-oracle", "sim-oracle (ceiling)"))
+    sums = {k: _summary(root, f"pile_heldout_{k}") for k, _ in cols}
+    shapes = sorted({s for v in sums.values() if v for s in v.get("success_per_shape", {})})
+    rows = ["| family | " + " | ".join(f"{label}: successes / attempts (%)" for _, label in cols) + " |",
+            "|---|" + "---|" * len(cols)]
+    for shape in shapes:
+        cells = []
+        for k, _ in cols:
+            r = (sums[k] or {}).get("success_per_shape", {}).get(shape)
+            cells.append("–" if r is None else f"{r['successes']} / {r['attempts']} ({100 * r['rate']:.0f})")
+        rows.append(f"| {shape} | " + " | ".join(cells) + " |")
+    return "\n".join(rows) + "\n"
+
+
+BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
+                                           "per-family": per_family}
+
+
+def render(text: str, root: str = ROOT) -> str:
+    """``text`` with every figures block rewritten from its sources (unknown block names are an error)."""
+
+    def fill(m: re.Match) -> str:
+        name = m.group("name")
+        if name not in BLOCKS:
+            raise StudyError(f"unknown figures block {name!r}; known: {', '.join(BLOCKS)}")
+        return m.group(1) + BLOCKS[name](root) + m.group(4)
+
+    return _BLOCK.sub(fill, text)
+
+
+def stale_blocks(text: str, root: str = ROOT) -> list[str]:
+    """Names of the blocks of ``text`` whose figures differ from their sources."""
+    return [m.group("name") for m in _BLOCK.finditer(text)
+            if m.group("body") != BLOCKS.get(m.group("name"), lambda _r: None)(root)]
