@@ -166,4 +166,7 @@ def summarize(cfg, episodes: list[dict], wall_s: float, resumed: int = 0) -> dic
     }
     if k > 1:
         summary["blocks"] = per_block
+    from pipelines.batch.calibration import calibration  # (it imports this module)
+
+    summary["quality_calibration"] = calibration(ok)  # does the network's quality rank its executed grasps?
     return summary

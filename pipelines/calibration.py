@@ -1,0 +1,48 @@
+"""How well the network's quality ranks the grasps the loop executed: AUC and reliability diagram per family.
+
+Examples::
+
+    python -m pipelines.calibration docs/honest/runs/pile_heldout_ranet_observed --png reliability.png
+    python -m pipelines.calibration runs/eval/episodes.jsonl --json calibration.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from pipelines._cli import ArgumentParser, run_cli
+from pipelines.batch.calibration import calibration, plot_reliability, read_episodes
+from pipelines.common.files import write_json_atomic
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = ArgumentParser(prog="python -m pipelines.calibration", description=__doc__.split("\n")[0])
+    p.add_argument("episodes", help="an evaluate output folder or its episodes.jsonl")
+    p.add_argument("--png", default=None, help="write the reliability diagram here")
+    p.add_argument("--json", default=None, help="write the figures here")
+    return p
+
+
+def _f(x) -> str:
+    return "–" if x is None else f"{x:.3f}"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    a = build_parser().parse_args(argv)
+    cal = calibration(read_episodes(a.episodes))
+    print(f"{'family':<14} {'attempts':>8} {'success':>8} {'AUC':>6} {'median q ok':>12} {'median q fail':>13}")
+    for name, b in [("all", cal["all"]), *cal["per_family"].items()]:
+        rate = b["successes"] / b["attempts"] if b["attempts"] else 0.0
+        print(f"{name:<14} {b['attempts']:>8} {rate:>8.1%} {_f(b['auc']):>6} {_f(b['median_quality_success']):>12} "
+              f"{_f(b['median_quality_failure']):>13}")
+    if a.png:
+        print(f"reliability diagram: {plot_reliability(cal, a.png, a.episodes)}")
+    if a.json:
+        print(f"figures: {write_json_atomic(a.json, cal)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(run_cli(main))
