@@ -13,6 +13,9 @@ Examples::
     python -m pipelines.make_dataset --out data/sim --scenes 3000 --seed 0 --workers 2
     python -m pipelines.make_dataset --out data/sim_test --scenes 300 --seed 1000 --workers 2
     python -m pipelines.make_dataset --out data/mine --scenes 50 --objects-dir my_meshes/ --object-scale 0.001
+    # on-policy mining: the network's own candidates, then the states the loop goes through (lifted object out)
+    python -m pipelines.make_dataset --out data/mined --scenes 500 --scene-types pile,packed,clutter \
+        --objects-per-scene 1-8 --families seen --checkpoint ranet/weights --states 4 --workers 2
     python -m pipelines.make_dataset --out data/piles --scenes 2000 --objects-per-scene 1-8 \
         --scene-types clutter,pile,packed --families seen --workers 2
 
@@ -56,6 +59,12 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--no-randomize", action="store_true", help="disable domain randomisation")
     p.add_argument("--centres", type=int, default=4, help="candidate centres per object")
     p.add_argument("--angles", type=int, default=4, help="candidate angles per centre")
+    p.add_argument("--states", type=int, default=1,
+                   help="states labelled per scene: after each, the object the loop would lift is taken out")
+    p.add_argument("--checkpoint", default=None,
+                   help="on-policy mining: trial this network's top candidates in every state (run folder or "
+                   ".safetensors)")
+    p.add_argument("--mine-top", type=int, default=8, help="network candidates trialled per state")
     return p
 
 
@@ -64,13 +73,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     cfg = DatasetConfig(out=a.out, scenes=a.scenes, seed=a.seed, objects_per_scene=a.objects_per_scene[1],
                         min_objects=a.objects_per_scene[0], scene_types=a.scene_types, families=a.families,
                         workers=a.workers, objects_dir=a.objects_dir, object_scale=a.object_scale,
-                        randomize=not a.no_randomize, centres=a.centres, angles=a.angles)
+                        randomize=not a.no_randomize, centres=a.centres, angles=a.angles, states=a.states,
+                        checkpoint=a.checkpoint, mine_top=a.mine_top)
     with Progress("scenes", unit="scene") as bar:
         r = make_dataset(cfg, on_scene=lambda info, done: bar.advance(done, grasps=info["grasps"]),
                          on_start=bar.on_start)
     rate = r["retest_success_rate"]
-    print(f"{r['scenes']} scenes in {a.out}: {r['grasps_per_scene']:.1f} grasps/scene from "
-          f"{r['trials_per_scene']:.1f} trials/scene, {r['scenes_per_s_per_core']:.2f} scenes/s/core, "
+    print(f"{r['scenes']} scenes in {a.out}: {r['grasps_per_scene']:.1f} grasps and "
+          f"{r['negatives_per_scene']:.1f} negatives/scene from {r['trials_per_scene']:.1f} trials/scene, "
+          f"{r['labels_per_cpu_s']:.1f} labels per CPU-second, {r['scenes_per_s_per_core']:.2f} scenes/s/core, "
           f"re-test success {'n/a' if rate is None else f'{100 * rate:.1f}%'}")
     return 0
 

@@ -43,6 +43,9 @@ class DatasetConfig:
     angles: int = 4  # candidate angles per centre
     retests: int = 2  # kept grasps per scene re-tested with a pose jitter from another seed
     randomize: bool = True  # domain randomisation
+    states: int = 1  # states labelled per scene: after each, the object the loop would lift is taken out
+    checkpoint: str | None = None  # on-policy mining: trial this network's top candidates first in every state
+    mine_top: int = 8  # network candidates trialled per state (with checkpoint)
 
     def __post_init__(self):
         if self.scenes < 1:
@@ -68,6 +71,14 @@ class DatasetConfig:
             raise DatasetError(f"--centres and --angles must be >= 1, got {self.centres}, {self.angles}")
         if self.objects_dir is not None and not os.path.isdir(self.objects_dir):
             raise DatasetError(f"objects dir {self.objects_dir!r} does not exist")
+        if self.states < 1 or self.mine_top < 1:
+            raise DatasetError(f"--states and --mine-top must be >= 1, got {self.states}, {self.mine_top}")
+        if self.checkpoint is not None:
+            from ranet.checkpoint import resolve_paths
+
+            for path in resolve_paths(self.checkpoint):
+                if not os.path.isfile(path):
+                    raise DatasetError(f"checkpoint file {path!r} does not exist")
 
 
     @property
@@ -137,11 +148,12 @@ def _write_image(path: str, img) -> None:
 
 
 def label_scene(cfg: DatasetConfig, index: int) -> dict:
-    """Build, render, trial and write one scene; returns its index entry."""
-    import cv2
-
-    from pipelines.picking.trials import GraspTrials, build_trial_scene, jitter, render_observation, sample_candidates
-    from ranet.data import NEGATIVES_SUFFIX, image_angle_to_jacquard
+    """Build one scene, then label up to ``cfg.states`` of its states (each an image ``<scene>_<k>``): render,
+    trial the candidates (the network's top ones when ``cfg.checkpoint`` is set, then the sampler's), write
+    the image with its positives and negatives, and go on as the loop would: the object of the first candidate
+    that held (the network's first) is taken out, the heap settles, and the next state is labelled. Returns
+    the scene's index entry (totals over its states, and each state in ``states``)."""
+    from pipelines.picking.trials import GraspTrials, build_trial_scene
 
     t0 = time.process_time()
     rng = np.random.default_rng([cfg.seed, index])
@@ -154,25 +166,82 @@ def label_scene(cfg: DatasetConfig, index: int) -> dict:
         return {"scene": scene_name(index), "layout": kind, "skipped": str(exc), "object_ids": [], "shapes": [],
                 "grasp_objects": [], "candidates": 0, "centres": cfg.centres, "angles": cfg.angles, "trials": 0,
                 "grasps": 0, "retests": 0, "retest_successes": 0, "cpu_s": time.process_time() - t0}
+    name = scene_name(index)
+    body_to_obj = {o.body_id: f"{name}_{o.body_name}" if cfg.objects_dir is None else o.spec.name
+                   for o in scene.objects}
+    planner = _mining_planner(cfg.checkpoint) if cfg.checkpoint else None
+    states = []
+    for k in range(cfg.states):
+        trials = GraspTrials(scene)
+        st = _label_state(cfg, scene, trials, rng, np.random.default_rng([cfg.seed, index, 1] + ([k] if k else [])),
+                          os.path.join(cfg.out, f"{name}_{k}"), planner)
+        st["grasp_objects"] = [body_to_obj[b] for b in st.pop("kept_bodies")]
+        lift = st.pop("lift")
+        states.append(st)
+        trials.reset()  # back to the state the trials started from
+        if k + 1 == cfg.states or lift is None:
+            break
+        scene.park(scene.object_by_body(lift))  # the loop's removal of the lifted object
+        for _ in range(int(round(SETTLE_AFTER_PICK_S / scene.model.opt.timestep))):
+            _step(scene)
+        if not scene.remaining():
+            break
+    entry = {"scene": name, "layout": scene.name, "object_ids": [body_to_obj[o.body_id] for o in scene.objects],
+             "shapes": [o.spec.shape for o in scene.objects], "centres": cfg.centres, "angles": cfg.angles,
+             "grasp_objects": [o for st in states for o in st["grasp_objects"]]}
+    for key in ("candidates", "network_candidates", "trials", "grasps", "negatives", "retests", "retest_successes"):
+        entry[key] = sum(st[key] for st in states)
+    if cfg.states > 1 or cfg.checkpoint:
+        entry["states"] = states
+    entry["cpu_s"] = time.process_time() - t0
+    return entry
+
+
+SETTLE_AFTER_PICK_S = 0.5  # [s] of physics after an object is taken out, before the next state is labelled
+
+
+def _step(scene) -> None:
+    import mujoco
+
+    mujoco.mj_step(scene.model, scene.data)
+
+
+def _mining_planner(checkpoint: str):
+    """The network planner whose candidates are trialled (one per process, loaded once)."""
+    global _PLANNER
+    if _PLANNER is None or _PLANNER[0] != checkpoint:
+        from pipelines.picking.planners import RanetPlanner
+
+        _PLANNER = (checkpoint, RanetPlanner(checkpoint))
+    return _PLANNER[1]
+
+
+_PLANNER = None
+
+
+def _label_state(cfg: DatasetConfig, scene, trials, rng: np.random.Generator, rrng: np.random.Generator, stem: str,
+                 planner) -> dict:
+    """Render, trial and write one state of a scene; returns its counts, the bodies of its positives and the
+    body the loop would lift next (None: nothing held)."""
+    import cv2
+
+    from pipelines.picking.trials import jitter, render_observation, sample_candidates
+    from ranet.data import NEGATIVES_SUFFIX, image_angle_to_jacquard
+
     frame = render_observation(scene)
-    cands = sample_candidates(frame, scene, rng, n_centres=cfg.centres, n_angles=cfg.angles)
-    trials = GraspTrials(scene)
+    net = network_candidates(planner, frame, scene, cfg.mine_top) if planner is not None else []
+    cands = net + sample_candidates(frame, scene, rng, n_centres=cfg.centres, n_angles=cfg.angles)
     held = [trials.robust_trial(c, rng) for c in cands]
     kept = [c for c, ok in zip(cands, held, strict=True) if ok]
     failed = [c for c, ok in zip(cands, held, strict=True) if not ok]  # explicit negatives
     # Repeatability: re-test a few kept grasps with a new pose jitter (up to 1.5 mm, 3 deg) from another seed.
-    rrng = np.random.default_rng([cfg.seed, index, 1])
     retest_ok = 0
     sample = rrng.choice(len(kept), size=min(cfg.retests, len(kept)), replace=False) if kept else []
     for i in sample:
         c = kept[int(i)]
         pos, yaw = jitter(c, rrng)
         retest_ok += trials.trial(pos, yaw, c.opening_m, c.body).success
-    name = scene_name(index)
-    stem = os.path.join(cfg.out, f"{name}_0")
-    seg = frame.segmentation
-    obj_bodies = [o.body_id for o in scene.objects]
-    mask = np.isin(seg, obj_bodies).astype(np.uint8) * 255
+    mask = np.isin(frame.segmentation, [o.body_id for o in scene.objects]).astype(np.uint8) * 255
     _write_image(stem + "_RGB.png", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
     _write_image(stem + "_perfect_depth.tiff", frame.depth.astype(np.float32))
     _write_image(stem + "_stereo_depth.tiff", stereo_like_depth(frame.depth, rng))
@@ -183,24 +252,38 @@ def label_scene(cfg: DatasetConfig, index: int) -> dict:
         with open(stem + suffix + ".tmp", "w") as f:
             f.write("\n".join(lines) + ("\n" if lines else ""))
         os.replace(stem + suffix + ".tmp", stem + suffix)
-    body_to_obj = {o.body_id: f"{name}_{o.body_name}" if cfg.objects_dir is None else o.spec.name
-                   for o in scene.objects}
-    return {
-        "scene": name,
-        "layout": scene.name,
-        "object_ids": [body_to_obj[o.body_id] for o in scene.objects],
-        "shapes": [o.spec.shape for o in scene.objects],
-        "grasp_objects": [body_to_obj[c.body] for c in kept],
-        "candidates": len(cands),
-        "centres": cfg.centres,
-        "angles": cfg.angles,
-        "trials": trials.trials - len(sample),
-        "grasps": len(kept),
-        "negatives": len(failed),
-        "retests": len(sample),
-        "retest_successes": int(retest_ok),
-        "cpu_s": time.process_time() - t0,
-    }
+    net_ok = [ok for ok in held[:len(net)]]
+    return {"candidates": len(cands), "network_candidates": len(net), "network_held": int(sum(net_ok)),
+            "trials": trials.trials - len(sample), "grasps": len(kept), "negatives": len(failed),
+            "retests": len(sample), "retest_successes": int(retest_ok), "kept_bodies": [c.body for c in kept],
+            "lift": kept[0].body if kept else None}
+
+
+def network_candidates(planner, frame, scene, top: int) -> list:
+    """The network planner's first ``top`` candidates on ``frame`` as trial candidates, each aimed at the object
+    under its centre or, off every object, the nearest one (the labeller may look: it is not the planner)."""
+    from scipy.ndimage import distance_transform_edt
+
+    from pipelines.picking.information import network_frame, planner_view
+    from pipelines.picking.trials import PAD_WIDTH_M, Candidate
+
+    bodies = [o.body_id for o in scene.remaining()]
+    seg = frame.segmentation
+    on_obj = np.isin(seg, bodies)
+    if not on_obj.any():
+        return []
+    _, (iy, ix) = distance_transform_edt(~on_obj, return_indices=True)
+    plan = planner.plan(network_frame(frame), planner_view(np.zeros(7)), np.random.default_rng(0))
+    z_cam = float(frame.T_world_cam[2, 3])
+    out = []
+    for g in plan.grasps[:top]:
+        u, v = float(g.image["u"]), float(g.image["v"])
+        vi, ui = min(max(int(round(v)), 0), seg.shape[0] - 1), min(max(int(round(u)), 0), seg.shape[1] - 1)
+        body = int(seg[iy[vi, ui], ix[vi, ui]])
+        m_per_px = (z_cam - float(g.position[2])) / frame.K[0, 0]
+        out.append(Candidate(u, v, float(g.image["angle"]), g.width_m / m_per_px, PAD_WIDTH_M / m_per_px,
+                             np.asarray(g.position, float), float(g.yaw), float(g.width_m), body))
+    return out
 
 
 def _label(args) -> dict:
@@ -237,7 +320,8 @@ def _make_dataset(cfg: DatasetConfig, out: str, on_scene, on_start) -> dict:
         old = prev.get("config", {})
         # What defines the scenes must match; the label density (centres, angles) may change between runs
         # (each scene records its own).
-        defaults = {"min_objects": None, "scene_types": "clutter", "families": None}  # indexes older than them
+        defaults = {"min_objects": None, "scene_types": "clutter", "families": None,  # indexes older than them
+                    "states": 1, "checkpoint": None, "mine_top": 8}
         for key in ("seed", "objects_per_scene", "objects_dir", "object_scale", "randomize", *defaults):
             if key not in old and key not in defaults:
                 continue

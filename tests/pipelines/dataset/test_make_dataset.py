@@ -186,3 +186,22 @@ def test_failed_trials_are_written_as_explicit_negatives(small_dataset):
         total += info["negatives"]
     assert total > 0 and report["negatives_per_scene"] == pytest.approx(total / 3)
     assert report["labels_per_cpu_s"] > report["positives_per_cpu_s"] > 0
+
+
+def test_on_policy_mining_labels_the_networks_candidates_and_the_states_after_each_pick(tmp_path):
+    """With a checkpoint, every state's first trials are the network's own candidates; after a state, the object
+    that held is taken out and the heap that is left is labelled as the next image of the scene."""
+    from ranet.checkpoint import DEFAULT_CHECKPOINT
+
+    cfg = _small(tmp_path / "mined", scenes=1, objects_per_scene=3, scene_types="pile", states=3,
+                 checkpoint=DEFAULT_CHECKPOINT, mine_top=4, retests=0)
+    make_dataset(cfg)
+    info = json.loads((tmp_path / "mined" / "index.json").read_text())["scenes"]["s000000"]
+    states = info["states"]
+    assert 2 <= len(states) <= 3 and all(st["network_candidates"] == 4 for st in states)
+    assert info["grasps"] + info["negatives"] == info["candidates"]
+    ds = open_dataset(tmp_path / "mined", "jacquard")
+    assert [e.name for e in ds.entries] == [f"s000000_{k}" for k in range(len(states))]
+    masks = [cv2.imread(str(tmp_path / "mined" / f"s000000_{k}_mask.png"), cv2.IMREAD_GRAYSCALE) > 0
+             for k in range(len(states))]
+    assert masks[1].sum() < masks[0].sum()  # an object was taken out between the states
