@@ -63,6 +63,10 @@ def prepare_resume(cfg, path: str, warn: Callable[[str], None]) -> list[dict]:
             raise BatchError(
                 f"{path} holds rounds of scene={ep.get('scene')} planner={ep.get('planner')}; --resume needs the "
                 f"same scene and planner (here {cfg.round.scene} / {cfg.round.planner}), or use another --out")
+        rule = ep.get("collision_check", "simulator")  # rounds from before the rule was recorded: the simulator's
+        if rule != cfg.round.resolved_collision_check():
+            raise BatchError(f"{path} holds rounds under the {rule!r} collision check; --resume needs the same "
+                             f"--collision-check (here {cfg.round.resolved_collision_check()!r}), or use another --out")
         noise = ep.get("depth_noise", "none")
         if noise != getattr(cfg.round, "depth_noise", "none"):
             raise BatchError(f"{path} holds rounds with depth noise {noise!r}; --resume needs the same --depth-noise "

@@ -6,6 +6,8 @@ from __future__ import annotations
 import math
 from dataclasses import asdict
 
+from pipelines.picking.planners import CEILINGS
+
 Z95 = 1.959964  # two-sided 95 % quantile of the standard normal
 NO_FEASIBLE_PREFIX = "no feasible grasp"  # a round's stop_reason when the planner found nothing executable
 TABLE_CLEAR = "table clear"  # a round's stop_reason when every object was removed
@@ -130,6 +132,8 @@ def summarize(cfg, episodes: list[dict], wall_s: float, resumed: int = 0) -> dic
     summary = {
         "scene": cfg.round.scene,
         "planner": cfg.round.planner,
+        "collision_check": cfg.round.resolved_collision_check(),  # observed (the camera's) or simulator
+        "ceiling": cfg.round.planner in CEILINGS,  # a privileged planner: reads the simulator
         "rounds": len(episodes),  # lines of this config's seeds, error entries included
         "errors": len(errors),  # rounds that failed on every try (not in the figures below)
         "error_seeds": [e["seed"] for e in errors],

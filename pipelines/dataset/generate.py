@@ -74,11 +74,12 @@ class DatasetConfig:
         if self.states < 1 or self.mine_top < 1:
             raise DatasetError(f"--states and --mine-top must be >= 1, got {self.states}, {self.mine_top}")
         if self.checkpoint is not None:
-            from ranet.checkpoint import resolve_paths
+            from ranet.checkpoint import load_checkpoint, resolve_paths
 
             for path in resolve_paths(self.checkpoint):
                 if not os.path.isfile(path):
                     raise DatasetError(f"checkpoint file {path!r} does not exist")
+            load_checkpoint(self.checkpoint)  # a corrupt one fails here, before the first scene
 
 
     @property

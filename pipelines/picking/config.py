@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 from pipelines.common.flags import flag
 from pipelines.picking.errors import PickingError
-from pipelines.picking.information import COLLISION_CHECKS, OBSERVED
+from pipelines.picking.information import COLLISION_CHECKS, OBSERVED, SIMULATOR
 from pipelines.picking.planners import CEILINGS, PLANNERS, check_planner_name
 from ranet.runtimes import RUNTIMES, RuntimeChoice, check_runtime, choose_runtime
 from scenes.noise import DEPTH_NOISE
@@ -86,6 +86,13 @@ class RoundConfig:
         why = families_problem(self.families, self.objects_dir)
         if why:
             raise PickingError(why)
+
+    def resolved_collision_check(self) -> str:
+        """The check this config's rounds apply (by name: a ``module:factory`` planner that declares itself
+        privileged is only known once built, see :func:`pipelines.picking.information.collision_rule`)."""
+        if self.planner in CEILINGS:
+            return SIMULATOR
+        return self.collision_check or OBSERVED
 
     def inference_choice(self) -> RuntimeChoice | None:
         """The network's runtime, precision and why, for planners that run RANET (None for the others)."""

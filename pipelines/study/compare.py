@@ -485,7 +485,7 @@ def compare(cfg: CompareConfig) -> dict:
     results["conclusions"] = conclusions(results)
     results["correlations"] = correlations(results)
     results["wall_s"] = round(time.perf_counter() - t0, 1)
-    results["provenance"] = provenance(cfg.plan.closed_loop[0].runtime if cfg.plan.closed_loop else None)
+    results["provenance"] = provenance(cfg.plan.runtime)
     write_json_atomic(os.path.join(out, RESULTS_JSON), results)
     write_markdown(results, os.path.join(out, RESULTS_MD))
     write_plots(results, out)
