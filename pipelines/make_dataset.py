@@ -31,6 +31,7 @@ from collections.abc import Sequence
 
 from pipelines._cli import ArgumentParser, Progress, run_cli
 from pipelines.dataset import DatasetConfig, make_dataset, stereo_like_depth
+from pipelines.dataset.generate import DEFAULT_RANDOMIZE, RANDOMIZE_PARTS
 
 __all__ = ["DatasetConfig", "build_parser", "main", "make_dataset", "stereo_like_depth"]
 
@@ -57,6 +58,9 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--objects-dir", default=None, help="folder of .obj/.stl meshes")
     p.add_argument("--object-scale", type=float, default=1.0)
     p.add_argument("--no-randomize", action="store_true", help="disable domain randomisation")
+    p.add_argument("--randomize", default=DEFAULT_RANDOMIZE, dest="randomize_parts",
+                   help=f"what domain randomisation varies, comma-separated of {', '.join(RANDOMIZE_PARTS)} "
+                   f"(default {DEFAULT_RANDOMIZE})")
     p.add_argument("--centres", type=int, default=4, help="candidate centres per object")
     p.add_argument("--angles", type=int, default=4, help="candidate angles per centre")
     p.add_argument("--states", type=int, default=1,
@@ -74,7 +78,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         min_objects=a.objects_per_scene[0], scene_types=a.scene_types, families=a.families,
                         workers=a.workers, objects_dir=a.objects_dir, object_scale=a.object_scale,
                         randomize=not a.no_randomize, centres=a.centres, angles=a.angles, states=a.states,
-                        checkpoint=a.checkpoint, mine_top=a.mine_top)
+                        checkpoint=a.checkpoint, mine_top=a.mine_top, randomize_parts=a.randomize_parts)
     with Progress("scenes", unit="scene") as bar:
         r = make_dataset(cfg, on_scene=lambda info, done: bar.advance(done, grasps=info["grasps"]),
                          on_start=bar.on_start)

@@ -5,6 +5,7 @@ written as Jacquard grasps; resumable through ``index.json`` (``python -m pipeli
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import multiprocessing as mp
@@ -27,6 +28,14 @@ INDEX = "index.json"
 REPORT = "report.json"
 
 
+RANDOMIZE_PARTS = ("lights", "table", "camera", "intrinsics")
+"""Domain randomisation of a dataset's scenes (evaluation scenes are never randomised): ``lights`` (positions,
+intensities, headlight), ``table`` (colour and texture), ``camera`` (pose: ±4 mm, up to 1.5°), ``intrinsics``
+(vertical field of view ±``FOVY_JITTER_DEG``; the frame's K follows). Object colours are drawn per object always."""
+DEFAULT_RANDOMIZE = "lights,table,camera"
+FOVY_JITTER_DEG = 2.0  # [deg] field-of-view jitter of the ``intrinsics`` part
+
+
 @dataclass
 class DatasetConfig:
     out: str  # output folder (Jacquard layout)
@@ -42,7 +51,8 @@ class DatasetConfig:
     centres: int = 4  # candidate centres per object (the mask centroid plus random mask pixels)
     angles: int = 4  # candidate angles per centre
     retests: int = 2  # kept grasps per scene re-tested with a pose jitter from another seed
-    randomize: bool = True  # domain randomisation
+    randomize: bool = True  # domain randomisation (the parts in randomize_parts); off: none
+    randomize_parts: str = DEFAULT_RANDOMIZE  # comma-separated RANDOMIZE_PARTS
     states: int = 1  # states labelled per scene: after each, the object the loop would lift is taken out
     checkpoint: str | None = None  # on-policy mining: trial this network's top candidates first in every state
     mine_top: int = 8  # network candidates trialled per state (with checkpoint)
@@ -71,6 +81,9 @@ class DatasetConfig:
             raise DatasetError(f"--centres and --angles must be >= 1, got {self.centres}, {self.angles}")
         if self.objects_dir is not None and not os.path.isdir(self.objects_dir):
             raise DatasetError(f"objects dir {self.objects_dir!r} does not exist")
+        bad = [p for p in self.randomize_part_list if p not in RANDOMIZE_PARTS]
+        if bad:
+            raise DatasetError(f"unknown --randomize part {','.join(bad)!r}; valid: {', '.join(RANDOMIZE_PARTS)}")
         if self.states < 1 or self.mine_top < 1:
             raise DatasetError(f"--states and --mine-top must be >= 1, got {self.states}, {self.mine_top}")
         if self.checkpoint is not None:
@@ -81,6 +94,16 @@ class DatasetConfig:
                     raise DatasetError(f"checkpoint file {path!r} does not exist")
             load_checkpoint(self.checkpoint)  # a corrupt one fails here, before the first scene
 
+
+    @property
+    def randomize_part_list(self) -> list[str]:
+        return [p.strip() for p in self.randomize_parts.split(",") if p.strip()]
+
+    @property
+    def randomizer(self):
+        """``randomize(spec, rng)`` for :func:`scenes.scene.build_scene`, or None."""
+        parts = tuple(self.randomize_part_list)
+        return functools.partial(randomize_scene, parts=parts) if self.randomize and parts else None
 
     @property
     def scene_type_list(self) -> list[str]:
@@ -106,17 +129,38 @@ def scene_name(index: int) -> str:
     return f"s{index:06d}"
 
 
-def randomize_scene(spec, rng: np.random.Generator) -> None:
-    """Domain randomisation on an MjSpec: lights, headlight, table colour/texture, camera pose jitter."""
+def randomize_scene(spec, rng: np.random.Generator, parts: tuple[str, ...] = RANDOMIZE_PARTS[:3]) -> None:
+    """Domain randomisation on an MjSpec, the :data:`RANDOMIZE_PARTS` named in ``parts`` (drawn in that order
+    from ``rng``, so the default parts draw as they always did)."""
     import mujoco
 
     from scenes.scene import CAMERA_NAME
 
-    for light in spec.lights:
-        light.pos = np.asarray(light.pos) + rng.uniform(-0.3, 0.3, size=3)
-        light.diffuse = np.full(3, rng.uniform(0.2, 0.55))
-    spec.visual.headlight.ambient = np.full(3, rng.uniform(0.05, 0.25))
-    spec.visual.headlight.diffuse = np.full(3, rng.uniform(0.1, 0.35))
+    if "lights" in parts:
+        for light in spec.lights:
+            light.pos = np.asarray(light.pos) + rng.uniform(-0.3, 0.3, size=3)
+            light.diffuse = np.full(3, rng.uniform(0.2, 0.55))
+        spec.visual.headlight.ambient = np.full(3, rng.uniform(0.05, 0.25))
+        spec.visual.headlight.diffuse = np.full(3, rng.uniform(0.1, 0.35))
+    if "table" in parts:
+        _randomize_table(spec, rng)
+    cam = spec.camera(CAMERA_NAME)
+    if "camera" in parts:
+        cam.pos = np.asarray(cam.pos) + rng.normal(0, 0.004, size=3)
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        ang = math.radians(rng.uniform(0, 1.5))
+        dq = np.array([math.cos(ang / 2), *(math.sin(ang / 2) * axis)])
+        q = np.zeros(4)
+        mujoco.mju_mulQuat(q, dq, np.asarray(cam.quat, dtype=float))
+        cam.quat = q
+    if "intrinsics" in parts:
+        cam.fovy = float(cam.fovy) + float(rng.uniform(-FOVY_JITTER_DEG, FOVY_JITTER_DEG))
+
+
+def _randomize_table(spec, rng: np.random.Generator) -> None:
+    import mujoco
+
     base = rng.uniform(0.2, 0.8, size=3)
     spec.add_texture(name="table_tex", type=mujoco.mjtTexture.mjTEXTURE_2D,
                      builtin=int(rng.choice([mujoco.mjtBuiltin.mjBUILTIN_FLAT, mujoco.mjtBuiltin.mjBUILTIN_CHECKER])),
@@ -128,15 +172,6 @@ def randomize_scene(spec, rng: np.random.Generator) -> None:
     top = spec.geom("table_top")
     top.material = "table_mat"
     top.rgba = (1, 1, 1, 1)
-    cam = spec.camera(CAMERA_NAME)
-    cam.pos = np.asarray(cam.pos) + rng.normal(0, 0.004, size=3)
-    axis = rng.normal(size=3)
-    axis /= np.linalg.norm(axis)
-    ang = math.radians(rng.uniform(0, 1.5))
-    dq = np.array([math.cos(ang / 2), *(math.sin(ang / 2) * axis)])
-    q = np.zeros(4)
-    mujoco.mju_mulQuat(q, dq, np.asarray(cam.quat, dtype=float))
-    cam.quat = q
 
 
 def _write_image(path: str, img) -> None:
@@ -161,7 +196,7 @@ def label_scene(cfg: DatasetConfig, index: int) -> dict:
     kind, n_objects = cfg.layout_of(rng)
     try:
         scene = build_trial_scene(rng, n_objects, objects_dir=cfg.objects_dir, object_scale=cfg.object_scale,
-                                  randomize=randomize_scene if cfg.randomize else None, scene=kind,
+                                  randomize=cfg.randomizer, scene=kind,
                                   families=cfg.families)
     except SceneError as exc:  # e.g. objects that roll off the table on every try: no image, the dataset goes on
         return {"scene": scene_name(index), "layout": kind, "skipped": str(exc), "object_ids": [], "shapes": [],
@@ -322,7 +357,7 @@ def _make_dataset(cfg: DatasetConfig, out: str, on_scene, on_start) -> dict:
         # What defines the scenes must match; the label density (centres, angles) may change between runs
         # (each scene records its own).
         defaults = {"min_objects": None, "scene_types": "clutter", "families": None,  # indexes older than them
-                    "states": 1, "checkpoint": None, "mine_top": 8}
+                    "states": 1, "checkpoint": None, "mine_top": 8, "randomize_parts": DEFAULT_RANDOMIZE}
         for key in ("seed", "objects_per_scene", "objects_dir", "object_scale", "randomize", *defaults):
             if key not in old and key not in defaults:
                 continue

@@ -275,7 +275,8 @@ COMMANDS: dict[str, Command] = {
          _F("--workers", "cost"), _F("--objects-dir", "in_dir"), _F("--object-scale", "float"),
          _F("--no-randomize", "switch"), _F("--centres", "cost"), _F("--angles", "cost"),
          _F("--scene-types", "text", "clutter", "pile,packed"), _F("--families", "text", "primitive", "seen"),
-         _F("--states", "cost"), _F("--checkpoint", "in_file"), _F("--mine-top", "cost"))),
+         _F("--states", "cost"), _F("--checkpoint", "in_file"), _F("--mine-top", "cost"),
+         _F("--randomize", "text", "lights", "camera,intrinsics"))),
     "train": Command("pipelines.train", lambda s, d: [
         "--dataset", s.path("jacquard"), "--out", os.path.join(d.out, "run"), "--epochs", "1", "--batch-size", "2",
         "--base-width", "8", "--size", "32", "--max-train-images", "2", "--no-progress", "--precision", "fp32"],

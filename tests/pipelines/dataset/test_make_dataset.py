@@ -205,3 +205,19 @@ def test_on_policy_mining_labels_the_networks_candidates_and_the_states_after_ea
     masks = [cv2.imread(str(tmp_path / "mined" / f"s000000_{k}_mask.png"), cv2.IMREAD_GRAYSCALE) > 0
              for k in range(len(states))]
     assert masks[1].sum() < masks[0].sum()  # an object was taken out between the states
+
+
+def test_domain_randomisation_parts_each_with_a_flag(tmp_path):
+    from pipelines.dataset.generate import randomize_scene
+    from scenes.scene import CAMERA_NAME, build_scene
+
+    def fovy(parts):
+        scene = build_scene("single", np.random.default_rng(3), randomize=lambda s, r: randomize_scene(s, r, parts))
+        return float(scene.model.cam_fovy[scene.model.camera(CAMERA_NAME).id])
+
+    nominal = fovy(())
+    assert fovy(("lights", "table", "camera")) == nominal  # the default leaves the intrinsics alone
+    jittered = fovy(("intrinsics",))
+    assert jittered != nominal and abs(jittered - nominal) <= 2.0
+    with pytest.raises(Exception, match="unknown --randomize part 'sky'"):
+        _small(tmp_path, randomize_parts="lights,sky")
