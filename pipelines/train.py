@@ -58,6 +58,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--precision", default="auto", help="auto (bf16 autocast where the CPU has native bf16, else "
                    "fp32), bf16 or fp32")
     p.add_argument("--depth", default="perfect_depth", help=f"Jacquard depth file: {', '.join(DEPTH_FILES)}")
+    p.add_argument("--val-from", default="test", help="where the best epoch is chosen: test (the split's test "
+                   "side) or train (an object-wise part of the training side, e.g. seen families; the test side "
+                   "is then only scored)")
     p.add_argument("--negative-weight", type=float, default=4.0,
                    help="quality-loss weight of the explicit negatives (_negatives.txt: failed trials; 1: weighed "
                    "like unlabelled pixels)")

@@ -53,6 +53,9 @@ PRECISIONS = PRECISION_CHOICES
 
 
 LR_SCHEDULES = ("constant", "cosine")
+VAL_FROM = {"test": "the split's test side (as the rectangle-metric papers do)",
+            "train": "an object-wise test_fraction of the split's training side (e.g. seen families of the family "
+                     "split); the test side is scored every epoch (test_accuracy) but never chooses the epoch"}
 
 
 def epoch_lr(cfg: TrainConfig, epoch: int) -> float:
@@ -83,6 +86,7 @@ class TrainConfig:
     seed: int = 0
     precision: str = "auto"  # bf16 autocast where the CPU has native bf16 (ranet.cpu), else fp32; or force one
     negative_weight: float = 4.0  # quality-loss weight of explicit negatives (failed trials); 1: as unlabelled
+    val_from: str = "test"  # where the epoch is chosen: VAL_FROM
     resume: bool = False  # continue from out/last.safetensors
     depth: str = "perfect_depth"  # Jacquard depth file: "perfect_depth" or "stereo_depth"
     test_fraction: float = 0.2
@@ -107,6 +111,8 @@ class TrainConfig:
             raise RanetError(f"negative weight must be a finite number >= 0, got {self.negative_weight}")
         if not self.lr > 0:
             raise RanetError(f"learning rate must be > 0, got {self.lr}")
+        if self.val_from not in VAL_FROM:
+            raise RanetError(f"unknown validation {self.val_from!r}; choose one of {', '.join(VAL_FROM)}")
         if self.lr_schedule not in LR_SCHEDULES:
             raise RanetError(f"unknown lr schedule {self.lr_schedule!r}; choose one of {', '.join(LR_SCHEDULES)}")
         if self.size % 8 or not MIN_SIZE <= self.size <= MAX_SIZE:
@@ -185,6 +191,9 @@ def _plot(history: list[dict], path: str) -> None:
     ax1.set_ylabel("train loss", color="b")
     ax2 = ax1.twinx()
     ax2.plot(ep, [h["val_accuracy"] for h in history], "r-s", label="val accuracy")
+    if any("test_accuracy" in h for h in history):
+        ax2.plot(ep, [h.get("test_accuracy", float("nan")) for h in history], "g--^", label="test (not used)")
+        ax2.legend(loc="lower right", fontsize=8)
     ax2.set_ylabel("validation accuracy", color="r")
     ax2.set_ylim(0, 1)
     fig.tight_layout()
@@ -215,12 +224,17 @@ def train(cfg: TrainConfig) -> dict:
     dataset = open_dataset(cfg.dataset, cfg.format, cfg.depth)
     train_entries, val_entries = split_entries(dataset.entries, cfg.split, cfg.seed, cfg.test_fraction,
                                                cfg.holdout_families)
+    test_entries: list = []
+    if cfg.val_from == "train":  # choose the epoch on images of the training side; the test side is only scored
+        test_entries = val_entries
+        train_entries, val_entries = split_entries(train_entries, "object", cfg.seed, cfg.test_fraction)
     if cfg.max_train_images:
         train_entries = train_entries[: cfg.max_train_images]
     if not train_entries:
         raise RanetError(f"the {cfg.split!r} split of {cfg.dataset!r} left no training images")
     train_samples = [dataset.load(e) for e in train_entries]
     val_samples = [dataset.load(e) for e in val_entries]
+    test_samples = [dataset.load(e) for e in test_entries]
     norm = Normalization(input=cfg.input, size=cfg.size)
     model_cfg = RanetConfig(in_channels=INPUTS[cfg.input], base_width=cfg.base_width, hc=cfg.hc, mac=cfg.mac,
                             ca=cfg.ca, arch=cfg.arch)
@@ -253,6 +267,7 @@ def train(cfg: TrainConfig) -> dict:
     if cfg.progress:
         tqdm.write(f"training precision {precision}: {why}")
     info = {"config": asdict(cfg), "train_images": len(train_samples), "val_images": len(val_samples),
+            "test_images": len(test_samples), "validation": VAL_FROM[cfg.val_from],
             "precision": precision, "precision_why": why, "provenance": provenance(precision=precision)}
     for epoch in range(len(history) + 1, cfg.epochs + 1):
         t0 = time.perf_counter()
@@ -278,8 +293,11 @@ def train(cfg: TrainConfig) -> dict:
             n += len(idx)
             bar.set_postfix(loss=f"{total / n:.4f}")
         val_acc = evaluate(model, val_samples, norm, precision, cfg.batch_size)
+        test_acc = evaluate(model, test_samples, norm, precision, cfg.batch_size) if test_samples else None
         row = {"epoch": epoch, "lr": epoch_lr(cfg, epoch), "train_loss": total / n, "val_accuracy": val_acc,
                "time_s": round(time.perf_counter() - t0, 2)}
+        if test_acc is not None:
+            row["test_accuracy"] = test_acc  # reported, never used to choose the epoch
         history.append(row)
         if cfg.progress:
             tqdm.write(f"epoch {epoch}: loss {row['train_loss']:.4f}, val accuracy {val_acc:.3f} "

@@ -289,6 +289,7 @@ COMMANDS: dict[str, Command] = {
          _F("--ca", "switch"), _F("--no-ca", "switch"), _F("--seed", "int"),
          _F("--precision", "choice", "fp32", "bf16", "auto"),
          _F("--depth", "choice", "perfect_depth", "stereo_depth"), _F("--negative-weight", "float"),
+         _F("--val-from", "choice", "test", "train"),
          _F("--no-augment", "switch"), _F("--size", "cost"), _F("--max-train-images", "cost"),
          _F("--resume", "switch"), _F("--no-progress", "switch"),
          _F("--holdout-families", "text", "held-out", "cup,lid"), _F("--init", "in_file")), pinned=("--precision",)),

@@ -84,3 +84,15 @@ def test_bad_cli_input_exit_2_one_line(module, argv, needle, tiny_jacquard, tmp_
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and needle in err
     assert not os.path.exists(tmp_path / "o")  # nothing half-written
+
+
+def test_the_epoch_can_be_chosen_on_the_training_side_and_the_test_side_only_scored(tiny_jacquard, tmp_path):
+    m = train_cli.train(train_cli.TrainConfig(dataset=tiny_jacquard, out=str(tmp_path / "run"), epochs=2,
+                                              batch_size=4, base_width=8, size=64, progress=False, augment=False,
+                                              split="object", val_from="train"))
+    assert m["test_images"] > 0 and m["val_images"] > 0
+    assert m["train_images"] + m["val_images"] + m["test_images"] == 12
+    assert all("test_accuracy" in e for e in m["epochs"])
+    assert m["best_val_accuracy"] == max(e["val_accuracy"] for e in m["epochs"])
+    with pytest.raises(Exception, match="unknown validation 'held-out'"):
+        train_cli.TrainConfig(dataset=tiny_jacquard, out="o", val_from="held-out")
