@@ -43,7 +43,10 @@ HOUSEHOLD_GROUPS = {
 }
 """The household-like families of :mod:`scenes.families` by group."""
 HOUSEHOLD = tuple(f for group in HOUSEHOLD_GROUPS.values() for f in group)
-FAMILIES = (*SHAPES, *HOUSEHOLD)
+RANDOM = ("composite", "shell")
+"""Random training shapes (:mod:`scenes.random_shapes`): opt in with ``--families seen,random``; never held out
+and not in ``seen`` or ``all`` (which name the families the committed datasets and results were drawn from)."""
+FAMILIES = (*SHAPES, *HOUSEHOLD, *RANDOM)
 """Every family :func:`generate_object` can make (a family is an object ``shape``); loaded meshes are ``"mesh"``."""
 SHAPE_CATEGORIES = (*FAMILIES, "mesh")
 HELD_OUT_FAMILIES = ("cup", "bracket", "tool", "lid", "carton")
@@ -433,9 +436,12 @@ def _random_rgba(rng: np.random.Generator) -> tuple[float, float, float, float]:
 
 def family_groups() -> dict[str, tuple[str, ...]]:
     """Names ``--families`` accepts besides single families: ``primitive``, ``household``, ``held-out``,
-    ``seen`` (every family but the held-out ones), ``all`` and the household groups (``revolved``, ...)."""
+    ``seen`` (every named family but the held-out ones), ``all`` (every named family), the household groups
+    (``revolved``, ...) and ``random`` (the random training shapes, only when named)."""
+    named = tuple(f for f in FAMILIES if f not in RANDOM)
     return {"primitive": SHAPES, "household": HOUSEHOLD, "held-out": HELD_OUT_FAMILIES,
-            "seen": tuple(f for f in FAMILIES if f not in HELD_OUT_FAMILIES), "all": FAMILIES, **HOUSEHOLD_GROUPS}
+            "seen": tuple(f for f in named if f not in HELD_OUT_FAMILIES), "all": named, **HOUSEHOLD_GROUPS,
+            "random": RANDOM}
 
 
 def resolve_families(families: str | Sequence[str] | None) -> tuple[str, ...]:
@@ -477,7 +483,12 @@ def _builder(shape: str) -> tuple[Callable[[np.random.Generator], list[GeomPart]
         return _BUILDERS[shape], HEIGHT_RANGE
     from scenes.families import NEW_FAMILIES
 
-    fam = NEW_FAMILIES[shape]
+    if shape in RANDOM:
+        from scenes.random_shapes import RANDOM_FAMILIES
+
+        fam = RANDOM_FAMILIES[shape]
+    else:
+        fam = NEW_FAMILIES[shape]
     return fam.build, fam.height_range
 
 

@@ -10,13 +10,24 @@ import pytest
 
 from scenes.families import GROUPS, MAX_PARTS, NEW_FAMILIES, Family
 from scenes.meshes import min_face_width, min_horizontal_width
-from scenes.objects import HOUSEHOLD, HOUSEHOLD_GROUPS, GeomPart, ObjectSpec, generate_object
+from scenes.objects import (
+    HELD_OUT_FAMILIES,
+    HOUSEHOLD,
+    HOUSEHOLD_GROUPS,
+    RANDOM,
+    GeomPart,
+    ObjectSpec,
+    family_groups,
+    generate_object,
+)
+from scenes.random_shapes import RANDOM_FAMILIES
 from tests.scenes.test_objects import _drop_and_settle
 
 SEEDS = tuple(range(12))
 SIM_SEEDS = (0, 1, 2, 3)
 HOLLOW = ("cup", "bowl", "vase")
-NAMES = tuple(NEW_FAMILIES)
+NAMES = (*NEW_FAMILIES, *RANDOM_FAMILIES)  # the random training shapes meet the same constraints
+REGISTRY = {**NEW_FAMILIES, **RANDOM_FAMILIES}
 
 
 @cache
@@ -88,7 +99,7 @@ def test_parts_are_closed_convex_and_thick_enough(family):
 
 @pytest.mark.parametrize("family", NAMES)
 def test_resting_pose_fits_height_range_and_gripper(family):
-    lo, hi = NEW_FAMILIES[family].height_range
+    lo, hi = REGISTRY[family].height_range
     for seed in SEEDS:
         obj = make(family, seed)
         assert lo <= obj.height() <= hi, f"{family} seed {seed}: height {obj.height():.4f}"
@@ -103,7 +114,7 @@ def test_resting_pose_fits_height_range_and_gripper(family):
 
 @pytest.mark.parametrize("family", NAMES)
 def test_same_seed_same_parts_other_seed_other_object(family):
-    build = NEW_FAMILIES[family].build
+    build = REGISTRY[family].build
     assert build(np.random.default_rng(5)) == build(np.random.default_rng(5))
     objects = [build(np.random.default_rng(s)) for s in SEEDS]
     assert all(a != b for k, a in enumerate(objects) for b in objects[k + 1:])
@@ -128,3 +139,12 @@ def test_rests_upright_in_mujoco(family):
         tilt = np.degrees(np.arccos(np.clip(mat[8], -1.0, 1.0)))  # angle of the body z axis from vertical
         assert tilt < 8.0, f"{family} seed {seed}: tilted {tilt:.1f} deg"
         assert np.hypot(qpos[0] - 0.5, qpos[1]) < 0.01, f"{family} seed {seed}: slid {qpos[:2]}"
+
+
+def test_random_shapes_are_opt_in_training_families_never_held_out():
+    assert tuple(RANDOM_FAMILIES) == RANDOM and all(f.group == "random" for f in RANDOM_FAMILIES.values())
+    groups = family_groups()
+    assert groups["random"] == RANDOM
+    assert not set(RANDOM) & (set(groups["seen"]) | set(groups["all"]) | set(HELD_OUT_FAMILIES))
+    kinds = {generate_object(np.random.default_rng(s), "composite").height() for s in range(6)}
+    assert len(kinds) == 6  # every seed another object

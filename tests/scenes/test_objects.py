@@ -266,14 +266,16 @@ def test_dense_mesh_keeps_a_few_hundred_points(tmp_path):
 
 
 def test_families_resolve_names_and_groups_in_a_fixed_order():
-    from scenes.objects import FAMILIES, HELD_OUT_FAMILIES, HOUSEHOLD, resolve_families
+    from scenes.objects import FAMILIES, HELD_OUT_FAMILIES, HOUSEHOLD, RANDOM, resolve_families
 
     assert resolve_families(None) == SHAPES
-    assert resolve_families("all") == FAMILIES and set(HOUSEHOLD) <= set(FAMILIES)
+    named = tuple(f for f in FAMILIES if f not in RANDOM)  # "all": every named family (random ones opt in)
+    assert resolve_families("all") == named == (*SHAPES, *HOUSEHOLD)
+    assert resolve_families("seen,random")[-2:] == RANDOM
     assert resolve_families("cup, box,cup") == ("box", "cup")
     assert resolve_families("flat") == ("lid", "card", "coin")
     seen = resolve_families("seen")
-    assert not set(seen) & set(HELD_OUT_FAMILIES) and set(seen) | set(HELD_OUT_FAMILIES) == set(FAMILIES)
+    assert not set(seen) & set(HELD_OUT_FAMILIES) and set(seen) | set(HELD_OUT_FAMILIES) == set(named)
     for bad in ("spoon", "", "box,spoon"):
         with pytest.raises(SceneError, match="valid:"):
             resolve_families(bad)
