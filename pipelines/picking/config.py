@@ -34,7 +34,7 @@ class RoundConfig:
     object_scale: float = field(default=1.0, metadata=flag("scale applied to user meshes"))
     families: str | None = field(default=None, metadata=flag(
         "object families, comma-separated names or groups (primitive, household, held-out, seen, all, revolved, "
-        "extruded, organic, flat, carton; default: primitive)"))
+        "extruded, organic, flat, carton, random; default: primitive)"))
     checkpoint: str | None = field(default=None, metadata=flag(
         "RANET checkpoint (run folder or model.safetensors; default: the shipped one)"))
     depth_noise: str = field(default="none", metadata=flag(
