@@ -14,7 +14,8 @@ from collections.abc import Sequence
 
 from pipelines._cli import ArgumentParser, run_cli
 from pipelines.batch.calibration import calibration, plot_reliability, read_episodes
-from pipelines.common.files import write_json_atomic
+from pipelines.common.files import relative_path, write_json_atomic
+from ranet.provenance import provenance
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -40,7 +41,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if a.png:
         print(f"reliability diagram: {plot_reliability(cal, a.png, a.episodes)}")
     if a.json:
-        print(f"figures: {write_json_atomic(a.json, cal)}")
+        out = {"episodes": relative_path(a.episodes), **cal, "provenance": provenance()}
+        print(f"figures: {write_json_atomic(a.json, out)}")
     return 0
 
 

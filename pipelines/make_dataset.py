@@ -15,7 +15,7 @@ Examples::
     python -m pipelines.make_dataset --out data/mine --scenes 50 --objects-dir my_meshes/ --object-scale 0.001
     # on-policy mining: the network's own candidates, then the states the loop goes through (lifted object out)
     python -m pipelines.make_dataset --out data/mined --scenes 500 --scene-types pile,packed,clutter \
-        --objects-per-scene 1-8 --families seen --checkpoint ranet/weights --states 4 --workers 2
+        --objects-per-scene 1-8 --families seen --checkpoint ranet/weights/ranet_rgbd.safetensors --states 4 --workers 2
     python -m pipelines.make_dataset --out data/piles --scenes 2000 --objects-per-scene 1-8 \
         --scene-types clutter,pile,packed --families seen --workers 2
 
