@@ -22,18 +22,29 @@ cells=(
   "pile_heldout|--scene pile --families held-out --seed 2000000 --rounds 300"
   "packed_heldout|--scene packed --families held-out --seed 2000000 --rounds 200"
 )
-for cell in "${cells[@]}"; do
-  name=${cell%%|*}; flags=${cell#*|}
+# most informative first (the observed rule everywhere, then the held-out pile's ceiling and the rule A/B)
+order=(
+  "pile_primitive ranet_observed" "packed_primitive ranet_observed" "single ranet_observed"
+  "pile_heldout ranet_observed" "packed_heldout ranet_observed"
+  "pile_primitive ranet-lookahead" "packed_primitive ranet-lookahead" "pile_heldout ranet-lookahead"
+  "pile_primitive ranet_simulator" "pile_heldout ranet_simulator"
+  "packed_heldout ranet-lookahead" "single ranet-lookahead"
+  "packed_primitive ranet_simulator" "single ranet_simulator" "packed_heldout ranet_simulator"
+)
+declare -A planner=(
+  [ranet_observed]="--planner ranet --collision-check observed" [ranet-lookahead]="--planner ranet-lookahead"
+  [ranet_simulator]="--planner ranet --collision-check simulator"
+)
+declare -A flags
+for cell in "${cells[@]}"; do flags[${cell%%|*}]=${cell#*|}; done
+for item in "${order[@]}"; do
+  read -r name run <<< "$item"
   # shellcheck disable=SC2086
-  ev "${name}_ranet_observed" $flags --planner ranet --collision-check observed
-  # shellcheck disable=SC2086
-  ev "${name}_ranet_simulator" $flags --planner ranet --collision-check simulator
-  # shellcheck disable=SC2086
-  ev "${name}_ranet-lookahead" $flags --planner ranet-lookahead
+  ev "${name}_${run}" ${flags[$name]} ${planner[$run]}
 done
 # the paper-table study's closed-loop column under the honest rule: RANET trained on the seen families
 # (the candidate) and the two baselines, held-out pile, 300 rounds
-for ck in candidates/ranet_rgbd_fam baselines/ggcnn2_fam baselines/grconvnet_fam; do
+for ck in baselines/ggcnn2_fam baselines/grconvnet_fam candidates/ranet_rgbd_fam; do
   ev "pile_heldout_$(basename $ck)_observed" --scene pile --families held-out --seed 2000000 --rounds 300 \
     --planner ranet --checkpoint "ranet/weights/$ck.safetensors" --collision-check observed
 done
