@@ -57,7 +57,8 @@ def test_sigkill_of_pick_leaves_a_log_that_replays(tmp_path):
 def _figures(summary_path: pathlib.Path) -> dict:
     s = json.loads(summary_path.read_text())
     clock = ("wall", "time", "resumed", "per_s", "_s_", "timings")  # what depends on the clock, not the rounds
-    return {k: v for k, v in s.items() if not any(w in k for w in clock)}
+    # provenance names the checkout's commit and dirty state at the moment the summary is written, not a figure
+    return {k: v for k, v in s.items() if not any(w in k for w in clock) and k != "provenance"}
 
 
 def test_sigkill_of_evaluate_then_resume_equals_a_clean_run(tmp_path):

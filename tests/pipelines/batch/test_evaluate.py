@@ -32,7 +32,8 @@ def _lines(tmp_path) -> list[dict]:
 
 
 def _figures(summary: dict) -> dict:
-    return {k: v for k, v in summary.items() if k not in ev.WALL_TIME_KEYS}
+    # provenance names the checkout's state when the summary is written, not a figure of the rounds
+    return {k: v for k, v in summary.items() if k not in ev.WALL_TIME_KEYS and k != "provenance"}
 
 
 def _strip_wall(ep: dict) -> dict:
