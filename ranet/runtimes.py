@@ -40,13 +40,11 @@ from ranet.cpu import native_bf16, resolve_precision
 from ranet.errors import RanetError
 
 RUNTIMES = ("torch_fp32", "torch_bf16", "onnxruntime", "openvino", "openvino_bf16")
-DEFAULT_RUNTIME = "torch_fp32"  # always available: the default where no faster runtime is installed
 FASTEST_FIRST = {"bf16": ("openvino_bf16", "torch_bf16"), "fp32": ("openvino", "onnxruntime", "torch_fp32")}
 """The runtimes of each precision, fastest first (``python -m pipelines.bench``, every installed runtime side by
 side in one run; docs/bench.json holds the figures per CPU kind): with native bf16 (AMX) OpenVINO bf16 is about
 2x torch bf16; in fp32 (a CPU without native bf16, or one under ``ONEDNN_MAX_CPU_ISA=AVX512_CORE``) OpenVINO
 is about 2x ONNX Runtime and 2.5x torch. Each gives torch fp32's best grasp on the bench's rendered scenes."""
-PREFERRED_RUNTIMES = FASTEST_FIRST["bf16"]
 # runtime -> (module to import, what it is, the extra that installs it)
 _NEEDS = {
     "onnxruntime": (("onnxruntime", "ONNX Runtime"), ("onnx", "the onnx package")),
@@ -276,7 +274,7 @@ def choose_runtime(precision: str = "auto", device: str | torch.device = "cpu") 
         return RuntimeChoice("torch_fp32", "fp32", "fp32 asked for: torch fp32, the reference")
     ranked = FASTEST_FIRST[resolved]
     name = next((n for n in ranked if _missing(n) is None), f"torch_{resolved}")
-    skipped = [n for n in ranked[:ranked.index(name)]]
+    skipped = list(ranked[:ranked.index(name)])
     more = f"; {', '.join(skipped)} not available here" if skipped else ""
     return RuntimeChoice(name, resolved, f"{why}; the fastest installed {resolved} runtime{more}")
 
