@@ -61,6 +61,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--val-from", default="test", help="where the best epoch is chosen: test (the split's test "
                    "side) or train (an object-wise part of the training side, e.g. seen families; the test side "
                    "is then only scored)")
+    p.add_argument("--select-on", default="accuracy", help="what chooses the epoch: accuracy (rectangle metric) or "
+                   "quality_auc (predicted quality of the trials that held vs failed; needs _negatives.txt)")
+    p.add_argument("--patience", type=int, default=None,
+                   help="stop once the chosen validation metric has not improved for this many epochs")
     p.add_argument("--negative-weight", type=float, default=4.0,
                    help="quality-loss weight of the explicit negatives (_negatives.txt: failed trials; 1: weighed "
                    "like unlabelled pixels)")

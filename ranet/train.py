@@ -47,12 +47,14 @@ from ranet.grasp import grasp_match
 from ranet.model import ARCHS, MAX_BASE_WIDTH, RanetConfig, build_model
 from ranet.postprocess import PostprocessConfig, detect_grasps
 from ranet.provenance import provenance
+from ranet.ranking import rank_auc
 from ranet.targets import make_targets, quality_weights
 
 PRECISIONS = PRECISION_CHOICES
 
 
 LR_SCHEDULES = ("constant", "cosine")
+SELECT_ON = {"accuracy": "val_accuracy", "quality_auc": "val_quality_auc"}  # what chooses the epoch -> its row key
 VAL_FROM = {"test": "the split's test side (as the rectangle-metric papers do)",
             "train": "an object-wise test_fraction of the split's training side (e.g. seen families of the family "
                      "split); the test side is scored every epoch (test_accuracy) but never chooses the epoch"}
@@ -87,6 +89,8 @@ class TrainConfig:
     precision: str = "auto"  # bf16 autocast where the CPU has native bf16 (ranet.cpu), else fp32; or force one
     negative_weight: float = 4.0  # quality-loss weight of explicit negatives (failed trials); 1: as unlabelled
     val_from: str = "test"  # where the epoch is chosen: VAL_FROM
+    select_on: str = "accuracy"  # what chooses the epoch: SELECT_ON (quality_auc needs explicit negatives)
+    patience: int | None = None  # stop once the chosen metric has not improved for this many epochs
     resume: bool = False  # continue from out/last.safetensors
     depth: str = "perfect_depth"  # Jacquard depth file: "perfect_depth" or "stereo_depth"
     test_fraction: float = 0.2
@@ -113,6 +117,10 @@ class TrainConfig:
             raise RanetError(f"learning rate must be > 0, got {self.lr}")
         if self.val_from not in VAL_FROM:
             raise RanetError(f"unknown validation {self.val_from!r}; choose one of {', '.join(VAL_FROM)}")
+        if self.select_on not in SELECT_ON:
+            raise RanetError(f"unknown selection metric {self.select_on!r}; choose one of {', '.join(SELECT_ON)}")
+        if self.patience is not None and self.patience < 1:
+            raise RanetError(f"patience must be >= 1 epoch, got {self.patience}")
         if self.lr_schedule not in LR_SCHEDULES:
             raise RanetError(f"unknown lr schedule {self.lr_schedule!r}; choose one of {', '.join(LR_SCHEDULES)}")
         if self.size % 8 or not MIN_SIZE <= self.size <= MAX_SIZE:
@@ -158,24 +166,42 @@ def grasp_loss(pred, target: torch.Tensor, quality_weight: torch.Tensor | None =
 
 
 @torch.no_grad()
-def evaluate(model: torch.nn.Module, samples: list[Sample], norm: Normalization, precision: str = "auto",
-             batch_size: int = 8, postprocess: PostprocessConfig | None = None) -> float:
-    """Rectangle-metric accuracy of the best grasp per image (never augmented)."""
+def validate(model: torch.nn.Module, samples: list[Sample], norm: Normalization, precision: str = "auto",
+             batch_size: int = 8, postprocess: PostprocessConfig | None = None) -> dict:
+    """One pass over ``samples`` (never augmented): ``accuracy``, the rectangle-metric accuracy of the best grasp
+    per image, and ``quality_auc``, the AUC of the predicted quality at the centres of the trialled grasps that
+    held (the positives) vs failed (the explicit negatives) — does the quality rank the trials? (None without
+    both kinds of label), with ``positives`` and ``negatives`` counted."""
     if not samples:
-        return float("nan")
+        return {"accuracy": float("nan"), "quality_auc": None, "positives": 0, "negatives": 0}
     precision = resolve_precision(precision)[0]
     postprocess = postprocess or PostprocessConfig()
     model.eval()
     correct = 0
+    scores, held = [], []
     for i in range(0, len(samples), batch_size):
-        x, _, gts, _ = _batch(samples[i:i + batch_size], norm, None, None)
+        chunk = samples[i:i + batch_size]
+        x, _, gts, _ = _batch(chunk, norm, None, None)
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
             out = model(x.contiguous(memory_format=torch.channels_last) if precision == "bf16" else x)
         maps = torch.cat([t.float() for t in out], dim=1).numpy()
-        for m, gt in zip(maps, gts, strict=False):
+        for m, gt, s in zip(maps, gts, chunk, strict=True):
             found = detect_grasps(m[0], m[1], m[2], m[3], postprocess, max_grasps=1)
             correct += bool(found) and grasp_match(found[0], gt)
-    return correct / len(samples)
+            negatives = prepare(s, norm).negatives if s.negatives else []
+            for ok, labels in ((True, gt), (False, negatives)):
+                for g in labels:
+                    u, v = (min(max(int(round(c)), 0), norm.size - 1) for c in g.center)
+                    scores.append(float(m[0, v, u]))
+                    held.append(ok)
+    return {"accuracy": correct / len(samples), "quality_auc": rank_auc(scores, held),
+            "positives": int(sum(held)), "negatives": len(held) - int(sum(held))}
+
+
+def evaluate(model: torch.nn.Module, samples: list[Sample], norm: Normalization, precision: str = "auto",
+             batch_size: int = 8, postprocess: PostprocessConfig | None = None) -> float:
+    """Rectangle-metric accuracy of the best grasp per image (never augmented)."""
+    return validate(model, samples, norm, precision, batch_size, postprocess)["accuracy"]
 
 
 def _plot(history: list[dict], path: str) -> None:
@@ -191,14 +217,24 @@ def _plot(history: list[dict], path: str) -> None:
     ax1.set_ylabel("train loss", color="b")
     ax2 = ax1.twinx()
     ax2.plot(ep, [h["val_accuracy"] for h in history], "r-s", label="val accuracy")
+    if any(h.get("val_quality_auc") is not None for h in history):
+        ax2.plot(ep, [np.nan if h.get("val_quality_auc") is None else h["val_quality_auc"] for h in history], "m-d",
+                 label="val quality AUC")
     if any("test_accuracy" in h for h in history):
         ax2.plot(ep, [h.get("test_accuracy", float("nan")) for h in history], "g--^", label="test (not used)")
+    if len(ax2.lines) > 1:
         ax2.legend(loc="lower right", fontsize=8)
     ax2.set_ylabel("validation accuracy", color="r")
     ax2.set_ylim(0, 1)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def _score(row: dict, select_on: str) -> float:
+    """The selection metric of an epoch's row; a missing or NaN value ranks below every real one."""
+    value = row.get(SELECT_ON[select_on])
+    return -1.0 if value is None or math.isnan(value) else float(value)
 
 
 def epoch_batches(order: np.ndarray, batch_size: int) -> list[np.ndarray]:
@@ -262,14 +298,17 @@ def train(cfg: TrainConfig) -> dict:
             history = json.load(f)["epochs"]
     model = model.to(memory_format=torch.channels_last)
     aug = Augmentation(enabled=cfg.augment)
-    best = max(history, key=lambda h: h["val_accuracy"], default=None)
+    best = max(history, key=lambda h: _score(h, cfg.select_on), default=None)
     precision, why = resolve_precision(cfg.precision)
     if cfg.progress:
         tqdm.write(f"training precision {precision}: {why}")
     info = {"config": asdict(cfg), "train_images": len(train_samples), "val_images": len(val_samples),
             "test_images": len(test_samples), "validation": VAL_FROM[cfg.val_from],
             "precision": precision, "precision_why": why, "provenance": provenance(precision=precision)}
-    for epoch in range(len(history) + 1, cfg.epochs + 1):
+    first = len(history) + 1
+    if cfg.patience is not None and best is not None and len(history) - best["epoch"] >= cfg.patience:
+        first = cfg.epochs + 1  # a resumed run that had already stopped: its curve has flattened
+    for epoch in range(first, cfg.epochs + 1):
         t0 = time.perf_counter()
         rng = np.random.default_rng([cfg.seed, epoch])
         torch.manual_seed(cfg.seed * 1000 + epoch)
@@ -292,29 +331,38 @@ def train(cfg: TrainConfig) -> dict:
             total += loss.item() * len(idx)
             n += len(idx)
             bar.set_postfix(loss=f"{total / n:.4f}")
-        val_acc = evaluate(model, val_samples, norm, precision, cfg.batch_size)
+        val = validate(model, val_samples, norm, precision, cfg.batch_size)
+        val_acc = val["accuracy"]
         test_acc = evaluate(model, test_samples, norm, precision, cfg.batch_size) if test_samples else None
         row = {"epoch": epoch, "lr": epoch_lr(cfg, epoch), "train_loss": total / n, "val_accuracy": val_acc,
-               "time_s": round(time.perf_counter() - t0, 2)}
+               "val_quality_auc": val["quality_auc"], "time_s": round(time.perf_counter() - t0, 2)}
         if test_acc is not None:
             row["test_accuracy"] = test_acc  # reported, never used to choose the epoch
         history.append(row)
         if cfg.progress:
-            tqdm.write(f"epoch {epoch}: loss {row['train_loss']:.4f}, val accuracy {val_acc:.3f} "
+            auc = "n/a" if val["quality_auc"] is None else f"{val['quality_auc']:.3f}"
+            tqdm.write(f"epoch {epoch}: loss {row['train_loss']:.4f}, val accuracy {val_acc:.3f}, quality AUC {auc} "
                        f"({len(val_samples)} images), {row['time_s']:.1f} s")
-        training = {**info, "epoch": epoch, "val_accuracy": val_acc}
+        training = {**info, "epoch": epoch, "val_accuracy": val_acc, "val_quality_auc": val["quality_auc"]}
         save_checkpoint(cfg.out, model, norm, training, "last.safetensors", "last.json")
         save_optimizer(os.path.join(cfg.out, "optimizer.safetensors"), optimizer)
-        score = -1.0 if math.isnan(val_acc) else val_acc
-        if best is None or score > (-1.0 if math.isnan(best["val_accuracy"]) else best["val_accuracy"]) \
+        if best is None or _score(row, cfg.select_on) > _score(best, cfg.select_on) \
                 or not os.path.isfile(os.path.join(cfg.out, "model.safetensors")):
             best = row
             save_checkpoint(cfg.out, model, norm, training)
+        stalled = epoch - best["epoch"]
+        stop = cfg.patience is not None and stalled >= cfg.patience and epoch < cfg.epochs
         metrics = {"epochs": history, "best_epoch": best["epoch"], "best_val_accuracy": best["val_accuracy"],
-                   "split": cfg.split, "format": cfg.format, **info}
+                   "best_val_quality_auc": best.get("val_quality_auc"), "selected_on": cfg.select_on,
+                   "stopped_early": stop, "split": cfg.split, "format": cfg.format, **info}
         with open(metrics_path + ".tmp", "w") as f:
             json.dump(metrics, f, indent=2)
         os.replace(metrics_path + ".tmp", metrics_path)
         _plot(history, os.path.join(cfg.out, "training_curve.png"))
+        if stop:
+            if cfg.progress:
+                tqdm.write(f"stopping: validation {cfg.select_on} has not improved for {stalled} epochs "
+                           f"(best at epoch {best['epoch']})")
+            break
     with open(metrics_path) as f:
         return json.load(f)

@@ -17,6 +17,7 @@ import numpy as np
 
 from pipelines.batch.errors import BatchError
 from pipelines.batch.stats import wilson_interval
+from ranet.ranking import rank_auc
 
 BINS = (0.0, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 1.0)  # quality bin edges of the reliability table
 
@@ -34,24 +35,7 @@ def executed(episodes: list[dict]) -> list[tuple[float, bool, str]]:
 
 def auc(quality: np.ndarray, success: np.ndarray) -> float | None:
     """P(quality of a success > quality of a failure), ties one half; None without both outcomes."""
-    quality, success = np.asarray(quality, float), np.asarray(success, bool)
-    pos, neg = quality[success], quality[~success]
-    if len(pos) == 0 or len(neg) == 0:
-        return None
-    order = np.argsort(np.concatenate([pos, neg]), kind="mergesort")
-    values = np.concatenate([pos, neg])[order]
-    ranks = np.empty(len(values))
-    i = 0
-    while i < len(values):  # average ranks over ties
-        j = i
-        while j + 1 < len(values) and values[j + 1] == values[i]:
-            j += 1
-        ranks[i:j + 1] = (i + j) / 2 + 1
-        i = j + 1
-    r = np.empty(len(values))
-    r[order] = ranks
-    u = r[:len(pos)].sum() - len(pos) * (len(pos) + 1) / 2
-    return float(u / (len(pos) * len(neg)))
+    return rank_auc(quality, success)
 
 
 def reliability(quality: np.ndarray, success: np.ndarray, bins=BINS) -> list[dict]:

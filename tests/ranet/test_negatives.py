@@ -1,5 +1,7 @@
 """Explicit negatives (issue 25): failed trials are labels that lower quality in their footprint."""
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -54,3 +56,65 @@ def test_a_dataset_with_negatives_reads_them_and_one_without_reads_as_before(tin
     _, _, _, qw = _batch([s], Normalization(size=64), None, None, negative_weight=4.0)
     assert qw is not None and float(qw.max()) == 4.0
     assert _batch([s], Normalization(size=64), None, None, negative_weight=1.0)[3] is None
+
+
+def test_rank_auc_is_the_probability_a_success_outranks_a_failure():
+    from pipelines.batch.calibration import auc
+    from ranet.ranking import rank_auc
+
+    assert rank_auc([0.9, 0.8, 0.1, 0.2], [True, True, False, False]) == 1.0
+    assert rank_auc([0.1, 0.2, 0.9, 0.8], [True, True, False, False]) == 0.0
+    assert rank_auc([0.5, 0.5, 0.5], [True, False, True]) == 0.5  # ties count one half
+    assert rank_auc([0.9, 0.7, 0.7, 0.2], [True, False, True, False]) == 0.875  # 3.5 of 4 pairs, one tied
+    assert rank_auc([0.4, 0.6], [True, True]) is None  # one outcome only
+    rng = np.random.default_rng(0)
+    q, ok = rng.random(200), rng.random(200) < 0.5
+    assert auc(q, ok) == rank_auc(q, ok)  # the closed loop's calibration asks the same function
+
+
+def _with_negatives(src, dst):
+    """A copy of the tiny dataset with a failed trial written next to each image's first positive."""
+    import shutil
+
+    from ranet.data import open_dataset
+
+    shutil.copytree(src, dst)
+    ds = open_dataset(dst, "jacquard")
+    for e in ds.entries:
+        s = ds.load(e)
+        g = s.grasps[0]
+        with open(e.grasp_path[: -len("_grasps.txt")] + NEGATIVES_SUFFIX, "w") as f:
+            f.write(f"{(g.center[0] + 17) % 64:.2f};{(g.center[1] + 23) % 64:.2f};{np.degrees(g.angle):.2f};"
+                    f"{g.width_px:.2f};{g.jaw_px:.2f}\n")
+    return str(dst)
+
+
+def test_validation_scores_the_quality_ranking_of_trials_and_can_choose_the_epoch_on_it(tiny_jacquard, tmp_path):
+    from ranet.data import open_dataset
+    from ranet.train import TrainConfig, train
+
+    data = _with_negatives(tiny_jacquard, tmp_path / "neg")
+    m = train(TrainConfig(dataset=data, out=str(tmp_path / "run"), epochs=2, batch_size=4, base_width=8, size=64,
+                          progress=False, augment=False, select_on="quality_auc", split="image", seed=1))
+    n_val = m["val_images"]
+    rows = m["epochs"]
+    assert all(0.0 <= r["val_quality_auc"] <= 1.0 for r in rows)
+    best = max(rows, key=lambda r: r["val_quality_auc"])  # first of equals
+    assert m["best_epoch"] == best["epoch"] and m["selected_on"] == "quality_auc"
+    assert m["best_val_quality_auc"] == best["val_quality_auc"]
+    with open(tmp_path / "run" / "config.json") as f:  # the kept checkpoint is that epoch's
+        assert json.load(f)["training"]["epoch"] == best["epoch"]
+    assert n_val >= 1 and len(open_dataset(data, "jacquard").entries) == 12
+
+
+def test_patience_stops_a_flat_curve_and_a_resumed_stopped_run_stays_stopped(tiny_jacquard, tmp_path):
+    from ranet.train import TrainConfig, train
+
+    base = dict(dataset=tiny_jacquard, out=str(tmp_path / "run"), epochs=6, batch_size=4, base_width=8, size=64,
+                progress=False, augment=False, lr=1e-12, patience=2)  # lr ~0: the curve is flat from epoch 1
+    m = train(TrainConfig(**base))
+    assert m["stopped_early"] and m["best_epoch"] == 1 and [r["epoch"] for r in m["epochs"]] == [1, 2, 3]
+    again = train(TrainConfig(**base, resume=True))
+    assert [r["epoch"] for r in again["epochs"]] == [1, 2, 3]
+    full = train(TrainConfig(**{**base, "out": str(tmp_path / "full"), "patience": None}))
+    assert not full["stopped_early"] and len(full["epochs"]) == 6
