@@ -400,6 +400,7 @@ def summarize(scenes: dict, wall_s: float | None, workers: int, new: int) -> dic
     n = len(infos)
     cpu = sum(i["cpu_s"] for i in infos)
     retests = sum(i["retests"] for i in infos)
+    net = sum(st.get("network_candidates", 0) for i in infos for st in i.get("states", []))
     return {
         "scenes": n,
         "grasps_per_scene": sum(i["grasps"] for i in infos) / max(1, n),
@@ -417,4 +418,10 @@ def summarize(scenes: dict, wall_s: float | None, workers: int, new: int) -> dic
         "workers": workers,
         "retests": retests,
         "retest_success_rate": sum(i["retest_successes"] for i in infos) / retests if retests else None,
+        "labels": sum(i["grasps"] + i.get("negatives", 0) for i in infos),
+        "images": sum(len(i.get("states", [None])) for i in infos if "skipped" not in i),
+        # on-policy mining: how many of the network's own top candidates held (its precision on these states)
+        "network_candidates": net,
+        "network_held_rate": sum(st.get("network_held", 0) for i in infos for st in i.get("states", [])) / net
+        if net else None,
     }
