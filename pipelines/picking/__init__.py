@@ -24,8 +24,11 @@ from pipelines.picking.planners import (
     NaivePlanner,
     OraclePlanner,
     PlanMaps,
+    Planner,
     PlanResult,
+    RanetLookaheadPlanner,
     RanetPlanner,
+    SimOraclePlanner,
     check_planner_name,
     fill_depth_or_raise,
     make_planner,
@@ -33,12 +36,11 @@ from pipelines.picking.planners import (
 )
 from pipelines.picking.protocol import Failure
 from pipelines.picking.round import OBSERVE_Q, Attempt, NoGrasp, Round, RoundResult, run_round
-from pipelines.picking.sim_oracle import RanetLookaheadPlanner, SimOraclePlanner
 
 __all__ = ["CEILINGS", "COLLISION_CHECKS", "DEFAULT_PLANNER", "MISS_CAUSES", "OBSERVE_Q", "ObservedCollision",
            "PLANNERS", "PlannerView", "RanetLookaheadPlanner", "SimulatorWorld", "gripper_boxes", "is_privileged",
            "planner_view",
            "Attempt", "Failure", "GraspPose", "NaivePlanner", "NoGrasp", "OraclePlanner", "PickingError", "PlanMaps",
-           "PlanResult", "RanetPlanner", "Round", "RoundConfig", "RoundResult", "SimOraclePlanner", "GraspExecutor",
-           "Motion", "Outcome", "FailedGrasp", "check_planner_name", "fill_depth_or_raise", "log_file_name",
-           "make_planner", "refine_grasp", "run_round"]
+           "PlanResult", "Planner", "RanetPlanner", "Round", "RoundConfig", "RoundResult", "SimOraclePlanner",
+           "GraspExecutor", "Motion", "Outcome", "FailedGrasp", "check_planner_name", "fill_depth_or_raise",
+           "log_file_name", "make_planner", "refine_grasp", "run_round"]

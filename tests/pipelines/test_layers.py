@@ -8,7 +8,7 @@ import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[2] / "pipelines"
 SUBPACKAGES = ("picking", "recording", "batch", "dataset", "study", "common", "fuzzing")
-LIBRARY_FILES = sorted(p for sub in SUBPACKAGES for p in (ROOT / sub).glob("*.py"))
+LIBRARY_FILES = sorted(p for sub in SUBPACKAGES for p in (ROOT / sub).rglob("*.py"))  # picking/planners/ too
 ENTRY_POINTS = sorted(p for p in ROOT.glob("*.py") if not p.name.startswith("_") and p.name != "errors.py")
 
 
@@ -16,7 +16,7 @@ def _tree(path: pathlib.Path) -> ast.AST:
     return ast.parse(path.read_text(), filename=str(path))
 
 
-@pytest.mark.parametrize("path", LIBRARY_FILES, ids=lambda p: f"{p.parent.name}/{p.name}")
+@pytest.mark.parametrize("path", LIBRARY_FILES, ids=lambda p: str(p.relative_to(ROOT)))
 def test_library_modules_never_import_the_cli_parse_or_print(path):
     for node in ast.walk(_tree(path)):
         if isinstance(node, ast.ImportFrom):

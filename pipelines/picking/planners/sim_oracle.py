@@ -21,7 +21,9 @@ import numpy as np
 
 from pipelines.picking.errors import PickingError
 from pipelines.picking.information import SimulatorWorld, network_frame, planner_view
-from pipelines.picking.planners import OraclePlanner, PlanResult, RanetPlanner
+from pipelines.picking.planners.base import PlanResult
+from pipelines.picking.planners.oracle import OraclePlanner
+from pipelines.picking.planners.ranet import RanetPlanner
 from scenes.camera import RgbdFrame
 
 LOOKAHEAD_FAILED = "fails in look-ahead"
