@@ -383,9 +383,14 @@ def _make_dataset(cfg: DatasetConfig, out: str, on_scene, on_start) -> dict:
             for i in todo:
                 done(label_scene(cfg, i))
         else:
-            with ProcessPoolExecutor(cfg.workers, mp_context=mp.get_context("spawn")) as pool:
+            pool = ProcessPoolExecutor(cfg.workers, mp_context=mp.get_context("spawn"))
+            try:
                 for info in pool.map(_label, [(cfg, i) for i in todo], chunksize=4):
                     done(info)
+            except BaseException:  # Ctrl-C or a failed scene: drop the queued scenes instead of labelling them all
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
+            pool.shutdown()
     finally:
         _save_index(index_path, cfg, scenes)
     wall = time.perf_counter() - t0
