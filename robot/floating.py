@@ -99,9 +99,6 @@ class FloatingGripper:
         """Set the gantry's position targets for a TCP pose (takes effect on the next steps)."""
         self.data.ctrl[self.act] = self.joint_targets(pos, yaw)
 
-    def tcp_pos(self) -> np.ndarray:
-        return self.data.site_xpos[self.tcp].copy()
-
     def set_opening(self, width_m: float) -> None:
         self.data.ctrl[self.grip] = float(np.clip(width_m, 0.0, GRIPPER_MAX_WIDTH_M))
 

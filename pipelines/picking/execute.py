@@ -137,20 +137,6 @@ class GraspExecutor:
         widths = [w for w in widths if (w >= GRIPPER_MAX_OPENING_M) == full] or ([] if not full else widths[-1:])
         return next((w for w in widths if not collides(g, q_grasp, w)), None)
 
-    def motion(self, g: GraspPose, q_obs: np.ndarray, t: dict | None = None,
-               collides: Collides | None = None) -> Motion | Failure:
-        """Joint targets for ``g`` from the observation pose, or why there are none (unreachable / collision).
-        ``collides`` is the collision check (default: :meth:`simulator_collides`)."""
-        collides = collides or self.simulator_collides
-        qs = self._ik(g, q_obs, t)
-        if qs is None:
-            return Failure.UNREACHABLE
-        opening = self._opening(g, qs[1], False, collides)
-        opening = opening if opening is not None else self._opening(g, qs[1], True, collides)
-        if opening is None:
-            return Failure.COLLISION
-        return Motion(dataclasses.replace(g, width_m=opening), *qs)
-
     def motions(self, candidates: list[GraspPose], q_obs: np.ndarray, t: dict | None = None,
                 rejected: dict | None = None, skip: Callable[[GraspPose], bool] | None = None,
                 prefer_narrow: bool = False, collides: Collides | None = None):

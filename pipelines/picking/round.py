@@ -78,10 +78,6 @@ class Round:
         self.arm.set_q(np.asarray(OBSERVE_Q))  # out of the camera's view
 
     @property
-    def ik(self):
-        return self.executor.ik
-
-    @property
     def privileged(self) -> bool:
         """The planner reads the simulator (a ceiling); else it gets only what a network planner may know."""
         return is_privileged(self.planner)

@@ -314,9 +314,6 @@ class EpisodeRecorder:
 
         return Timestamp(t_ns // 1_000_000_000, t_ns % 1_000_000_000)
 
-    def _alive(self) -> bool:
-        return not self._closed
-
     def _log_reset(self, reason: str) -> None:
         """Log the state in ``self._cur`` (full signature) as the state after ``self.n_steps`` steps."""
         t = float(self._cur[self._sl_time][0])

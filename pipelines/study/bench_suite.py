@@ -61,14 +61,9 @@ def matmul_peak_gflops(n: int = 2048, seconds: float = 2.0) -> float:
     return best
 
 
-def grasp_agreement(n_scenes: int, checkpoint=None, seed: int = 900000) -> dict:
-    """Fraction of rendered scenes where bf16's best grasp is within 2 px and 10 deg of fp32's."""
-    from pipelines.study.runtimes import runtime_agreement
-
-    return _bf16_row(runtime_agreement(n_scenes, checkpoint, ["torch_bf16"], seed))
-
-
 def _bf16_row(agreement: dict) -> dict:
+    """bf16's row of :func:`~pipelines.study.runtimes.runtime_agreement`: the fraction of rendered scenes where its
+    best grasp is within 2 px and 10 deg of fp32's, and the worst offsets."""
     row = agreement["runtimes"]["torch_bf16"]
     return {"scenes": agreement["scenes"], "agreement": row["agreement"], "worst_px": row["worst_px"],
             "worst_deg": row["worst_deg"]}

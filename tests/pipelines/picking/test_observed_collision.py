@@ -100,7 +100,7 @@ def test_a_finger_on_an_object_hidden_under_an_overhang_is_executed_and_recorded
         seg = rnd.camera.render(rnd.scene.data, segmentation=True).segmentation
         assert not np.any(seg == rnd.scene.objects[0].body_id)  # the camera does not see it
         assert not ObservedCollision(frame).collides(ON_HIDDEN, None, ON_HIDDEN.width_m)
-        mo = rnd.executor.motion(ON_HIDDEN, rnd.arm.q(), collides=lambda g, q, w: False)
+        [(_, mo)] = rnd.executor.motions([ON_HIDDEN], rnd.arm.q(), collides=lambda g, q, w: False)
         assert rnd.arm.in_collision(mo.q_grasp, ON_HIDDEN.width_m)  # the simulator would have known
         res = rnd.run()
     finally:
