@@ -28,9 +28,9 @@ from pipelines.picking.planners import GraspPose
 from pipelines.picking.protocol import (
     GRIPPER_MAX_OPENING_M,
     LIFT_HEIGHT_M,
-    LIFT_SUCCESS_M,
     PRE_GRASP_HEIGHT_M,
     Failure,
+    lift_verdict,
     openings_to_try,
 )
 from robot.ik import top_down_quat
@@ -235,9 +235,10 @@ class GraspExecutor:
         touched = self.scene.object_by_body(first) if first is not None else None
         if not ok or not self.arm.stable():
             return Outcome(False, Failure.UNSTABLE, None, touched=touched, target=target)
-        held = self.held_object()
+        held = self.held_object()  # any object: the protocol counts whatever the grasp lifted (VGN/GIGA)
         rise = 0.0 if held is None else float(data.xpos[held.body_id][2]) - heights[held.body_name]
-        if held is not None and rise >= LIFT_SUCCESS_M:
+        verdict = lift_verdict(held is not None, rise)
+        if not verdict:
             return Outcome(True, "", held, rise, touched=touched, target=target)
         if contacts.objects[APPROACH]:
             cause = "collision-on-approach"
@@ -255,7 +256,7 @@ class GraspExecutor:
             cause = "below-fingertips"
         else:
             cause = "closed-on-nothing"
-        return Outcome(False, Failure.MISSED if held is None else Failure.SLIPPED, held, rise, cause, touched, target)
+        return Outcome(False, verdict, held, rise, cause, touched, target)
 
     def _target(self, g: GraspPose) -> tuple[SceneObject | None, float]:
         """The object on the table nearest (in x, y) to the grasp centre, and that distance [m]."""

@@ -3,8 +3,9 @@
 A grasp approaches from ``PRE_GRASP_HEIGHT_M`` above its TCP position (the arm; the floating gripper of the
 grasp trials starts its descent ``TRIAL_DESCENT_M`` above, which is all its 0.15 s descent needs), closes,
 lifts ``LIFT_HEIGHT_M`` and counts as a success when the object rose at least ``LIFT_SUCCESS_M`` and is held
-between the pads. Openings are the object's width plus ``FINGER_CLEARANCE_M`` on each side, at most the
-gripper's stroke; objects wider than ``MAX_OBJECT_WIDTH_M`` across the grasp are not attempted.
+between the pads (:func:`lift_verdict`, the one rule of the loop and the trials). Openings are the object's width
+plus ``FINGER_CLEARANCE_M`` on each side, at most the gripper's stroke; objects wider than ``MAX_OBJECT_WIDTH_M``
+across the grasp are not attempted.
 
 Every way an attempt or a trial can fail is one :class:`Failure`.
 """
@@ -34,8 +35,8 @@ class Failure(str, Enum):
 
     UNREACHABLE = "unreachable"  # no IK solution for pre-grasp, grasp or lift
     COLLISION = "collision"  # the open fingers would hit something at the grasp
-    MISSED = "missed"  # the pads closed on nothing
-    SLIPPED = "slipped"  # held, but the object did not rise enough (or fell out)
+    MISSED = "missed"  # nothing between the pads after the lift (closed on nothing, or it fell out)
+    SLIPPED = "slipped"  # held between the pads, but the object did not rise enough
     WRONG_OBJECT = "wrong-object"  # the pads hold another object than the target (trials)
     UNSTABLE = "unstable"  # the simulation diverged (NaN state) or a trajectory could not be executed
 
@@ -44,6 +45,17 @@ class Failure(str, Enum):
 
     def __format__(self, spec: str) -> str:
         return format(self.value, spec)
+
+
+def lift_verdict(held: bool, rise_m: float, success_rise_m: float = LIFT_SUCCESS_M) -> Failure | str:
+    """The verdict on a grasp after its lift and hold, one rule for the closed loop and the dataset's trials:
+    ``''`` (success) when the object is held between both pads and rose at least ``success_rise_m`` [m];
+    :attr:`Failure.SLIPPED` when it is held but rose less; :attr:`Failure.MISSED` when nothing is between the pads
+    (whether the pads closed on air or the object fell out during the lift: the loop's
+    :data:`~pipelines.picking.execute.MISS_CAUSES` tell these apart)."""
+    if not held:
+        return Failure.MISSED
+    return "" if rise_m >= success_rise_m else Failure.SLIPPED
 
 
 def opening_for(width_m: float) -> float:

@@ -22,6 +22,7 @@ from pipelines.picking.protocol import (
     MAX_OBJECT_WIDTH_M,
     TRIAL_DESCENT_M,
     Failure,
+    lift_verdict,
     opening_for,
     tcp_height_for,
 )
@@ -130,12 +131,12 @@ class GraspTrials:
             return TrialResult(False, Failure.UNSTABLE, 0.0)
         rise = float(d.xpos[target_body][2]) - z0
         held = g.touching()
-        if target_body not in held:
-            return TrialResult(False, Failure.WRONG_OBJECT if held else (
-                Failure.SLIPPED if rise > 0.01 else Failure.MISSED), rise)
-        if rise < tm.success_rise_m:
-            return TrialResult(False, Failure.SLIPPED, rise)
-        return TrialResult(True, "", rise)
+        # Unlike the loop, which counts whatever object it lifted, a trial labels its candidate for the target
+        # under it: another object between the pads is no label for that image position.
+        if held and target_body not in held:
+            return TrialResult(False, Failure.WRONG_OBJECT, rise)
+        verdict = lift_verdict(target_body in held, rise, tm.success_rise_m)
+        return TrialResult(not verdict, verdict, rise)
 
     def robust_trial(self, c: Candidate, rng: np.random.Generator, jitter_m: float = 0.0015,
                      jitter_rad: float = math.radians(3.0)) -> bool:

@@ -84,6 +84,12 @@ def test_one_grasp_protocol_for_the_loop_and_the_trials():
     assert protocol.opening_for(0.079) == protocol.GRIPPER_MAX_OPENING_M  # never beyond the stroke
     assert protocol.openings_to_try(0.05) == [0.05, 0.065, protocol.GRIPPER_MAX_OPENING_M]
     assert protocol.tcp_height_for(0.0) == protocol.MIN_TCP_Z_M
+    # one verdict after the lift, for the loop (GraspExecutor.execute) and the trials (GraspTrials.trial)
+    assert protocol.lift_verdict(True, protocol.LIFT_SUCCESS_M) == ""
+    assert protocol.lift_verdict(True, 0.05) == protocol.Failure.SLIPPED
+    assert protocol.lift_verdict(False, 0.05) == protocol.lift_verdict(False, 0.0) == protocol.Failure.MISSED
+    for module in ("execute", "trials"):
+        assert "lift_verdict(" in (ROOT / "picking" / f"{module}.py").read_text(), module
 
 
 def test_failure_vocabulary_is_one_enum_that_reads_as_its_value():
