@@ -25,6 +25,7 @@ identical files.
 
 from __future__ import annotations
 
+import signal
 import sys
 from argparse import ArgumentTypeError
 from collections.abc import Sequence
@@ -72,8 +73,13 @@ def build_parser() -> ArgumentParser:
     return p
 
 
+def _stop(signum, frame):
+    raise KeyboardInterrupt  # SIGTERM (kill, timeout) stops like Ctrl-C: the labelled scenes are kept
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
+    signal.signal(signal.SIGTERM, _stop)
     cfg = DatasetConfig(out=a.out, scenes=a.scenes, seed=a.seed, objects_per_scene=a.objects_per_scene[1],
                         min_objects=a.objects_per_scene[0], scene_types=a.scene_types, families=a.families,
                         workers=a.workers, objects_dir=a.objects_dir, object_scale=a.object_scale,

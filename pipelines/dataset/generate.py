@@ -387,8 +387,11 @@ def _make_dataset(cfg: DatasetConfig, out: str, on_scene, on_start) -> dict:
             try:
                 for info in pool.map(_label, [(cfg, i) for i in todo], chunksize=4):
                     done(info)
-            except BaseException:  # Ctrl-C or a failed scene: drop the queued scenes instead of labelling them all
+            except BaseException:  # Ctrl-C, SIGTERM or a failed scene: stop now; what was labelled is kept
+                workers = list((getattr(pool, "_processes", None) or {}).values())  # no public handle on them
                 pool.shutdown(wait=False, cancel_futures=True)
+                for w in workers:  # their scenes in flight are lost either way: do not wait for them
+                    w.terminate()
                 raise
             pool.shutdown()
     finally:

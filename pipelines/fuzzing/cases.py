@@ -12,7 +12,7 @@ Kinds (:data:`KINDS`):
 - ``dataset``: one mutated file of a Jacquard or Cornell folder (grasps, RGB, depth, index) scored by
   ``pipelines.detect --dataset`` with the tiny checkpoint;
 - ``args``: one mutated command line (value replaced by an extreme one, value dropped, flag repeated, removed
-  or added) of pick, evaluate, detect, replay, make_dataset, train or benchmark, around a base command whose
+  or added) of pick, evaluate, detect, replay, make_dataset, train or protocol_grid, around a base command whose
   valid run takes a second or two.
 
 Case ``i`` of kind ``k`` under campaign seed ``s`` draws everything from ``numpy.random.default_rng([s, id(k),
