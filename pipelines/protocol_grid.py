@@ -9,11 +9,11 @@ it stopped (finished cells are read back, no round is run twice).
 
 Examples::
 
-    python -m pipelines.benchmark --out runs/protocol --scenes pile,packed --planners ranet,sim-oracle \\
+    python -m pipelines.protocol_grid --out runs/protocol --scenes pile,packed --planners ranet,sim-oracle \\
         --depth-noise none,gaussian --rounds 100 --seed-blocks 5 --workers 2      # the field's protocol
-    python -m pipelines.benchmark --out runs/protocol_quick --scenes pile --planners oracle,naive \\
+    python -m pipelines.protocol_grid --out runs/protocol_quick --scenes pile --planners oracle,naive \\
         --depth-noise none --rounds 5 --seed-blocks 2                                # a quick look
-    python -m pipelines.benchmark --out runs/protocol_ckpt --scenes packed --planners ranet,sim-oracle \\
+    python -m pipelines.protocol_grid --out runs/protocol_ckpt --scenes packed --planners ranet,sim-oracle \\
         --checkpoint runs/train_x --objects 5 --seed 2000000
 """
 
@@ -31,7 +31,7 @@ _LIST_FIELDS = ("scenes", "planners", "depth_noise")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = ArgumentParser(prog="python -m pipelines.benchmark", description=__doc__.split("\n")[0])
+    p = ArgumentParser(prog="python -m pipelines.protocol_grid", description=__doc__.split("\n")[0])
     defaults = {f: ",".join(GridConfig.__dataclass_fields__[f].default) for f in _LIST_FIELDS}  # parsed by type
     add_config_flags(p, GridConfig, defaults=defaults)
     p.set_defaults(out=None)

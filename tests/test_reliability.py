@@ -52,7 +52,7 @@ def files(tmp_path_factory):
     ("pipelines.pick", ["--objects", "0"], r"positive"),
     ("pipelines.pick", ["--depth-noise", "fog"], r"unknown depth noise 'fog'.*none, gaussian, stereo"),
     ("pipelines.evaluate", ["--seed-blocks", "0", "--out", "{tmp}/sb"], r"seed-blocks"),
-    ("pipelines.benchmark", ["--scenes", "moon", "--out", "{tmp}/grid"], r"moon"),
+    ("pipelines.protocol_grid", ["--scenes", "moon", "--out", "{tmp}/grid"], r"moon"),
     ("pipelines.pick", ["--objects", "-2"], r"positive"),
     ("pipelines.evaluate", ["--scene", "moon", "--out", "{tmp}/ev"], r"valid scenes"),
     ("pipelines.train", ["--dataset", "{tmp}/none", "--out", "{tmp}/run", "--format", "voc"], r"format 'voc'"),

@@ -43,7 +43,7 @@ DEFAULT_MEMORY_BYTES = 6 << 30  # address space of one case (torch + MuJoCo + EG
 MODULES = {"mcap": ("pipelines.replay",), "checkpoint": ("pipelines.detect",), "mesh": ("pipelines.pick",),
            "dataset": ("pipelines.detect",),
            "args": ("pipelines.pick", "pipelines.evaluate", "pipelines.detect", "pipelines.replay",
-                    "pipelines.make_dataset", "pipelines.train", "pipelines.benchmark")}
+                    "pipelines.make_dataset", "pipelines.train", "pipelines.protocol_grid")}
 _WARNING = re.compile(r"^(?:\S+: )?warning\b", re.IGNORECASE | re.MULTILINE)
 
 RunCli = Callable[[Callable, Sequence[str]], int]

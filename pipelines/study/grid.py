@@ -51,7 +51,7 @@ def comma_list(text: str) -> tuple[str, ...]:
 
 @dataclass
 class GridConfig:
-    """The grid. Fields with ``flag(...)`` are ``pipelines.benchmark``'s flags."""
+    """The grid. Fields with ``flag(...)`` are ``pipelines.protocol_grid``'s flags."""
 
     out: str = field(metadata=flag("output folder: a sub-folder per cell, grid.json, grid.md, grid.png",
                                    metavar="OUT"))
@@ -158,8 +158,8 @@ def cell_command(cell: Cell) -> str:
 
 
 def grid_command(cfg: GridConfig) -> str:
-    """The ``python -m pipelines.benchmark`` command of the whole grid."""
-    parts = ["python", "-m", "pipelines.benchmark", "--out", relative_path(cfg.out), "--scenes", ",".join(cfg.scenes),
+    """The ``python -m pipelines.protocol_grid`` command of the whole grid."""
+    parts = ["python", "-m", "pipelines.protocol_grid", "--out", relative_path(cfg.out), "--scenes", ",".join(cfg.scenes),
              "--planners", ",".join(cfg.planners), "--depth-noise", ",".join(cfg.depth_noise), "--rounds", cfg.rounds,
              "--seed-blocks", cfg.seed_blocks, "--seed", cfg.seed, "--workers", cfg.workers]
     if cfg.objects is not None:

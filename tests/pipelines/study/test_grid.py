@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from pipelines import benchmark
+from pipelines import protocol_grid
 from pipelines.common import files
 from pipelines.study import StudyError
 from pipelines.study import grid as g
@@ -38,7 +38,7 @@ def test_tiny_grid_writes_its_tables_with_relative_paths_and_resumes_without_run
     assert oracle["command"] == ("python -m pipelines.evaluate --scene single --planner oracle --depth-noise none "
                                  "--seed 80 --rounds 2 --seed-blocks 2 --workers 1 --out runs/grid/single_oracle_none "
                                  "--resume")
-    assert saved["command"].startswith("python -m pipelines.benchmark --out runs/grid --scenes single --planners "
+    assert saved["command"].startswith("python -m pipelines.protocol_grid --out runs/grid --scenes single --planners "
                                        "oracle,naive --depth-noise none --rounds 2 --seed-blocks 2 --seed 80")
     for rec in saved["cells"]:
         summary = json.loads((out / rec["cell"] / "summary.json").read_text())
@@ -103,13 +103,13 @@ def test_lists_are_parsed_and_deduplicated():
     assert [c.name for c in g.grid_cells(cfg)] == ["single_oracle_none", "pile_oracle_none"]
 
 
-def test_benchmark_cli_with_a_bad_scene_exits_2_with_one_line(tmp_path, capsys):
-    rc = benchmark.run_cli(benchmark.main, ["--out", str(tmp_path / "out"), "--scenes", "single,kitchen",
+def test_protocol_grid_cli_with_a_bad_scene_exits_2_with_one_line(tmp_path, capsys):
+    rc = protocol_grid.run_cli(protocol_grid.main, ["--out", str(tmp_path / "out"), "--scenes", "single,kitchen",
                                             "--planners", "oracle", "--depth-noise", "none"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "valid scenes: clutter, packed, pile, single" in err[0]
     assert not (tmp_path / "out").exists()
-    args = benchmark.build_parser().parse_args(["--out", "x"])
+    args = protocol_grid.build_parser().parse_args(["--out", "x"])
     assert (args.scenes, args.planners, args.depth_noise) == (("pile", "packed"), ("ranet", "sim-oracle"),
                                                               ("none", "gaussian"))
     assert (args.rounds, args.seed_blocks, args.seed, args.objects) == (100, 5, g.DEFAULT_SEED, 5)
