@@ -293,7 +293,7 @@ COMMANDS: dict[str, Command] = {
          _F("--no-augment", "switch"), _F("--size", "cost"), _F("--max-train-images", "cost"),
          _F("--resume", "switch"), _F("--no-progress", "switch"),
          _F("--holdout-families", "text", "held-out", "cup,lid"), _F("--init", "in_file")), pinned=("--precision",)),
-    "benchmark": Command("pipelines.benchmark", lambda s, d: [
+    "protocol_grid": Command("pipelines.protocol_grid", lambda s, d: [
         "--out", os.path.join(d.out, "grid"), "--scenes", "single", "--planners", "naive", "--depth-noise", "none",
         "--rounds", "1", "--seed-blocks", "1", "--objects", "1", "--workers", "1"],
         (_F("--out", "out_dir"), _F("--scenes", "text", "single"), _F("--planners", "planner", "naive", "oracle"),
