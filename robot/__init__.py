@@ -2,7 +2,8 @@
 
 MJCF with Franka Panda kinematics and a parallel-jaw gripper (:mod:`robot.model`), IK with mink
 (:mod:`robot.ik`), jerk-limited joint trajectories with ruckig (:mod:`robot.trajectory`) and the controller
-that executes them in MuJoCo (:mod:`robot.controller`). Knows nothing about networks.
+that executes them in MuJoCo (:mod:`robot.controller`), and the Franka Panda's visual meshes for pictures
+(:mod:`robot.visual`, optional extra ``panda-meshes``). Knows nothing about networks.
 """
 
 from robot.controller import GRIPPER_SPEED_M_S, ArmController, ExecResult
@@ -29,6 +30,13 @@ from robot.model import (
     load_arm_spec,
 )
 from robot.trajectory import JointTrajectory, plan_joint_trajectory
+from robot.visual import (
+    DisplayTwin,
+    add_panda_meshes,
+    compile_with_panda_meshes,
+    has_panda_meshes,
+    panda_meshes_available,
+)
 
 __all__ = [
     "ACCELERATION_LIMITS",
@@ -37,6 +45,7 @@ __all__ = [
     "ARM_JOINTS",
     "ARM_XML",
     "ArmController",
+    "DisplayTwin",
     "ExecResult",
     "FINGER_JOINTS",
     "GRIPPER_ACTUATOR",
@@ -54,8 +63,12 @@ __all__ = [
     "RobotError",
     "TCP_SITE",
     "VELOCITY_LIMITS",
+    "add_panda_meshes",
     "add_table_plane",
+    "compile_with_panda_meshes",
+    "has_panda_meshes",
     "load_arm_spec",
+    "panda_meshes_available",
     "plan_joint_trajectory",
     "top_down_quat",
 ]

@@ -123,6 +123,8 @@ class Camera:
     def __init__(self, model, name: str, width: int, height: int):
         import mujoco
 
+        from robot.visual import observation_option
+
         self.model = model
         self.name = name
         self.cam_id = camera_id(model, name)
@@ -133,14 +135,15 @@ class Camera:
                 f"{model.vis.global_.offwidth}x{model.vis.global_.offheight}"
             )
         self._renderer = mujoco.Renderer(model, self.height, self.width)
+        self._option = observation_option()  # never the Panda meshes of a display model (robot.visual)
         self.K = intrinsics_from_fovy(float(model.cam_fovy[self.cam_id]), self.width, self.height)
 
     def render(self, data, segmentation: bool = False) -> RgbdFrame:
         r = self._renderer
-        r.update_scene(data, camera=self.cam_id)
+        r.update_scene(data, camera=self.cam_id, scene_option=self._option)
         rgb = r.render().copy()
         r.enable_depth_rendering()
-        r.update_scene(data, camera=self.cam_id)
+        r.update_scene(data, camera=self.cam_id, scene_option=self._option)
         depth = r.render().astype(np.float32).copy()
         r.disable_depth_rendering()
         seg = None
@@ -154,7 +157,7 @@ class Camera:
 
         r = self._renderer
         r.enable_segmentation_rendering()
-        r.update_scene(data, camera=self.cam_id)
+        r.update_scene(data, camera=self.cam_id, scene_option=self._option)
         seg = r.render()
         r.disable_segmentation_rendering()
         geom_ids = seg[..., 0].astype(np.int64)

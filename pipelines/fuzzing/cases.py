@@ -267,7 +267,8 @@ COMMANDS: dict[str, Command] = {
                        _F("--follow", "switch"), _F("--overlay", "switch"), _F("--grid", "switch"),
                        _F("--frame-png", "out_file"), _F("--at-attempt", "int", "0", "1"),
                        _F("--fps", "float"), _F("--width", "cost"), _F("--height", "cost"),
-                       _F("--verify", "switch"), _F("--tolerance", "float")), positional="in_file"),
+                       _F("--verify", "switch"), _F("--tolerance", "float"),
+                       _F("--arm", "choice", "auto", "meshes", "capsules")), positional="in_file"),
     "make_dataset": Command("pipelines.make_dataset", lambda s, d: [
         "--out", os.path.join(d.out, "ds"), "--scenes", "1", "--objects-per-scene", "1", "--centres", "1",
         "--angles", "1", "--no-randomize"],

@@ -225,15 +225,16 @@ def run_round(
     """Build the scene for ``cfg`` (or use ``scene``) and run one closed-loop round.
 
     With ``log_path`` the round is recorded to that MCAP file (see :mod:`pipelines.episode_log`); with
-    ``viewer`` the passive MuJoCo viewer shows it (needs a display).
+    ``viewer`` the passive MuJoCo viewer shows it (needs a display), with the Franka Panda meshes where the
+    ``panda-meshes`` extra is installed (on a display copy, :mod:`pipelines.picking.display`).
     """
     rnd = Round(cfg, recorder=recorder, planner=planner, scene=scene)
     with contextlib.ExitStack() as stack:
         stack.callback(rnd.close)
         if viewer:
-            import mujoco.viewer
+            from pipelines.picking.display import open_viewer
 
-            rnd.viewer = stack.enter_context(mujoco.viewer.launch_passive(rnd.scene.model, rnd.scene.data))
+            rnd.viewer = stack.enter_context(open_viewer(rnd.scene, cfg))
         if log_path is not None:
             from pipelines.recording.writer import EpisodeRecorder, round_metadata
 

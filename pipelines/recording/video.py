@@ -28,6 +28,7 @@ from pipelines.recording.overlay import (
 from pipelines.recording.reader import EpisodeLog
 from pipelines.recording.replay import DEFAULT_CAMERA, _initial, _resets_by_step, _sigs
 from pipelines.recording.views import TCP_SITE, View, model_camera_names, rendered_camera, resolve_view
+from robot.visual import scene_option
 
 MAX_FPS = 1000.0  # [frames/s] more frames than simulation steps (2 ms) would repeat states
 VIDEO_SUFFIXES = (".mp4", ".m4v", ".mov", ".avi", ".mkv")
@@ -81,13 +82,14 @@ class Painter:
             self.size = (pw, ph)
         self.panel = (pw, ph)
         self.renderer = mj.Renderer(model, ph, pw)
+        self.option = scene_option(model)  # the Panda meshes instead of the capsules, if the model has them
         self._mj = mj
 
     def close(self) -> None:
         self.renderer.close()
 
     def _render(self, view: View, data, t: float, span) -> np.ndarray:
-        view.update(self.renderer, data)
+        view.update(self.renderer, data, self.option)
         img = self.renderer.render().copy()
         if not self.overlay:
             return img
@@ -136,12 +138,14 @@ def _replay_states(log: EpisodeLog, mj, m, d):
 
 def render_video(log: EpisodeLog, out: str, camera: str | None = None, fps: float = 25.0, width: int = 640,
                  height: int = 480, *, view=None, follow: bool = False, overlay: bool = False,
-                 grid: bool = False) -> int:
+                 grid: bool = False, model=None) -> int:
     """Re-render the logged states into ``out`` (mp4v) at ``fps``; returns the number of frames.
 
     ``camera``: a model camera or a virtual one (``perspective``, ``side``), default the overhead camera;
     ``view``: a free camera (``"az,el,dist[,x,y,z]"`` or a ``FreeView``); ``follow``: a free camera whose lookat
-    is the ``tcp`` site; ``overlay``: draw the grasps, the quality inset and the captions; ``grid``: 2 x 2 panels.
+    is the ``tcp`` site; ``overlay``: draw the grasps, the quality inset and the captions; ``grid``: 2 x 2 panels;
+    ``model``: the model to draw the states with (default the log's; e.g. its display copy with the Panda meshes,
+    ``pipelines.picking.display``), same state layout as the log's.
     """
     import cv2
     import mujoco as mj
@@ -149,7 +153,7 @@ def render_video(log: EpisodeLog, out: str, camera: str | None = None, fps: floa
     if not (isinstance(fps, int | float) and 0 < fps <= MAX_FPS):
         raise LogError(f"--fps must be a number in (0, {MAX_FPS:g}], got {fps}")
     _check_output(out, VIDEO_SUFFIXES, "video")
-    m = log.load_model()
+    m = model if model is not None else log.load_model()
     painter = Painter(log, m, camera, view, follow, overlay, grid, width, height)
     stem, ext = os.path.splitext(out)
     tmp = f"{stem}.tmp{ext}"  # the container follows the extension: keep it; renamed once complete
@@ -217,12 +221,13 @@ def still_time(log: EpisodeLog, at_attempt: int) -> tuple[AttemptSpan, float]:
 
 def render_still(log: EpisodeLog, at_time: float | None = None, camera: str | None = None, width: int = 640,
                  height: int = 480, *, view=None, follow: bool = False, overlay: bool = False,
-                 grid: bool = False) -> tuple[float, np.ndarray]:
+                 grid: bool = False, model=None) -> tuple[float, np.ndarray]:
     """One frame (RGB) of what :func:`render_video` draws, at the first logged state at or after ``at_time``
-    [s of sim time] (None: the initial state); returns (its time, the image)."""
+    [s of sim time] (None: the initial state); returns (its time, the image). ``model``: as for
+    :func:`render_video`."""
     import mujoco as mj
 
-    m = log.load_model()
+    m = model if model is not None else log.load_model()
     painter = Painter(log, m, camera, view, follow, overlay, grid, width, height)
     try:
         d = mj.MjData(m)

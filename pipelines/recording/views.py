@@ -90,10 +90,10 @@ class View:
     def is_model_camera(self) -> bool:
         return self.cam_id is not None
 
-    def update(self, renderer, data) -> None:
-        """``renderer.update_scene`` from this viewpoint."""
+    def update(self, renderer, data, option=None) -> None:
+        """``renderer.update_scene`` from this viewpoint (``option``: an ``mjvOption``, default MuJoCo's)."""
         if self.cam_id is not None:
-            renderer.update_scene(data, camera=self.cam_id)
+            renderer.update_scene(data, camera=self.cam_id, scene_option=option)
             return
         import mujoco as mj
 
@@ -105,7 +105,7 @@ class View:
             self._cam.lookat[:] = self.free.lookat if self.free.lookat is not None else _WORKSPACE
         if self.follow_site is not None:
             self._cam.lookat[:] = data.site_xpos[self.follow_site]
-        renderer.update_scene(data, camera=self._cam)
+        renderer.update_scene(data, camera=self._cam, scene_option=option)
 
 
 def resolve_view(model, camera: str | None = None, view: str | FreeView | None = None,
