@@ -133,7 +133,7 @@ def _static_size(onnx_model: bytes) -> int | None:
     return dims[2].dim_value if len(dims) == 4 and dims[2].HasField("dim_value") else None
 
 
-class OnnxRuntimeRuntime(Runtime):
+class OrtRuntime(Runtime):
     """ONNX Runtime, CPU execution provider, fp32, sequential execution with ``num_threads`` intra-op threads."""
 
     name = "onnxruntime"
@@ -303,7 +303,7 @@ def make_runtime(name: str, model: nn.Module, size: int = 224, num_threads: int 
     if torch.device(device).type != "cpu":
         raise RanetError(f"runtime {name!r} runs on the CPU only, got device {str(device)!r}")
     builders: dict[str, Callable[[], Runtime]] = {
-        "onnxruntime": lambda: OnnxRuntimeRuntime(model, size, num_threads, onnx_model),
+        "onnxruntime": lambda: OrtRuntime(model, size, num_threads, onnx_model),
         "openvino": lambda: OpenVinoRuntime(model, size, False, num_threads, onnx_model),
         "openvino_bf16": lambda: OpenVinoRuntime(model, size, True, num_threads, onnx_model),
     }

@@ -531,7 +531,7 @@ def _carton(rng: np.random.Generator) -> list[GeomPart]:
 
 # --------------------------------------------------------------------------------------------------------------
 
-NEW_FAMILIES: dict[str, Family] = {f.name: f for f in (
+HOUSEHOLD_FAMILIES: dict[str, Family] = {f.name: f for f in (
     Family("bottle", "revolved", _bottle, (0.060, 0.094),
            "closed bottle: 30-60 mm body, rounded shoulder, 12-27 mm neck and cap, 60-94 mm tall; 5-6 parts"),
     Family("cup", "revolved", _cup, (0.045, 0.090),

@@ -481,14 +481,14 @@ def families_problem(families: str | Sequence[str] | None, objects_dir=None) -> 
 def _builder(shape: str) -> tuple[Callable[[np.random.Generator], list[GeomPart]], tuple[float, float]]:
     if shape in _BUILDERS:
         return _BUILDERS[shape], HEIGHT_RANGE
-    from scenes.families import NEW_FAMILIES
+    from scenes.families import HOUSEHOLD_FAMILIES
 
     if shape in RANDOM:
         from scenes.random_shapes import RANDOM_FAMILIES
 
         fam = RANDOM_FAMILIES[shape]
     else:
-        fam = NEW_FAMILIES[shape]
+        fam = HOUSEHOLD_FAMILIES[shape]
     return fam.build, fam.height_range
 
 

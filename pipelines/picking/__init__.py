@@ -23,7 +23,6 @@ from pipelines.picking.planners import (
     GraspPose,
     NaivePlanner,
     OraclePlanner,
-    PlanMaps,
     Planner,
     PlanResult,
     RanetLookaheadPlanner,
@@ -40,7 +39,7 @@ from pipelines.picking.round import OBSERVE_Q, Attempt, NoGrasp, Round, RoundRes
 __all__ = ["CEILINGS", "COLLISION_CHECKS", "DEFAULT_PLANNER", "MISS_CAUSES", "OBSERVE_Q", "ObservedCollision",
            "PLANNERS", "PlannerView", "RanetLookaheadPlanner", "SimulatorWorld", "gripper_boxes", "is_privileged",
            "planner_view",
-           "Attempt", "Failure", "GraspPose", "NaivePlanner", "NoGrasp", "OraclePlanner", "PickingError", "PlanMaps",
+           "Attempt", "Failure", "GraspPose", "NaivePlanner", "NoGrasp", "OraclePlanner", "PickingError",
            "PlanResult", "Planner", "RanetPlanner", "Round", "RoundConfig", "RoundResult", "SimOraclePlanner",
            "GraspExecutor", "Motion", "Outcome", "FailedGrasp", "check_planner_name", "fill_depth_or_raise",
            "log_file_name", "make_planner", "refine_grasp", "run_round"]

@@ -88,8 +88,9 @@ class Schedule:
     runtime: str | None = None  # closed-loop inference runtime (None: the default one)
 
 
-def _legacy_loops(single: int, clutter: int) -> tuple[ClosedLoop, ...]:
-    """The first study's columns: ``single`` and ``clutter`` rounds, and the clutter rounds with raw grasps."""
+def _single_and_clutter_loops(single: int, clutter: int) -> tuple[ClosedLoop, ...]:
+    """The closed-loop columns of the ``quick`` and ``tiny`` schedules (the study's first columns, before the
+    clutter-removal protocol): ``single`` and ``clutter`` rounds, and the clutter rounds with raw grasps."""
     loops = [ClosedLoop("single", "single", "single", single, SINGLE_SEED)]
     if clutter:
         loops += [ClosedLoop("clutter", "clutter", "clutter", clutter, CLUTTER_SEED),
@@ -121,13 +122,13 @@ SCHEDULES: dict[str, Schedule] = {
                      doc="the paper's training schedule (batch 64, 50 epochs), all training images; for a "
                          "machine with a GPU or many cores"),
     "quick": Schedule(epochs=4, batch_size=8, lr=1e-3, lr_schedule="cosine", max_train_images=1000, base_width=24,
-                      size=224, closed_loop=_legacy_loops(100, 20), latency_runs=20, latency_warmup=5,
+                      size=224, closed_loop=_single_and_clutter_loops(100, 20), latency_runs=20, latency_warmup=5,
                       doc="fits one working session on a 2-core CPU: the first 1000 training images, 4 epochs, "
                           "batch 8, cosine lr; 100 single + 20 clutter rounds per run. Far shorter than the paper's "
                           "schedule: the networks are under-trained and small differences are noise"),
     "tiny": Schedule(epochs=1, batch_size=4, lr=1e-3, lr_schedule="constant", max_train_images=4, base_width=8,
                      size=64,
-                     closed_loop=_legacy_loops(1, 1), latency_runs=2, latency_warmup=1,
+                     closed_loop=_single_and_clutter_loops(1, 1), latency_runs=2, latency_warmup=1,
                      doc="plumbing test only (4 images, 1 epoch, width 8, 64 px): the figures mean nothing"),
     "tiny-protocol": Schedule(epochs=1, batch_size=4, lr=1e-3, lr_schedule="constant", max_train_images=4,
                               base_width=8, size=64, closed_loop=_protocol_loops(1, objects=2), latency_runs=2,

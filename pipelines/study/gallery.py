@@ -9,14 +9,14 @@ from pipelines.study.errors import StudyError
 
 def family_table() -> list[dict]:
     """One row per family: name, group, whether it is held out of training, and its size ranges."""
-    from scenes.families import NEW_FAMILIES
+    from scenes.families import HOUSEHOLD_FAMILIES
     from scenes.objects import HELD_OUT_FAMILIES, SHAPES
     from scenes.random_shapes import RANDOM_FAMILIES
 
     rows = [{"family": s, "group": "primitive", "held_out": s in HELD_OUT_FAMILIES, "doc": "primitive shape"}
             for s in SHAPES]
     rows += [{"family": f.name, "group": f.group, "held_out": f.name in HELD_OUT_FAMILIES, "doc": f.doc}
-             for f in (*NEW_FAMILIES.values(), *RANDOM_FAMILIES.values())]
+             for f in (*HOUSEHOLD_FAMILIES.values(), *RANDOM_FAMILIES.values())]
     return rows
 
 

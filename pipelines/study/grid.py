@@ -159,8 +159,9 @@ def cell_command(cell: Cell) -> str:
 
 def grid_command(cfg: GridConfig) -> str:
     """The ``python -m pipelines.protocol_grid`` command of the whole grid."""
-    parts = ["python", "-m", "pipelines.protocol_grid", "--out", relative_path(cfg.out), "--scenes", ",".join(cfg.scenes),
-             "--planners", ",".join(cfg.planners), "--depth-noise", ",".join(cfg.depth_noise), "--rounds", cfg.rounds,
+    parts = ["python", "-m", "pipelines.protocol_grid", "--out", relative_path(cfg.out),
+             "--scenes", ",".join(cfg.scenes), "--planners", ",".join(cfg.planners),
+             "--depth-noise", ",".join(cfg.depth_noise), "--rounds", cfg.rounds,
              "--seed-blocks", cfg.seed_blocks, "--seed", cfg.seed, "--workers", cfg.workers]
     if cfg.objects is not None:
         parts += ["--objects", cfg.objects]

@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from scenes.families import GROUPS, MAX_PARTS, NEW_FAMILIES, Family
+from scenes.families import GROUPS, HOUSEHOLD_FAMILIES, MAX_PARTS, Family
 from scenes.meshes import min_face_width, min_horizontal_width
 from scenes.objects import (
     HELD_OUT_FAMILIES,
@@ -26,8 +26,8 @@ from tests.scenes.test_objects import _drop_and_settle
 SEEDS = tuple(range(12))
 SIM_SEEDS = (0, 1, 2, 3)
 HOLLOW = ("cup", "bowl", "vase")
-NAMES = (*NEW_FAMILIES, *RANDOM_FAMILIES)  # the random training shapes meet the same constraints
-REGISTRY = {**NEW_FAMILIES, **RANDOM_FAMILIES}
+NAMES = (*HOUSEHOLD_FAMILIES, *RANDOM_FAMILIES)  # the random training shapes meet the same constraints
+REGISTRY = {**HOUSEHOLD_FAMILIES, **RANDOM_FAMILIES}
 
 
 @cache
@@ -64,8 +64,8 @@ def _extents(obj: ObjectSpec) -> np.ndarray:
 
 
 def test_registry_lists_the_families_in_order():
-    assert tuple(NEW_FAMILIES) == HOUSEHOLD
-    for name, fam in NEW_FAMILIES.items():
+    assert tuple(HOUSEHOLD_FAMILIES) == HOUSEHOLD
+    for name, fam in HOUSEHOLD_FAMILIES.items():
         assert isinstance(fam, Family) and fam.name == name and name in HOUSEHOLD_GROUPS[fam.group]
         assert fam.group in GROUPS and callable(fam.build)
         lo, hi = fam.height_range

@@ -22,13 +22,13 @@ import inspect
 
 from pipelines.picking.errors import PickingError
 from pipelines.picking.information import collision_rule
-from pipelines.picking.planners.base import GraspPose, PlanMaps, Planner, PlanResult, fill_depth_or_raise
+from pipelines.picking.planners.base import GraspPose, Planner, PlanResult, fill_depth_or_raise
 from pipelines.picking.planners.naive import NaivePlanner, workspace_mask
 from pipelines.picking.planners.oracle import OraclePlanner
 from pipelines.picking.planners.ranet import RanetPlanner, refine_grasp
 from pipelines.picking.planners.sim_oracle import RanetLookaheadPlanner, SimOraclePlanner
 
-__all__ = ["CEILINGS", "PLANNERS", "GraspPose", "NaivePlanner", "OraclePlanner", "PlanMaps", "PlanResult", "Planner",
+__all__ = ["CEILINGS", "PLANNERS", "GraspPose", "NaivePlanner", "OraclePlanner", "PlanResult", "Planner",
            "RanetLookaheadPlanner", "RanetPlanner", "SimOraclePlanner", "check_planner_name", "fill_depth_or_raise",
            "make_planner", "refine_grasp", "workspace_mask"]
 

@@ -30,17 +30,15 @@ class GraspPose:
                 "quality": float(self.quality), **{k: float(v) for k, v in self.image.items()}}
 
 
-# The filtered pixel-wise maps a network planner saw: ``quality``, ``angle`` [rad], ``width_px`` [px] (angle and
-# width computed when first read, e.g. by the episode log).
-PlanMaps = FilteredMaps
-
 
 @dataclass
 class PlanResult:
     """What a planner returns for one observation."""
 
     grasps: list[GraspPose]  # best first
-    maps: PlanMaps | None = None  # the network's maps, if the planner has any
+    # the filtered pixel-wise maps a network planner saw: quality, angle [rad], width_px [px] (angle and width
+    # computed when first read, e.g. by the episode log); None for a planner without a network
+    maps: FilteredMaps | None = None
     rejected: dict[str, int] = field(default_factory=dict)  # candidates dropped by the planner, per reason
     verified: bool = False  # the grasps were checked by a look-ahead: the round does not second-guess them
 
