@@ -20,28 +20,23 @@ if not os.environ.get("DISPLAY"):
     os.environ.setdefault("MUJOCO_GL", "egl")
 
 from pipelines.common.files import ensure_writable_dir, require_file  # noqa: E402
-from pipelines.errors import PipelineError  # noqa: E402
-from ranet.errors import RanetError  # noqa: E402
-from robot.errors import RobotError  # noqa: E402
+from pipelines.errors import USER_ERRORS, PipelineError  # noqa: E402
 from scenes.errors import SceneError  # noqa: E402
 
-__all__ = ["USER_ERRORS", "ArgumentParser", "PipelineError", "Progress", "add_config_flags", "config_kwargs",
-           "ensure_writable_dir", "require_file", "run_cli"]
+__all__ = ["USER_ERRORS", "ArgumentParser", "PipelineError", "Progress", "UsageError", "add_config_flags",
+           "config_kwargs", "ensure_writable_dir", "require_file", "run_cli"]
 
-USER_ERRORS: tuple[type[BaseException], ...] = (
-    PipelineError,
-    RanetError,
-    RobotError,
-    SceneError,
-)
+
+class UsageError(PipelineError):
+    """A command line that argparse refused (unknown flag, bad value, missing argument)."""
 
 
 class ArgumentParser(argparse.ArgumentParser):
-    """``argparse`` parser whose usage errors are one line on stderr and exit code 2."""
+    """The one parser of every entry point: a usage error raises :class:`UsageError`, which :func:`run_cli` turns
+    into one line on stderr and exit code 2 (as every other user mistake; ``--help`` still prints and exits 0)."""
 
     def error(self, message: str):  # noqa: D401 - argparse API
-        print(f"error: {message} (see {self.prog} --help)", file=sys.stderr)
-        sys.exit(2)
+        raise UsageError(f"{message} (see {self.prog} --help)")
 
 
 _FULL = (errno.ENOSPC, errno.EFBIG, errno.EDQUOT)  # out of space: the one OSError every writer can meet

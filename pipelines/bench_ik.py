@@ -12,10 +12,9 @@ Examples::
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Sequence
 
-from pipelines._cli import PipelineError, run_cli
+from pipelines._cli import ArgumentParser, PipelineError, run_cli
 from pipelines.common.files import write_json_atomic
 from pipelines.study.bench_ik import WORKSPACE_HIGH, WORKSPACE_LOW, BenchIKConfig, bench_ik, format_table
 
@@ -23,7 +22,7 @@ __all__ = ["WORKSPACE_HIGH", "WORKSPACE_LOW", "BenchIKConfig", "PipelineError", 
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m pipelines.bench_ik", description=__doc__.split("\n")[0])
+    parser = ArgumentParser(prog="python -m pipelines.bench_ik", description=__doc__.split("\n")[0])
     parser.add_argument("--n", type=int, default=200, help="number of random poses (default 200)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument("--json", dest="json_out", default=None, metavar="OUT", help="write the summary here")

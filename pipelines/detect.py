@@ -21,7 +21,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 
-from pipelines._cli import PipelineError, families_arg, run_cli
+from pipelines._cli import ArgumentParser, families_arg, run_cli
 from pipelines.study.detection import DetectConfig, detect, draw, score
 from ranet.data import DEPTH_FILES, FORMATS, SPLITS
 from ranet.detector import PRECISIONS
@@ -30,13 +30,8 @@ from ranet.runtimes import RUNTIMES, choose_runtime
 from scenes.objects import HELD_OUT_FAMILIES
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):
-        raise PipelineError(f"{message} (see --help)")
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="python -m pipelines.detect", description=__doc__.split("\n")[0])
+    p = ArgumentParser(prog="python -m pipelines.detect", description=__doc__.split("\n")[0])
     p.add_argument("--checkpoint", default=None, help="run folder or model.safetensors (default: shipped)")
     p.add_argument("--dataset", default=None)
     p.add_argument("--format", default="jacquard", help=f"one of {', '.join(FORMATS)}")

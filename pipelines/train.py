@@ -19,7 +19,7 @@ import argparse
 import os
 from collections.abc import Sequence
 
-from pipelines._cli import PipelineError, ensure_writable_dir, families_arg, run_cli
+from pipelines._cli import ArgumentParser, PipelineError, ensure_writable_dir, families_arg, run_cli
 from ranet.data import DEPTH_FILES, FORMATS, INPUTS, SPLITS
 from ranet.model import ARCHS
 from ranet.train import TrainConfig, train
@@ -28,15 +28,8 @@ from scenes.objects import HELD_OUT_FAMILIES
 __all__ = ["TrainConfig", "train", "main"]
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse that raises a one-line :class:`PipelineError` instead of printing usage and exiting."""
-
-    def error(self, message: str):
-        raise PipelineError(f"{message} (see --help)")
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="python -m pipelines.train", description=__doc__.split("\n")[0])
+    p = ArgumentParser(prog="python -m pipelines.train", description=__doc__.split("\n")[0])
     p.add_argument("--dataset", required=True, help="dataset folder")
     p.add_argument("--format", default="jacquard", help=f"one of {', '.join(FORMATS)}")
     p.add_argument("--split", default="image", help=f"one of {', '.join(SPLITS)}")

@@ -15,17 +15,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from pipelines.batch.errors import BatchError
-from pipelines.errors import PipelineError
+from pipelines.errors import USER_ERRORS
 from pipelines.picking import RoundConfig, make_planner, run_round
-from ranet.errors import RanetError
-from robot.errors import RobotError
-from scenes.errors import SceneError
 
 BACKENDS = ("local", "ray")
 MAX_TRIES = 2  # a round whose planner or simulation fails is retried once
 MAX_DEATHS = 8  # a round whose worker process died is retried this many times (the killer may be outside)
 RAY_HINT = "--backend ray needs Ray, which is not installed: pip install -e '.[cluster]'"
-USER_ERRORS = (PipelineError, RanetError, RobotError, SceneError)
 
 
 # -- the worker ------------------------------------------------------------------------------------------------

@@ -7,7 +7,7 @@ import pathlib
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[2] / "pipelines"
-SUBPACKAGES = ("picking", "recording", "batch", "dataset", "study", "common", "fuzzing")
+SUBPACKAGES = ("picking", "recording", "batch", "dataset", "study", "common", "fuzzing", "envs")
 LIBRARY_FILES = sorted(p for sub in SUBPACKAGES for p in (ROOT / sub).rglob("*.py"))  # picking/planners/ too
 ENTRY_POINTS = sorted(p for p in ROOT.glob("*.py") if not p.name.startswith("_") and p.name != "errors.py")
 
@@ -33,6 +33,33 @@ def test_entry_points_are_thin(path):
     assert len(path.read_text().splitlines()) <= 200, path
 
 
+@pytest.mark.parametrize("path", ENTRY_POINTS, ids=lambda p: p.name)
+def test_entry_points_parse_with_the_one_cli_parser(path):
+    # pipelines._cli.ArgumentParser (usage errors: one line, exit 2 under run_cli), never their own or plain argparse
+    for node in ast.walk(_tree(path)):
+        if isinstance(node, ast.ClassDef):
+            assert not any(ast.unparse(b).endswith("ArgumentParser") for b in node.bases), (path, node.name)
+        elif isinstance(node, ast.Call):
+            assert ast.unparse(node.func) != "argparse.ArgumentParser", f"{path}:{node.lineno}"
+
+
+@pytest.mark.parametrize("module, argv", [("bench_ik", ["--n", "many"]), ("train", ["--epochs", "1"]),
+                                          ("detect", ["--runs"]), ("pick", ["--bogus"])])
+def test_a_usage_error_is_one_line_and_exit_2_in_process(module, argv, capsys):
+    from pipelines._cli import run_cli
+
+    assert run_cli(importlib.import_module(f"pipelines.{module}").main, argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and f"pipelines.{module} --help" in err[0]
+
+
+def test_one_tuple_of_user_errors_for_the_cli_and_the_batch_workers():
+    from pipelines import _cli, errors
+    from pipelines.batch import runner
+
+    assert _cli.USER_ERRORS is errors.USER_ERRORS is runner.USER_ERRORS
+
+
 @pytest.mark.parametrize("sub", SUBPACKAGES)
 def test_every_public_name_imports(sub):
     mod = importlib.import_module(f"pipelines.{sub}")
@@ -44,13 +71,14 @@ def test_each_subpackage_error_derives_from_the_pipelines_base():
     from pipelines._cli import USER_ERRORS
     from pipelines.batch import BatchError
     from pipelines.dataset import DatasetError
+    from pipelines.envs import EnvError
     from pipelines.errors import PipelineError
     from pipelines.fuzzing import FuzzError
     from pipelines.picking import PickingError
     from pipelines.recording import LogError
     from pipelines.study import StudyError
 
-    for err in (BatchError, DatasetError, PickingError, LogError, StudyError, FuzzError):
+    for err in (BatchError, DatasetError, PickingError, LogError, StudyError, FuzzError, EnvError):
         assert issubclass(err, PipelineError) and err is not PipelineError
         assert issubclass(err, USER_ERRORS)
 
