@@ -36,8 +36,8 @@ from scenes.camera import Camera, RgbdFrame
 from scenes.noise import apply_depth_noise
 from scenes.scene import CAMERA_NAME, IMAGE_SIZE, TABLE_TOP_Z, Scene, build_scene
 
-__all__ = ["NOISE_STREAM", "OBSERVE_Q", "Attempt", "NoGrasp", "Round", "RoundConfig", "RoundResult", "log_file_name",
-           "run_round"]
+__all__ = ["NOISE_STREAM", "OBSERVE_Q", "Attempt", "NoGrasp", "Round", "RoundConfig", "RoundResult", "StopRules",
+           "log_file_name", "run_round"]
 
 _INTERRUPT = threading.Event()  # set by request_interrupt(); honoured at the next physics step
 
@@ -50,6 +50,36 @@ def request_interrupt() -> None:
 
 NOISE_STREAM = 7  # the depth noise draws from Generator([seed, NOISE_STREAM])
 OBSERVE_Q = (-math.pi / 2, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4)  # out of view
+
+
+class StopRules:
+    """When a round stops, counted as its attempts come: the table is clear, it made ``max_attempts`` (default
+    2 x objects + 2), ``max_failures_in_a_row`` failed in a row, or the simulation went unstable. (A round also
+    stops when its planner has no executable grasp left: :class:`NoGrasp`.) ``pipelines.envs`` applies the same."""
+
+    def __init__(self, cfg: RoundConfig):
+        self.max_attempts = cfg.max_attempts or 2 * cfg.n_objects + 2
+        self.max_failures_in_a_row = cfg.max_failures_in_a_row
+        self.attempts = 0  # attempts made
+        self.fails = 0  # failed attempts in a row
+
+    def before_attempt(self, scene: Scene) -> str | None:
+        """Why the round stops before its next attempt (``table clear``, ``max attempts``), or None."""
+        if not scene.remaining():
+            return "table clear"
+        if self.attempts >= self.max_attempts:
+            return "max attempts"
+        return None
+
+    def after_attempt(self, att: Attempt) -> str | None:
+        """Count ``att``; why the round stops after it (``simulation unstable``, ``N failures in a row``), or None."""
+        self.attempts += 1
+        self.fails = 0 if att.success else self.fails + 1
+        if att.reason == Failure.UNSTABLE:
+            return "simulation unstable"
+        if self.fails >= self.max_failures_in_a_row:
+            return f"{self.fails} failures in a row"
+        return None
 
 
 class Round:
@@ -111,17 +141,11 @@ class Round:
 
     # -- the loop ------------------------------------------------------------------------------------
     def run(self, on_attempt: Callable[[Attempt], None] | None = None) -> RoundResult:
-        cfg = self.cfg
         wall0 = time.perf_counter()
         sim0 = float(self.scene.data.time)
         attempts: list[Attempt] = []
-        fails = 0
-        max_attempts = cfg.max_attempts or 2 * cfg.n_objects + 2
-        stop = "max attempts"
-        while len(attempts) < max_attempts:
-            if not self.scene.remaining():
-                stop = "table clear"
-                break
+        rules = StopRules(self.cfg)
+        while (stop := rules.before_attempt(self.scene)) is None:
             att = self.attempt(len(attempts))
             if isinstance(att, NoGrasp):
                 stop = att.reason()
@@ -131,23 +155,20 @@ class Round:
                 self.recorder.attempt(att)
             if on_attempt:
                 on_attempt(att)
-            fails = 0 if att.success else fails + 1
-            if att.reason == Failure.UNSTABLE:
-                stop = "simulation unstable"
+            if (stop := rules.after_attempt(att)) is not None:
                 break
-            if fails >= cfg.max_failures_in_a_row:
-                stop = f"{fails} failures in a row"
-                break
-        else:
-            if not self.scene.remaining():
-                stop = "table clear"
+        return self.result(attempts, stop, time.perf_counter() - wall0, float(self.scene.data.time) - sim0)
+
+    def result(self, attempts: list[Attempt], stop: str, wall_s: float, sim_s: float) -> RoundResult:
+        """The round's result once it stopped (``stop``: why) after ``attempts``, ``wall_s`` [s] of wall time and
+        ``sim_s`` [s] of simulated time; with ``place="bin"`` it says where each object ended (and logs it)."""
+        cfg = self.cfg
         removed = sum(o.removed for o in self.scene.objects)
         ended = self.where_objects_ended() if cfg.place == "bin" else []
         if ended and self.recorder is not None:
             self.recorder.objects_ended(ended)
         return RoundResult(cfg.scene, cfg.planner, cfg.seed, len(self.scene.objects), attempts, removed, stop,
-                           time.perf_counter() - wall0, float(self.scene.data.time) - sim0,
-                           [o.spec.shape for o in self.scene.objects], cfg.depth_noise, ended,
+                           wall_s, sim_s, [o.spec.shape for o in self.scene.objects], cfg.depth_noise, ended,
                            self.collision_check, self.privileged)
 
     def where_objects_ended(self) -> list[dict]:
@@ -168,11 +189,22 @@ class Round:
         frame = self.observe()
         t["render"] += time.perf_counter() - t0
         t0 = time.perf_counter()
-        if self.privileged:  # the world and this round's executor, whose world the look-ahead ceilings copy
-            plan: PlanResult = self.planner.plan(frame, SimulatorWorld(self.scene, self.executor), self.rng)
-        else:  # the frame (no segmentation) and plain numbers: nothing of the simulator
-            plan = self.planner.plan(network_frame(frame), planner_view(self.arm.q()), self.rng)
+        plan = self.plan(frame)
         t["inference"] += time.perf_counter() - t0
+        return self.act(index, frame, plan, t, t_start)
+
+    def plan(self, frame: RgbdFrame) -> PlanResult:
+        """The planner's grasps for ``frame``, given what it may know (:mod:`pipelines.picking.information`)."""
+        if self.privileged:  # the world and this round's executor, whose world the look-ahead ceilings copy
+            return self.planner.plan(frame, SimulatorWorld(self.scene, self.executor), self.rng)
+        # the frame (no segmentation) and plain numbers: nothing of the simulator
+        return self.planner.plan(network_frame(frame), planner_view(self.arm.q()), self.rng)
+
+    def act(self, index: int, frame: RgbdFrame, plan: PlanResult, t: dict, t_start: float) -> Attempt | NoGrasp:
+        """The rest of attempt ``index`` once ``plan`` is made on ``frame``: the first candidate that passes the
+        round's rules (not a repeated failure, reachable, collision-free) is executed, judged, then the object
+        parked or binned and the arm sent back; :class:`NoGrasp` when none passes. ``t`` collects the timings [s]
+        (``total`` from ``t_start``, a ``time.perf_counter()``). ``pipelines.envs`` calls it with the agent's grasp."""
         candidates = plan.grasps
         if not candidates:
             return NoGrasp(0, dict(plan.rejected))
