@@ -16,6 +16,7 @@ from collections.abc import Sequence
 
 from pipelines._cli import ArgumentParser, run_cli
 from pipelines.study.bench_detector import BenchConfig, bench, format_rows
+from ranet import INPUT_SIZE
 
 __all__ = ["BenchConfig", "bench", "main"]
 
@@ -25,7 +26,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--json", default=None, help="write the figures here")
     p.add_argument("--runs", type=int, default=50)
     p.add_argument("--warmup", type=int, default=10)
-    p.add_argument("--size", type=int, default=224)
+    p.add_argument("--size", type=int, default=INPUT_SIZE)
     p.add_argument("--base-width", type=int, default=24)
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--no-ablations", dest="ablations", action="store_false")

@@ -20,6 +20,7 @@ import os
 from collections.abc import Sequence
 
 from pipelines._cli import ArgumentParser, PipelineError, ensure_writable_dir, families_arg, run_cli
+from ranet import INPUT_SIZE
 from ranet.data import DEPTH_FILES, FORMATS, INPUTS, SPLITS
 from ranet.model import ARCHS
 from ranet.train import TrainConfig, train
@@ -62,7 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="quality-loss weight of the explicit negatives (_negatives.txt: failed trials; 1: weighed "
                    "like unlabelled pixels)")
     p.add_argument("--no-augment", dest="augment", action="store_false", help="no training augmentation")
-    p.add_argument("--size", type=int, default=224, help="network input side [px]")
+    p.add_argument("--size", type=int, default=INPUT_SIZE, help=f"network input side [px] (default {INPUT_SIZE})")
     p.add_argument("--max-train-images", type=int, default=None)
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument("--no-progress", dest="progress", action="store_false")

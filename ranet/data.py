@@ -41,6 +41,7 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
+from ranet import INPUT_SIZE
 from ranet.errors import RanetError
 from ranet.grasp import Grasp2D, wrap_angle
 
@@ -69,7 +70,7 @@ class Normalization:
     depth_scale_m: float = 0.1  # depth offsets from the image mean are divided by this [m]
     depth_clip: float = 1.0  # then clipped to ±depth_clip
     input: str = "rgbd"  # "d", "rgb" or "rgbd"
-    size: int = 224  # network input side [px]
+    size: int = INPUT_SIZE  # network input side [px]
 
     def __post_init__(self) -> None:
         if not isinstance(self.input, str) or self.input not in INPUTS:

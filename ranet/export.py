@@ -47,6 +47,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from ranet import INPUT_SIZE
 from ranet.data import Normalization
 from ranet.errors import RanetError
 from ranet.model import CoordinateAttention, Heads, HypercolumnHeads
@@ -184,7 +185,7 @@ def check_opset(opset: int) -> int:
     return opset
 
 
-def onnx_bytes(model: nn.Module, size: int = 224, opset: int = DEFAULT_OPSET, dynamic_size: bool = True,
+def onnx_bytes(model: nn.Module, size: int = INPUT_SIZE, opset: int = DEFAULT_OPSET, dynamic_size: bool = True,
                metadata: dict[str, str] | None = None, dynamic_batch: bool = False) -> bytes:
     """Serialised ONNX model of ``model`` (see the module docstring) for (1, C, ``size``, ``size``) inputs.
 

@@ -30,6 +30,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from ranet import INPUT_SIZE
 from ranet.errors import RanetError
 
 ARCHS = ("ranet", "ggcnn2", "grconvnet")
@@ -336,7 +337,7 @@ def count_parameters(model: nn.Module) -> int:
     return sum(p.numel() for p in model.parameters())
 
 
-def count_flops(model: nn.Module, size: int = 224) -> int:
+def count_flops(model: nn.Module, size: int = INPUT_SIZE) -> int:
     """FLOPs (2 × multiply-accumulates) of one forward pass at ``size``², batch 1, via FlopCounterMode."""
     from torch.utils.flop_counter import FlopCounterMode
 

@@ -36,6 +36,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from ranet import INPUT_SIZE
 from ranet.cpu import native_bf16, resolve_precision
 from ranet.errors import RanetError
 
@@ -289,7 +290,7 @@ def available_runtimes() -> tuple[str, ...]:
     return tuple(name for name in RUNTIMES if _missing(name) is None)
 
 
-def make_runtime(name: str, model: nn.Module, size: int = 224, num_threads: int | None = None,
+def make_runtime(name: str, model: nn.Module, size: int = INPUT_SIZE, num_threads: int | None = None,
                  device: str | torch.device = "cpu", onnx_model: bytes | None = None) -> Runtime:
     """Runtime ``name`` for ``model`` (any :func:`ranet.model.build_model` network; batch norms are folded here)
     at input size ``size``² (ONNX runtimes compile for it up front).

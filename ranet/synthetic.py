@@ -15,6 +15,7 @@ import os
 import cv2
 import numpy as np
 
+from ranet import INPUT_SIZE
 from ranet.data import image_angle_to_jacquard
 from ranet.grasp import wrap_angle
 
@@ -56,7 +57,7 @@ def _scene(rng: np.random.Generator, size: int) -> tuple[np.ndarray, np.ndarray,
     return rgb.astype(np.uint8), depth.astype(np.float32), mask, lines
 
 
-def write_synthetic_jacquard(out: str, n_images: int, seed: int = 0, size: int = 224) -> str:
+def write_synthetic_jacquard(out: str, n_images: int, seed: int = 0, size: int = INPUT_SIZE) -> str:
     """Write ``n_images`` scenes into ``out`` (Jacquard layout + index.json); return ``out``."""
     rng = np.random.default_rng(seed)
     os.makedirs(out, exist_ok=True)

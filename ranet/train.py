@@ -18,6 +18,7 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
+from ranet import INPUT_SIZE
 from ranet.checkpoint import (
     load_optimizer,
     load_state,
@@ -95,7 +96,7 @@ class TrainConfig:
     depth: str = "perfect_depth"  # Jacquard depth file: "perfect_depth" or "stereo_depth"
     test_fraction: float = 0.2
     augment: bool = True  # random rotation / zoom / shift of training images
-    size: int = 224  # network input side [px]
+    size: int = INPUT_SIZE  # network input side [px]
     max_train_images: int | None = None  # use only the first N training images (quick runs)
     num_threads: int | None = None  # torch threads (default: all cores)
     progress: bool = True  # tqdm progress bar

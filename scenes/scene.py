@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ranet import INPUT_SIZE
 from scenes.errors import SceneError
 
 TABLE_TOP_Z = 0.0  # [m] world height of the table surface
@@ -25,7 +26,7 @@ WORKSPACE_CENTER = (0.5, 0.0)  # [m] (x, y) of the workspace centre on the table
 WORKSPACE_SIZE = 0.30  # [m] side of the square workspace
 CAMERA_NAME = "overhead"
 CAMERA_POS = (0.5, 0.0, 0.70)  # [m]
-IMAGE_SIZE = 224  # [px] square images, the network's input size
+IMAGE_SIZE = INPUT_SIZE  # [px] square images, the network's input size
 VIEW_HALF_M = 0.18  # [m] half the side of the square the camera sees on the table
 CAMERA_FOVY_DEG = 2.0 * math.degrees(math.atan(VIEW_HALF_M / (CAMERA_POS[2] - TABLE_TOP_Z)))
 FLOOR_Z = -0.75  # [m]

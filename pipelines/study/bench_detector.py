@@ -12,6 +12,7 @@ import torch
 from pipelines.common.files import ensure_writable_dir, write_json_atomic
 from pipelines.common.timing import median_ms
 from pipelines.study.errors import StudyError
+from ranet import INPUT_SIZE
 from ranet.detector import GraspDetector
 from ranet.model import RanetConfig, build_model, count_flops, count_parameters
 from ranet.postprocess import detect_grasps
@@ -22,7 +23,7 @@ from ranet.provenance import provenance
 class BenchConfig:
     runs: int = 50  # timed runs per precision (after warm-up)
     warmup: int = 10
-    size: int = 224
+    size: int = INPUT_SIZE  # [px] network input side
     base_width: int = 24
     threads: int | None = None  # torch threads (default: all cores)
     json: str | None = None

@@ -42,6 +42,7 @@ from pipelines.study.variants import (  # noqa: F401 - re-exported for users of 
     TABLE2,
     VARIANTS,
 )
+from ranet import INPUT_SIZE
 from ranet.provenance import provenance
 
 # Training keys that must match for a run folder to be reused (the rest are bookkeeping or may grow).
@@ -111,18 +112,20 @@ def _protocol_loops(rounds: int, objects: int | None = None) -> tuple[ClosedLoop
 
 SCHEDULES: dict[str, Schedule] = {
     "protocol": Schedule(epochs=6, batch_size=8, lr=1e-3, lr_schedule="cosine", max_train_images=None,
-                         base_width=24, size=224, closed_loop=_protocol_loops(300), latency_runs=20, latency_warmup=5,
+                         base_width=24, size=INPUT_SIZE, closed_loop=_protocol_loops(300), latency_runs=20,
+                         latency_warmup=5,
                          checkpoint="last", runtime="torch_bf16",
                          doc="about 4 hours of a 2-core CPU: every training image, 6 epochs, batch 8, cosine lr; "
                              "300 rounds per closed-loop cell of the clutter-removal protocol on held-out object "
                              "families. Still far shorter than the paper's 50 epochs of batch 64"),
     "full": Schedule(epochs=50, batch_size=64, lr=1e-3, lr_schedule="cosine", max_train_images=None, base_width=24,
-                     size=224, closed_loop=_protocol_loops(500), latency_runs=50, latency_warmup=10,
+                     size=INPUT_SIZE, closed_loop=_protocol_loops(500), latency_runs=50, latency_warmup=10,
                      checkpoint="last", runtime="torch_bf16",
                      doc="the paper's training schedule (batch 64, 50 epochs), all training images; for a "
                          "machine with a GPU or many cores"),
     "quick": Schedule(epochs=4, batch_size=8, lr=1e-3, lr_schedule="cosine", max_train_images=1000, base_width=24,
-                      size=224, closed_loop=_single_and_clutter_loops(100, 20), latency_runs=20, latency_warmup=5,
+                      size=INPUT_SIZE, closed_loop=_single_and_clutter_loops(100, 20), latency_runs=20,
+                      latency_warmup=5,
                       doc="fits one working session on a 2-core CPU: the first 1000 training images, 4 epochs, "
                           "batch 8, cosine lr; 100 single + 20 clutter rounds per run. Far shorter than the paper's "
                           "schedule: the networks are under-trained and small differences are noise"),

@@ -22,6 +22,7 @@ AGREE_PX = 2.0  # best grasps agree when their centres are at most this far apar
 AGREE_DEG = 10.0  # ... and their angles differ by at most this [deg]
 IDENTICAL_DEG = 1.0  # "identical": the same peak pixel and angles within this [deg]
 REFERENCE = "torch_fp32"
+SCENE_SEED = 900000  # the rendered scenes that runtimes are compared on: seeds no evaluation, dataset or test uses
 
 
 @dataclass
@@ -32,7 +33,7 @@ class _Setup:
     onnx: bytes | None  # one export shared by the ONNX runtimes
 
 
-def render_frames(n_scenes: int, seed: int = 900000) -> Iterator[object]:
+def render_frames(n_scenes: int, seed: int = SCENE_SEED) -> Iterator[object]:
     """``n_scenes`` rendered overhead frames (``scenes.camera.RgbdFrame``): ``single`` and ``clutter`` scenes in
     turn with 1-5 objects, as the benchmark suite's agreement test renders them."""
     from scenes.camera import Camera
@@ -98,7 +99,7 @@ def grasp_offset(a, b) -> tuple[float, float]:
 
 
 def runtime_agreement(n_scenes: int, checkpoint=None, runtimes: Sequence[str] = ("torch_bf16",),
-                      seed: int = 900000, num_threads: int | None = None) -> dict:
+                      seed: int = SCENE_SEED, num_threads: int | None = None) -> dict:
     """For each runtime, the share of ``n_scenes`` rendered scenes whose best grasp is within 2 px and 10° of
     torch fp32's (both none also agrees), the worst offsets among scenes where both found one, and the largest
     absolute difference of the raw maps."""
@@ -155,7 +156,7 @@ def runtime_latency(checkpoint=None, runtimes: Sequence[str] = ("torch_fp32", "t
             "runtimes": rows}
 
 
-def verify_onnx(onnx_path: str, checkpoint=None, n_scenes: int = 5, seed: int = 900000) -> dict:
+def verify_onnx(onnx_path: str, checkpoint=None, n_scenes: int = 5, seed: int = SCENE_SEED) -> dict:
     """An exported ONNX file run by onnxruntime against torch fp32 on ``n_scenes`` rendered frames: the largest
     absolute map difference and, per scene, whether the best grasp is identical (same peak pixel, angle within
     1°)."""

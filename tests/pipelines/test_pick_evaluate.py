@@ -129,6 +129,7 @@ def test_ranet_planner_world_grasps_are_the_deprojected_image_grasps():
     import math
 
     from pipelines.picking.planners import RanetPlanner
+    from pipelines.picking.planners.ranet import GRASP_ABOVE_TABLE_M
     from pipelines.picking.protocol import GRIPPER_MAX_OPENING_M, tcp_height_for
     from scenes.camera import Camera, deproject, image_angle_to_world_yaw
     from scenes.scene import CAMERA_NAME, IMAGE_SIZE, TABLE_TOP_Z
@@ -145,7 +146,7 @@ def test_ranet_planner_world_grasps_are_the_deprojected_image_grasps():
         ui, vi = int(round(min(max(u, 0), W - 1))), int(round(min(max(v, 0), H - 1)))
         z = float(np.min(frame.depth[max(0, vi - 3) : vi + 4, max(0, ui - 3) : ui + 4]))
         p = deproject(u, v, z, frame.K, frame.T_world_cam)
-        assert p[2] >= TABLE_TOP_Z + 0.005
+        assert p[2] >= TABLE_TOP_Z + GRASP_ABOVE_TABLE_M
         np.testing.assert_allclose(g.position, [p[0], p[1], tcp_height_for(p[2])], atol=1e-9)
         assert g.yaw == pytest.approx(image_angle_to_world_yaw(angle, frame.T_world_cam), abs=1e-9)
         assert g.width_m == pytest.approx(min(max(width_px * z / frame.K[0, 0], 0.02), GRIPPER_MAX_OPENING_M))

@@ -11,6 +11,8 @@ from pipelines.picking.protocol import GRIPPER_MAX_OPENING_M, tcp_height_for
 from scenes.camera import RgbdFrame, deproject, deproject_image
 from scenes.scene import TABLE_TOP_Z, WORKSPACE_CENTER, WORKSPACE_SIZE
 
+OBJECT_ABOVE_TABLE_M = 0.01  # [m] the highest point is an object only this far above the table or more
+
 
 class NaivePlanner:
     """Lower bound: the highest point inside the workspace, a random angle, full opening."""
@@ -28,7 +30,7 @@ class NaivePlanner:
             if not np.isfinite(d[v, u]):
                 break
             p = deproject(u, v, float(depth[v, u]), frame.K, frame.T_world_cam)
-            if p[2] < TABLE_TOP_Z + 0.01:
+            if p[2] < TABLE_TOP_Z + OBJECT_ABOVE_TABLE_M:
                 break
             yaw = float(rng.uniform(-math.pi / 2, math.pi / 2))
             grasps.append(GraspPose(np.array([p[0], p[1], tcp_height_for(p[2])]), yaw, GRIPPER_MAX_OPENING_M,

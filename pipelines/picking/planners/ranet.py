@@ -13,6 +13,10 @@ from pipelines.picking.protocol import FINGER_CLEARANCE_M, GRIPPER_MAX_OPENING_M
 from scenes.camera import RgbdFrame, mask_extents, world_height_image, wrap_half_pi
 from scenes.scene import TABLE_TOP_Z
 
+# [m] heights above the table plane in the (noisy) depth image
+ON_OBJECT_M = 0.004  # a pixel at least this high is on an object (the mask the grasp refinement reads)
+GRASP_ABOVE_TABLE_M = 0.005  # a grasp whose surface is lower is on the table: left out ("below table")
+
 
 class RanetPlanner:
     """RANET grasps (image) deprojected to top-down world grasps.
@@ -52,7 +56,7 @@ class RanetPlanner:
         f = maps.filtered
         cands: list[tuple[float, float, float, float, float]] = []  # (u, v, angle, width_px, quality), in order
         H, W = depth.shape
-        above = world_height_image(depth, frame.K, frame.T_world_cam) > TABLE_TOP_Z + 0.004
+        above = world_height_image(depth, frame.K, frame.T_world_cam) > TABLE_TOP_Z + ON_OBJECT_M
 
         def add(u, v, angle, width_px, quality) -> None:
             cands.append((u, v, angle, width_px, quality))
@@ -133,7 +137,7 @@ class RanetPlanner:
         d = np.stack([np.cos(angle), -np.sin(angle), np.zeros_like(angle)], axis=1) @ T[:3, :3].T
         yaw = np.arctan2(d[:, 1], d[:, 0])
         out = []
-        for i in np.flatnonzero(p[:, 2] >= TABLE_TOP_Z + 0.005):
+        for i in np.flatnonzero(p[:, 2] >= TABLE_TOP_Z + GRASP_ABOVE_TABLE_M):
             ci = cands[i]
             out.append(GraspPose(np.array([p[i, 0], p[i, 1], tcp_height_for(float(p[i, 2]))]),
                                  wrap_half_pi(float(yaw[i])), float(opening[i]), ci[4],
