@@ -256,7 +256,7 @@ def run_round(
 ) -> RoundResult:
     """Build the scene for ``cfg`` (or use ``scene``) and run one closed-loop round.
 
-    With ``log_path`` the round is recorded to that MCAP file (see :mod:`pipelines.episode_log`); with
+    With ``log_path`` the round is recorded to that MCAP file (see :mod:`pipelines.recording.writer`); with
     ``viewer`` the passive MuJoCo viewer shows it (needs a display), with the Franka Panda meshes where the
     ``panda-meshes`` extra is installed (on a display copy, :mod:`pipelines.picking.display`).
     """

@@ -91,7 +91,8 @@ class OraclePlanner:
         top_z = float(pts[in_seg, 2].max())
         z = tcp_height_for(top_z)
         opening = opening_for(width)
-        # Fingers sweep |along - mid| in [opening/2 - 0.01, opening/2 + 0.012]: nothing else may be there.
+        # The fingers sweep |along - mid| in [opening/2 - 2 mm, opening/2 + 14 mm], 12 mm either side of the
+        # closing line, down to 3 mm below the TCP: nothing else may be there.
         finger_lo, finger_hi = opening / 2 - 0.002, opening / 2 + 0.014
         for cloud in [pts[~in_seg]] + others:
             rel2 = cloud[:, :2] - centre_xy
