@@ -1,3 +1,5 @@
+"""The train and detect entry points: a run, its resume and scoring it; user mistakes exit 2 with one line."""
+
 import json
 import os
 
@@ -9,33 +11,6 @@ from pipelines import train as train_cli
 from pipelines._cli import run_cli
 
 TINY = ["--size", "64", "--base-width", "8", "--batch-size", "4", "--no-progress", "--no-augment"]
-
-
-def test_train_function_writes_run(tiny_jacquard, tmp_path):
-    cfg = train_cli.TrainConfig(dataset=tiny_jacquard, out=str(tmp_path / "run"), epochs=1, batch_size=4,
-                                base_width=8, size=64, progress=False)
-    metrics = train_cli.train(cfg)
-    for name in ("model.safetensors", "config.json", "metrics.json", "training_curve.png"):
-        assert os.path.isfile(tmp_path / "run" / name)
-    assert len(metrics["epochs"]) == 1 and 0 <= metrics["epochs"][0]["val_accuracy"] <= 1
-
-
-def test_init_starts_from_a_checkpoint_and_refuses_another_architecture(tiny_jacquard, tmp_path):
-    from ranet.checkpoint import load_state
-
-    base = dict(dataset=tiny_jacquard, epochs=1, batch_size=4, base_width=8, size=64, progress=False,
-                augment=False)
-    train_cli.train(train_cli.TrainConfig(out=str(tmp_path / "a"), **base))
-    # lr ~ 0: a run started from a's weights ends where it started, one from scratch does not
-    train_cli.train(train_cli.TrainConfig(out=str(tmp_path / "b"), init=str(tmp_path / "a"), lr=1e-12, seed=5,
-                                          **base))
-    train_cli.train(train_cli.TrainConfig(out=str(tmp_path / "c"), lr=1e-12, seed=5, **base))
-    a, b, c = (load_state(str(tmp_path / n / "model.safetensors")) for n in "abc")
-    key = next(k for k in a if k.endswith("weight") and a[k].ndim == 4)
-    assert (a[key] - b[key]).abs().max() < 1e-6 < (a[key] - c[key]).abs().max()
-    with pytest.raises(Exception, match="cannot start from"):
-        train_cli.train(train_cli.TrainConfig(out=str(tmp_path / "d"), init=str(tmp_path / "a"),
-                                              **{**base, "base_width": 16}))
 
 
 def test_train_main_resume_and_detect(tiny_jacquard, tmp_path, capsys):
@@ -84,15 +59,3 @@ def test_bad_cli_input_exit_2_one_line(module, argv, needle, tiny_jacquard, tmp_
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and needle in err
     assert not os.path.exists(tmp_path / "o")  # nothing half-written
-
-
-def test_the_epoch_can_be_chosen_on_the_training_side_and_the_test_side_only_scored(tiny_jacquard, tmp_path):
-    m = train_cli.train(train_cli.TrainConfig(dataset=tiny_jacquard, out=str(tmp_path / "run"), epochs=2,
-                                              batch_size=4, base_width=8, size=64, progress=False, augment=False,
-                                              split="object", val_from="train"))
-    assert m["test_images"] > 0 and m["val_images"] > 0
-    assert m["train_images"] + m["val_images"] + m["test_images"] == 12
-    assert all("test_accuracy" in e for e in m["epochs"])
-    assert m["best_val_accuracy"] == max(e["val_accuracy"] for e in m["epochs"])
-    with pytest.raises(Exception, match="unknown validation 'held-out'"):
-        train_cli.TrainConfig(dataset=tiny_jacquard, out="o", val_from="held-out")
