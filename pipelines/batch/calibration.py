@@ -38,6 +38,38 @@ def auc(quality: np.ndarray, success: np.ndarray) -> float | None:
     return rank_auc(quality, success)
 
 
+def isotonic(quality: np.ndarray, success: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The success rate as a non-decreasing function of quality (pool-adjacent-violators): the sorted
+    qualities and the fitted rate at each. Ties in quality share one rate."""
+    order = np.argsort(np.asarray(quality, float), kind="mergesort")
+    q, y = np.asarray(quality, float)[order], np.asarray(success, float)[order]
+    blocks: list[list[float]] = []  # [sum of outcomes, count, first index]
+    for i, (qi, yi) in enumerate(zip(q, y, strict=True)):
+        if blocks and q[int(blocks[-1][2])] == qi:  # a tie joins its block
+            blocks[-1][0] += yi
+            blocks[-1][1] += 1
+        else:
+            blocks.append([yi, 1.0, float(i)])
+        while len(blocks) > 1 and blocks[-2][0] / blocks[-2][1] > blocks[-1][0] / blocks[-1][1]:
+            top = blocks.pop()
+            blocks[-1][0] += top[0]
+            blocks[-1][1] += top[1]
+    fit = np.concatenate([np.full(int(n), t / n) for t, n, _ in blocks]) if blocks else np.zeros(0)
+    return q, fit
+
+
+def stop_threshold(quality: np.ndarray, success: np.ndarray, rate: float = 0.5) -> float | None:
+    """The calibrated stop rule's quality: below it the isotonic success rate of executed attempts is under
+    ``rate`` (a grasp there is more likely to fail than to hold for ``rate`` 0.5). None: no quality that low
+    (every fitted rate reaches ``rate``, the rule never stops)."""
+    q, fit = isotonic(quality, success)
+    below = np.nonzero(fit < rate)[0]
+    if len(below) == 0:
+        return None
+    above = q[below[-1] + 1:]
+    return float(above[0]) if len(above) else float("inf")
+
+
 def reliability(quality: np.ndarray, success: np.ndarray, bins=BINS) -> list[dict]:
     """Per quality bin: attempts, success rate and its Wilson 95 % interval (empty bins left out)."""
     quality, success = np.asarray(quality, float), np.asarray(success, bool)

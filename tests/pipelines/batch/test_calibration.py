@@ -58,3 +58,20 @@ def test_cli_writes_figures_and_a_bad_file_is_one_line(tmp_path, capsys):
     assert run_cli(main, [str(tmp_path / "bad.jsonl")]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "episodes.jsonl" in err
+
+
+def test_isotonic_rate_never_falls_with_quality_and_the_stop_threshold_is_where_it_reaches_the_rate():
+    from pipelines.batch.calibration import isotonic, stop_threshold
+
+    q = np.array([0.8, 0.1, 0.3, 0.2, 0.5, 0.6, 0.7, 0.4])
+    ok = np.array([1, 0, 0, 1, 1, 1, 0, 0], bool)
+    qs, fit = isotonic(q, ok)
+    assert list(qs) == sorted(q) and np.all(np.diff(fit) >= 0)
+    assert fit.sum() == ok.sum()  # pooling keeps the number of successes
+    assert np.allclose(fit, [0.0, 1 / 3, 1 / 3, 1 / 3, 2 / 3, 2 / 3, 2 / 3, 1.0])
+    assert stop_threshold(q, ok, 0.5) == 0.5  # below 0.5 a grasp held 1 time in 4
+    assert stop_threshold(q, ok, 0.9) == 0.8
+    assert stop_threshold(np.array([0.2, 0.9]), np.array([True, True]), 0.5) is None  # nothing to stop on
+    assert stop_threshold(np.array([0.2, 0.9]), np.array([False, False]), 0.5) == float("inf")
+    q2, fit2 = isotonic(np.array([0.5, 0.5, 0.5]), np.array([1, 0, 1], bool))  # ties share one rate
+    assert np.allclose(fit2, 2 / 3)
