@@ -7,6 +7,7 @@ import math
 from dataclasses import asdict
 
 from pipelines.picking.planners import CEILINGS
+from pipelines.picking.results import NO_WORTH_PREFIX
 
 Z95 = 1.959964  # two-sided 95 % quantile of the standard normal
 NO_FEASIBLE_PREFIX = "no feasible grasp"  # a round's stop_reason when the planner found nothing executable
@@ -116,6 +117,7 @@ def summarize(cfg, episodes: list[dict], wall_s: float, resumed: int = 0) -> dic
     ok, attempts, successes, objects, removed = _counts(episodes)
     cleared = sum(e.get("stop_reason") == TABLE_CLEAR for e in ok)
     no_feasible = sum(str(e.get("stop_reason", "")).startswith(NO_FEASIBLE_PREFIX) for e in ok)
+    not_worth = sum(str(e.get("stop_reason", "")).startswith(NO_WORTH_PREFIX) for e in ok)
     k = getattr(cfg, "seed_blocks", 1)
     blocks = getattr(cfg, "blocks", None) or [sorted(e["seed"] for e in episodes) or [cfg.round.seed]]
     per_block = block_figures(episodes, blocks)
@@ -160,6 +162,7 @@ def summarize(cfg, episodes: list[dict], wall_s: float, resumed: int = 0) -> dic
         "grasp_success_ci95": _ci(successes, attempts),
         "declutter_ci95": _ci(removed, objects),
         "no_feasible_grasp_stops": no_feasible,
+        "stop_rule_stops": not_worth,  # rounds the calibrated stop rule (--stop-below) ended
         "rounds_cleared": cleared,
         "cleared_rate": cleared / len(ok) if ok else 0.0,
         "cleared_ci95": _ci(cleared, len(ok)),

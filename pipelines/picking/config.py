@@ -54,6 +54,10 @@ class RoundConfig:
         "contacts with every object: the earlier figures); default: observed for network planners, simulator for "
         "the privileged ones (oracle, sim-oracle, ranet-lookahead), which take no other",
         choices=lambda: COLLISION_CHECKS))
+    stop_below: float | None = field(default=None, metadata=flag(
+        "the calibrated stop rule: end the round with 'no grasp worth trying' when the best executable grasp's "
+        "quality is below this (choose it on seen families: python -m pipelines.calibration RUN --stop-rate 0.5); "
+        "default: off, every executable grasp is tried", type=float))
     max_failures_in_a_row: int = 2  # the round stops after this many failed attempts in a row
     max_attempts: int | None = None  # default: 2 x objects + 2
     speed_fraction: float = 0.6  # fraction of the Panda's velocity/acceleration/jerk limits
@@ -79,6 +83,9 @@ class RoundConfig:
             raise PickingError(f"--objects must be a positive integer, got {self.objects}")
         if not (math.isfinite(self.object_scale) and self.object_scale > 0):
             raise PickingError(f"--object-scale must be a positive number, got {self.object_scale}")
+        if self.stop_below is not None and not (isinstance(self.stop_below, numbers.Real)
+                                                and math.isfinite(self.stop_below)):
+            raise PickingError(f"--stop-below must be a finite quality, got {self.stop_below!r}")
         if not 0 < self.speed_fraction <= 1:
             raise PickingError(f"speed fraction must be in (0, 1], got {self.speed_fraction}")
         if self.objects_dir is not None and not os.path.isdir(self.objects_dir):

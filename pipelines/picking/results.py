@@ -84,14 +84,20 @@ class RoundResult:
         )
 
 
+NO_WORTH_PREFIX = "no grasp worth trying"  # a round's stop_reason when the calibrated stop rule ended it
+
+
 @dataclass(frozen=True)
 class NoGrasp:
     """An observation that gave no executable grasp: the round stops."""
 
     planned: int  # grasps the planner returned
     rejected: dict[str, int]  # why each was dropped (planner's and feasibility checks' reasons)
+    below: tuple[float, float] | None = None  # (quality, stop_below): the best executable grasp was not worth it
 
     def reason(self) -> str:
+        if self.below is not None:
+            return f"{NO_WORTH_PREFIX} (best executable quality {self.below[0]:.3f} < {self.below[1]:.3f})"
         if not self.planned:
             why = ", ".join(f"{n} {k}" for k, n in sorted(self.rejected.items()))
             return f"no grasp left ({why})" if why else "no grasp left"

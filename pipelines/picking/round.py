@@ -221,6 +221,8 @@ class Round:
         if found is None:
             return NoGrasp(len(candidates), rejected)
         index_in_plan, chosen = found
+        if self.cfg.stop_below is not None and chosen.grasp.quality < self.cfg.stop_below:
+            return NoGrasp(len(candidates), rejected, below=(float(chosen.grasp.quality), self.cfg.stop_below))
         tried = index_in_plan + 1
         att = Attempt(index, False, "", grasp=chosen.grasp, candidates_tried=tried, timings=t)
         out = self.executor.execute(chosen, t)

@@ -68,3 +68,23 @@ def test_raw_ranet_planner_commands_the_network_grasps_and_refined_adds_aligned_
     assert raw and {key(g) for g in raw} <= {key(g) for g in refined}  # the network's grasps stay as fall-backs
     assert len(refined) > len(raw)  # and the re-aligned ones come first
     assert key(refined[0]) not in {key(g) for g in raw}
+
+
+def test_the_calibrated_stop_rule_ends_a_round_before_a_grasp_not_worth_trying_and_is_off_by_default(tmp_path):
+    from pipelines.batch.evaluation import EvaluateConfig
+    from pipelines.batch.stats import summarize
+    from pipelines.picking import PickingError, RoundConfig, run_round
+
+    base = run_round(RoundConfig(scene="single", planner="ranet", seed=5))
+    assert base.attempts and base.attempts[0].grasp.quality is not None
+    q0 = float(base.attempts[0].grasp.quality)
+    low = run_round(RoundConfig(scene="single", planner="ranet", seed=5, stop_below=q0 - 1.0))
+    assert [a.to_dict()["grasp"] for a in low.attempts] == [a.to_dict()["grasp"] for a in base.attempts]
+    high = run_round(RoundConfig(scene="single", planner="ranet", seed=5, stop_below=q0 + 1e-3))
+    assert high.attempts == [] and high.stop_reason.startswith("no grasp worth trying")
+    assert f"{q0:.3f} < {q0 + 1e-3:.3f}" in high.stop_reason
+    cfg = EvaluateConfig(round=RoundConfig(scene="single", seed=5), rounds=1, out=str(tmp_path))
+    s = summarize(cfg, [high.to_dict()], 1.0)
+    assert s["stop_rule_stops"] == 1 and s["no_feasible_grasp_stops"] == 0
+    with pytest.raises(PickingError, match="--stop-below must be a finite quality"):
+        RoundConfig(stop_below=float("nan"))
