@@ -60,8 +60,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(choose_runtime(cfg.precision).line())
     result = detect(cfg)
     if isinstance(result, dict):
+        auc = "" if result["quality_auc"] is None else (
+            f", quality AUC {result['quality_auc']:.3f} ({result['positives']} held / {result['negatives']} failed)")
         print(f"{result['format']} {result['split']}: accuracy {result['accuracy']:.3f} "
-              f"({result['correct']}/{result['images']} images)")
+              f"({result['correct']}/{result['images']} images){auc}")
     else:
         print(f"wrote {result}")
     return 0

@@ -15,6 +15,7 @@ from ranet.data import DEPTH_FILES, FORMATS, SPLITS, open_dataset, read_depth, r
 from ranet.detector import PRECISIONS, GraspDetector
 from ranet.grasp import grasp_match
 from ranet.provenance import provenance
+from ranet.ranking import rank_auc
 from ranet.runtimes import check_runtime
 
 
@@ -55,13 +56,22 @@ def score(cfg: DetectConfig) -> dict:
     ds = open_dataset(cfg.dataset, cfg.format, cfg.depth)
     _, test = split_entries(ds.entries, cfg.split, cfg.seed, cfg.test_fraction, cfg.holdout_families)
     correct, t0, per_image = 0, time.perf_counter(), []
+    scores, held = [], []  # the network's quality at each trialled grasp's centre, and whether it held
     for e in test:
         s = ds.load(e)
-        found = detector.detect(s.rgb, s.depth, max_grasps=1)
+        maps = detector.predict_maps(s.rgb, s.depth)
+        found = detector.grasps_in_image(maps, max_grasps=1)
         ok = bool(found) and grasp_match(found[0], s.grasps)
         correct += ok
         per_image.append({"name": s.name, "correct": bool(ok), "families": list(e.families)})
+        for label, grasps in ((True, s.grasps), (False, s.negatives)):
+            for g in grasps:
+                scores.append(_quality_at(maps, g.center))
+                held.append(label)
+    n_pos = int(sum(held))
     result = {"images": len(test), "correct": correct, "accuracy": correct / len(test) if test else float("nan"),
+              # does the quality rank the trials? (datasets with _negatives.txt; None without both outcomes)
+              "quality_auc": rank_auc(scores, held), "positives": n_pos, "negatives": len(held) - n_pos,
               "split": cfg.split, **({"holdout_families": list(cfg.holdout_families)} if cfg.split == "family"
                                      else {}), "format": cfg.format, "dataset": relative_path(cfg.dataset),
               "depth": cfg.depth, "precision": detector.precision,
@@ -73,6 +83,13 @@ def score(cfg: DetectConfig) -> dict:
         ensure_writable_dir(os.path.dirname(os.path.abspath(cfg.json)))
         write_json_atomic(cfg.json, result)
     return result
+
+
+def _quality_at(maps, center) -> float:
+    """The filtered quality map (what the planner ranks by) at an original-image pixel."""
+    q = maps.filtered.quality
+    u, v, _ = maps.transform @ np.array([center[0], center[1], 1.0])
+    return float(q[min(max(int(round(v)), 0), q.shape[0] - 1), min(max(int(round(u)), 0), q.shape[1] - 1)])
 
 
 def detector_path(path: str | None) -> str:

@@ -27,6 +27,24 @@ def test_train_main_resume_and_detect(tiny_jacquard, tmp_path, capsys):
     scores = json.loads(open(out).read())
     assert scores["images"] == 12 and scores["split"] == "all" and scores["format"] == "jacquard"
     assert 0 <= scores["accuracy"] <= 1
+    assert scores["quality_auc"] is None and scores["negatives"] == 0  # no failed trials: nothing to rank against
+    from ranet.data import NEGATIVES_SUFFIX, open_dataset
+
+    ds = open_dataset(tiny_jacquard, "jacquard")
+    assert scores["positives"] == sum(len(ds.load(e).grasps) for e in ds.entries)
+    neg = tmp_path / "neg"
+    import shutil
+
+    shutil.copytree(tiny_jacquard, neg)
+    for e in open_dataset(str(neg), "jacquard").entries:  # a failed trial in a corner of every image
+        with open(e.grasp_path[: -len("_grasps.txt")] + NEGATIVES_SUFFIX, "w") as f:
+            f.write("5.00;5.00;0.00;8.00;4.00\n")
+    assert run_cli(detect_cli.main, ["--dataset", str(neg), "--split", "all", "--checkpoint", run,
+                                     "--json", out, "--precision", "fp32"]) == 0
+    with_neg = json.loads(open(out).read())
+    assert with_neg["negatives"] == 12 and with_neg["positives"] == scores["positives"]
+    assert 0.0 <= with_neg["quality_auc"] <= 1.0 and with_neg["accuracy"] == scores["accuracy"]
+    assert "quality AUC" in capsys.readouterr().out
     fig = str(tmp_path / "fig.png")
     stem = os.path.join(tiny_jacquard, "syn00000_0")
     assert run_cli(detect_cli.main, ["--rgb", stem + "_RGB.png", "--depth", stem + "_perfect_depth.tiff",
