@@ -3,7 +3,7 @@
 ``pixel`` (``RanetPick-v0``): ``(u, v, angle, width_px)`` — the grasp centre in the image [px] (u right, v down),
 the angle of the closing direction in the image [rad] (the planners' and the Cornell/Jacquard convention) and the
 opening [px]. It is deprojected exactly as the RANET planner deprojects its own candidates
-(:meth:`~pipelines.picking.planners.RanetPlanner._world_grasps`): the nearest surface in a 7 x 7 window around the
+(:meth:`~pipelines.picking.planners.RanetPlanner.world_grasps`): the nearest surface in a 7 x 7 window around the
 centre, the TCP ``GRASP_DEPTH_M`` below it, the opening at that depth clipped to [0.02, 0.08] m; a centre that is
 not above the table is rejected (``below table``), as the planner drops it.
 
@@ -49,7 +49,7 @@ class PixelGrasps:
     def plan(self, action: np.ndarray, frame: RgbdFrame, filled_depth: np.ndarray) -> PlanResult:
         """The grasp of ``action`` on ``frame`` (``filled_depth``: its depth, holes filled) as a one-candidate plan."""
         u, v, angle, width_px = (float(x) for x in action)
-        grasps = RanetPlanner._world_grasps(frame, filled_depth, [(u, v, angle, width_px, 0.0)])
+        grasps = RanetPlanner.world_grasps(frame, filled_depth, [(u, v, angle, width_px, 0.0)])
         return PlanResult(grasps, rejected={} if grasps else {BELOW_TABLE: 1})
 
     def action(self, grasp: GraspPose) -> np.ndarray:

@@ -40,7 +40,8 @@ OUTCOMES = ("success", "warning", "mismatch", "user_error", "traceback", "noisy_
 FAILURES = ("traceback", "noisy_error", "bad_exit", "crash", "hang", "half_written")
 DEFAULT_TIME_LIMIT_S = 20.0
 DEFAULT_MEMORY_BYTES = 6 << 30  # address space of one case (torch + MuJoCo + EGL need about 3 GiB)
-MODULES = {"mcap": ("pipelines.replay",), "checkpoint": ("pipelines.detect",), "mesh": ("pipelines.pick",),
+MODULES = {"mcap": ("pipelines.replay", "pipelines.picking.display"), "checkpoint": ("pipelines.detect",),
+           "mesh": ("pipelines.pick",),
            "dataset": ("pipelines.detect",),
            "args": ("pipelines.pick", "pipelines.evaluate", "pipelines.detect", "pipelines.replay",
                     "pipelines.make_dataset", "pipelines.train", "pipelines.protocol_grid")}

@@ -172,8 +172,42 @@ def per_family(root: str) -> str:
     return "\n".join(rows) + "\n"
 
 
+ENGINE_RUNS = "docs/engine/runs"
+"""The data engine's network on the honest cells' seeds and rule (``docs/engine/run.sh eval``)."""
+
+
+def _auc(s: dict) -> str:
+    a = ((s.get("quality_calibration") or {}).get("all") or {}).get("auc")
+    return "–" if a is None else f"{a:.2f}"
+
+
+def engine(root: str) -> str:
+    """Shipped RANET against the data engine's network, cell by cell, on the same seeds under the observed
+    check: grasp success and declutter with their intervals, the quality AUC of the executed attempts, and
+    whether the intervals of grasp success overlap."""
+    rows = ["| cell (rounds) | shipped: GSR % [95 % CI] | engine: GSR % [95 % CI] | shipped / engine DR % | "
+            "quality AUC shipped / engine | GSR intervals |", "|---|---|---|---|---|---|"]
+    for key, label in HONEST_CELLS:
+        old = _summary(root, f"{key}_ranet_observed")
+        rel = os.path.join(ENGINE_RUNS, key, "summary.json")
+        new = _load(root, rel) if os.path.isfile(os.path.join(root, rel)) else None
+        if old is None or new is None:
+            rows.append(f"| {label} | {'–' if old is None else _pct(old['grasp_success_rate'])} | not measured "
+                        "| | | |")
+            continue
+        lo_o, hi_o = old["grasp_success_ci95"]
+        lo_n, hi_n = new["grasp_success_ci95"]
+        verdict = "overlap" if lo_n <= hi_o and lo_o <= hi_n else ("engine higher" if lo_n > hi_o else
+                                                                     "engine lower")
+        rows.append(f"| {label} ({new['rounds']}) | {_pct(old['grasp_success_rate'], old['grasp_success_ci95'])} | "
+                    f"{_pct(new['grasp_success_rate'], new['grasp_success_ci95'])} | "
+                    f"{_pct(old['declutter_rate'])} / {_pct(new['declutter_rate'])} | {_auc(old)} / {_auc(new)} | "
+                    f"{verdict} |")
+    return "\n".join(rows) + "\n"
+
+
 BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
-                                           "per-family": per_family}
+                                           "per-family": per_family, "engine": engine}
 
 
 def render(text: str, root: str = ROOT) -> str:

@@ -73,7 +73,7 @@ class RanetPlanner:
                 add(u, v, angle, width_px, float(g.quality))
         if self.refine:
             self._fallbacks(peaks, maps, depth, frame, add)
-        out = self._world_grasps(frame, depth, cands)
+        out = self.world_grasps(frame, depth, cands)
         below = len(cands) - len(out)
         return PlanResult(out, f, {"below table": below} if below else {})
 
@@ -113,7 +113,7 @@ class RanetPlanner:
                     add(u + sgn * r * ju, v + sgn * r * jv, angle, width_px, q)
 
     @staticmethod
-    def _world_grasps(frame: RgbdFrame, depth: np.ndarray,
+    def world_grasps(frame: RgbdFrame, depth: np.ndarray,
                       cands: list[tuple[float, float, float, float, float]]) -> list[GraspPose]:
         """Image grasps (u, v, angle, width_px, quality) deprojected to top-down world grasps, in order; those
         not above the table are left out."""

@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# Issue 25's data engine, end to end: mine -> train -> mine with the new network -> retrain -> decide by the
+# closed loop. Every step is resumable (make_dataset skips labelled scenes, train --resume, evaluate --resume);
+# datasets land in data/engine/ (never committed), runs in runs/engine/, the figures in docs/engine/.
+# Usage: bash docs/engine/run.sh <step> [workers]     steps: mine1 train1 mine2 train2 eval
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+STEP=${1:?step: mine1 train1 mine2 train2 eval}
+W=${2:-2}
+PY=${PY:-.venv/bin/python}
+START=ranet/weights/candidates/ranet_rgbd_fam.safetensors  # the best network so far: round 1 mines with it
+SCENES=${SCENES:-3000}  # an upper bound: a step is stopped when its CPU budget is spent, and resumes later
+MIX="--scene-types pile,packed,clutter --objects-per-scene 1-8 --families seen,random --states 3
+     --randomize lights,table,camera,intrinsics --workers $W"
+TRAIN="--split object --epochs ${EPOCHS:-5} --batch-size 8 --lr 3e-4 --lr-schedule cosine --select-on quality_auc
+       --patience 2 --seed 0"
+case $STEP in
+  mine1)  # the starting network's own top-8 candidates, then the sampler's, in up to 3 states of each scene
+    # shellcheck disable=SC2086
+    exec $PY -m pipelines.make_dataset --out data/engine/r1 --scenes "$SCENES" --seed 400000 $MIX --checkpoint $START ;;
+  train1)
+    # shellcheck disable=SC2086
+    exec $PY -m pipelines.train --dataset data/engine/r1 --init $START $TRAIN --out runs/engine/m1 ;;
+  mine2)  # round 2 mines with round 1's network
+    # shellcheck disable=SC2086
+    exec $PY -m pipelines.make_dataset --out data/engine/r2 --scenes "$SCENES" --seed 500000 $MIX \
+        --checkpoint runs/engine/m1 ;;
+  train2)  # retrain from the same start on both rounds' labels (data/engine reads as one dataset)
+    # shellcheck disable=SC2086
+    exec $PY -m pipelines.train --dataset data/engine --init $START $TRAIN --out runs/engine/m2 ;;
+  eval)  # the shipped network's cells are docs/honest/runs/*_ranet_observed: same seeds, same rule
+    CK=${CK:-runs/engine/m2}
+    ev() { local name=$1; shift; mkdir -p "docs/engine/runs/$name"
+           $PY -m pipelines.evaluate "$@" --checkpoint "$CK" --planner ranet --collision-check observed \
+               --workers "$W" --out "docs/engine/runs/$name" --resume; }
+    ev pile_heldout --scene pile --families held-out --seed 2000000 --rounds 300
+    ev packed_heldout --scene packed --families held-out --seed 2000000 --rounds 200
+    ev pile_primitive --scene pile --seed 1000000 --rounds 100 --seed-blocks 2
+    ev packed_primitive --scene packed --seed 1000000 --rounds 100 --seed-blocks 2
+    ev single --scene single --seed 100000 --rounds 500 ;;
+  *) echo "unknown step $STEP; choose one of mine1 train1 mine2 train2 eval" >&2; exit 2 ;;
+esac
