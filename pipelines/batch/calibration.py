@@ -41,21 +41,17 @@ def auc(quality: np.ndarray, success: np.ndarray) -> float | None:
 def isotonic(quality: np.ndarray, success: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The success rate as a non-decreasing function of quality (pool-adjacent-violators): the sorted
     qualities and the fitted rate at each. Ties in quality share one rate."""
-    order = np.argsort(np.asarray(quality, float), kind="mergesort")
-    q, y = np.asarray(quality, float)[order], np.asarray(success, float)[order]
-    blocks: list[list[float]] = []  # [sum of outcomes, count, first index]
-    for i, (qi, yi) in enumerate(zip(q, y, strict=True)):
-        if blocks and q[int(blocks[-1][2])] == qi:  # a tie joins its block
-            blocks[-1][0] += yi
-            blocks[-1][1] += 1
-        else:
-            blocks.append([yi, 1.0, float(i)])
-        while len(blocks) > 1 and blocks[-2][0] / blocks[-2][1] > blocks[-1][0] / blocks[-1][1]:
-            top = blocks.pop()
-            blocks[-1][0] += top[0]
-            blocks[-1][1] += top[1]
-    fit = np.concatenate([np.full(int(n), t / n) for t, n, _ in blocks]) if blocks else np.zeros(0)
-    return q, fit
+    q = np.asarray(quality, float)
+    levels, inverse, counts = np.unique(q, return_inverse=True, return_counts=True)
+    sums = np.bincount(inverse, weights=np.asarray(success, float), minlength=len(levels))
+    pools: list[list[float]] = []  # [successes, attempts, quality levels pooled], left to right
+    for k, n in zip(sums, counts, strict=True):
+        pools.append([float(k), float(n), 1])
+        while len(pools) > 1 and pools[-2][0] / pools[-2][1] > pools[-1][0] / pools[-1][1]:
+            k2, n2, m2 = pools.pop()
+            pools[-1] = [pools[-1][0] + k2, pools[-1][1] + n2, pools[-1][2] + m2]
+    rate_per_level = np.concatenate([np.full(int(m), k / n) for k, n, m in pools]) if pools else np.zeros(0)
+    return np.sort(q), np.repeat(rate_per_level, counts)
 
 
 def stop_threshold(quality: np.ndarray, success: np.ndarray, rate: float = 0.5) -> float | None:
