@@ -33,6 +33,7 @@ from collections.abc import Sequence
 from pipelines._cli import ArgumentParser, Progress, run_cli
 from pipelines.dataset import DatasetConfig, make_dataset, stereo_like_depth
 from pipelines.dataset.generate import DEFAULT_RANDOMIZE, RANDOMIZE_PARTS
+from pipelines.picking.trials import TRIAL_PHYSICS
 
 __all__ = ["DatasetConfig", "build_parser", "main", "make_dataset", "stereo_like_depth"]
 
@@ -70,6 +71,9 @@ def build_parser() -> ArgumentParser:
                    help="on-policy mining: trial this network's top candidates in every state (run folder or "
                    ".safetensors)")
     p.add_argument("--mine-top", type=int, default=8, help="network candidates trialled per state")
+    p.add_argument("--trial-physics", default="fast", choices=TRIAL_PHYSICS,
+                   help="fast (default): sleeping islands and early verdicts; exact: every body every step, every "
+                   "trial to its end (python -m pipelines.bench_trials compares them)")
     return p
 
 
@@ -84,7 +88,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         min_objects=a.objects_per_scene[0], scene_types=a.scene_types, families=a.families,
                         workers=a.workers, objects_dir=a.objects_dir, object_scale=a.object_scale,
                         randomize=not a.no_randomize, centres=a.centres, angles=a.angles, states=a.states,
-                        checkpoint=a.checkpoint, mine_top=a.mine_top, randomize_parts=a.randomize_parts)
+                        checkpoint=a.checkpoint, mine_top=a.mine_top, randomize_parts=a.randomize_parts,
+                        trial_physics=a.trial_physics)
     with Progress("scenes", unit="scene") as bar:
         r = make_dataset(cfg, on_scene=lambda info, done: bar.advance(done, grasps=info["grasps"]),
                          on_start=bar.on_start)

@@ -84,6 +84,23 @@ class FloatingGripper:
         off = np.array([c * lx - s * ly, s * lx + c * ly, lz])
         return np.array([*(np.asarray(pos, float) - off), th])
 
+    def joint_targets_along(self, start, delta, s: np.ndarray, yaw: float) -> np.ndarray:
+        """Gantry targets (one row per ``s``) for TCP positions ``start + delta * s`` at one ``yaw``: the rows
+        :meth:`joint_targets` gives for each, in one array operation."""
+        q0 = self.joint_targets(np.zeros(3), yaw)
+        rows = np.empty((len(s), 4))
+        rows[:, :3] = (np.asarray(start, float) + np.asarray(delta, float) * np.asarray(s)[:, None]) + q0[:3]
+        rows[:, 3] = q0[3]
+        return rows
+
+    def openings(self, widths_m: np.ndarray) -> np.ndarray:
+        """Gripper actuator commands (a column) for a sequence of opening widths, as :meth:`set_opening` writes."""
+        return np.clip(np.asarray(widths_m, float), 0.0, GRIPPER_MAX_WIDTH_M)[:, None]
+
+    def opening(self) -> float:
+        """The fingers' opening now [m]."""
+        return float(sum(self.data.qpos[a] for a in self.finger_qadr))
+
     def teleport(self, pos, yaw: float, opening_m: float) -> None:
         """Put the gripper at a pose with the given opening, at rest (no physics step)."""
         q = self.joint_targets(pos, yaw)

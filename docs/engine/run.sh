@@ -2,10 +2,10 @@
 # Issue 25's data engine, end to end: mine -> train -> mine with the new network -> retrain -> decide by the
 # closed loop. Every step is resumable (make_dataset skips labelled scenes, train --resume, evaluate --resume);
 # datasets land in data/engine/ (never committed), runs in runs/engine/, the figures in docs/engine/.
-# Usage: bash docs/engine/run.sh <step> [workers]     steps: mine1 train1 mine2 train2 eval
+# Usage: bash docs/engine/run.sh <step> [workers]     steps: mine1 train1 mine2 train2 mine3 train3 eval
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-STEP=${1:?step: mine1 train1 mine2 train2 eval}
+STEP=${1:?step: mine1 train1 mine2 train2 mine3 train3 eval}
 W=${2:-2}
 PY=${PY:-.venv/bin/python}
 START=ranet/weights/candidates/ranet_rgbd_fam.safetensors  # the best network so far: round 1 mines with it
@@ -28,6 +28,15 @@ case $STEP in
   train2)  # retrain from the same start on both rounds' labels (data/engine reads as one dataset)
     # shellcheck disable=SC2086
     exec $PY -m pipelines.train --dataset data/engine --init $START $TRAIN --out runs/engine/m2 ;;
+  mine3)  # round 3: round 2's network (the committed candidate) mines its top 16 per state, with the fast trials
+    # (sleeping islands, early verdicts: python -m pipelines.bench_trials); a dataset of its own, >= 300,000 labels
+    # shellcheck disable=SC2086
+    exec $PY -m pipelines.make_dataset --out data/engine3 --scenes "$SCENES" --seed 600000 $MIX --mine-top 16 \
+        --trial-physics fast --checkpoint ranet/weights/candidates/ranet_rgbd_engine.safetensors ;;
+  train3)  # from round 2's network, on round 3's labels
+    # shellcheck disable=SC2086
+    exec $PY -m pipelines.train --dataset data/engine3 --init ranet/weights/candidates/ranet_rgbd_engine.safetensors \
+        $TRAIN --out runs/engine/m3 ;;
   eval)  # the shipped network's cells are docs/honest/runs/*_ranet_observed: same seeds, same rule
     CK=${CK:-runs/engine/m2}
     ev() { local name=$1; shift; mkdir -p "docs/engine/runs/$name"
@@ -38,5 +47,5 @@ case $STEP in
     ev pile_primitive --scene pile --seed 1000000 --rounds 100 --seed-blocks 2
     ev packed_primitive --scene packed --seed 1000000 --rounds 100 --seed-blocks 2
     ev single --scene single --seed 100000 --rounds 500 ;;
-  *) echo "unknown step $STEP; choose one of mine1 train1 mine2 train2 eval" >&2; exit 2 ;;
+  *) echo "unknown step $STEP; choose one of mine1 train1 mine2 train2 mine3 train3 eval" >&2; exit 2 ;;
 esac

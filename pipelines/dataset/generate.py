@@ -56,6 +56,7 @@ class DatasetConfig:
     states: int = 1  # states labelled per scene: after each, the object the loop would lift is taken out
     checkpoint: str | None = None  # on-policy mining: trial this network's top candidates first in every state
     mine_top: int = 8  # network candidates trialled per state (with checkpoint)
+    trial_physics: str = "fast"  # pipelines.picking.trials.TRIAL_PHYSICS: fast (sleeping islands, early ends), exact
 
     def __post_init__(self):
         if self.scenes < 1:
@@ -84,6 +85,10 @@ class DatasetConfig:
         bad = [p for p in self.randomize_part_list if p not in RANDOMIZE_PARTS]
         if bad:
             raise DatasetError(f"unknown --randomize part {','.join(bad)!r}; valid: {', '.join(RANDOMIZE_PARTS)}")
+        from pipelines.picking.trials import TRIAL_PHYSICS
+
+        if self.trial_physics not in TRIAL_PHYSICS:
+            raise DatasetError(f"unknown --trial-physics {self.trial_physics!r}; valid: {', '.join(TRIAL_PHYSICS)}")
         if self.states < 1 or self.mine_top < 1:
             raise DatasetError(f"--states and --mine-top must be >= 1, got {self.states}, {self.mine_top}")
         if self.checkpoint is not None:
@@ -189,7 +194,9 @@ def label_scene(cfg: DatasetConfig, index: int) -> dict:
     the image with its positives and negatives, and go on as the loop would: the object of the first candidate
     that held (the network's first) is taken out, the heap settles, and the next state is labelled. Returns
     the scene's index entry (totals over its states, and each state in ``states``)."""
-    from pipelines.picking.trials import GraspTrials, build_trial_scene
+    from pipelines.picking.trials import build_trial_scene
+    from scenes.camera import Camera
+    from scenes.scene import CAMERA_NAME, IMAGE_SIZE
 
     t0 = time.process_time()
     rng = np.random.default_rng([cfg.seed, index])
@@ -201,16 +208,40 @@ def label_scene(cfg: DatasetConfig, index: int) -> dict:
     except SceneError as exc:  # e.g. objects that roll off the table on every try: no image, the dataset goes on
         return {"scene": scene_name(index), "layout": kind, "skipped": str(exc), "object_ids": [], "shapes": [],
                 "grasp_objects": [], "candidates": 0, "centres": cfg.centres, "angles": cfg.angles, "trials": 0,
-                "grasps": 0, "retests": 0, "retest_successes": 0, "cpu_s": time.process_time() - t0}
+                "grasps": 0, "retests": 0, "retest_successes": 0, "steps": 0, "cpu_s": time.process_time() - t0}
     name = scene_name(index)
     body_to_obj = {o.body_id: f"{name}_{o.body_name}" if cfg.objects_dir is None else o.spec.name
                    for o in scene.objects}
     planner = _mining_planner(cfg.checkpoint) if cfg.checkpoint else None
+    camera = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)  # one renderer for every state
+    try:
+        states = _label_states(cfg, scene, index, rng, camera, planner, body_to_obj)
+    finally:
+        camera.close()
+    entry = {"scene": name, "layout": scene.name, "object_ids": [body_to_obj[o.body_id] for o in scene.objects],
+             "shapes": [o.spec.shape for o in scene.objects], "centres": cfg.centres, "angles": cfg.angles,
+             "grasp_objects": [o for st in states for o in st["grasp_objects"]]}
+    for key in ("candidates", "network_candidates", "trials", "grasps", "negatives", "retests", "retest_successes",
+                "steps"):
+        entry[key] = sum(st[key] for st in states)
+    if cfg.states > 1 or cfg.checkpoint:
+        entry["states"] = states
+    entry["cpu_s"] = time.process_time() - t0
+    return entry
+
+
+def _label_states(cfg: DatasetConfig, scene, index: int, rng: np.random.Generator, camera, planner,
+                  body_to_obj: dict) -> list[dict]:
+    """Label up to ``cfg.states`` states of a built scene (see :func:`label_scene`), drawing from the scene's
+    ``rng`` after its build; returns each state's counts."""
+    from pipelines.picking.trials import GraspTrials
+
+    name = scene_name(index)
     states = []
     for k in range(cfg.states):
-        trials = GraspTrials(scene)
+        trials = GraspTrials(scene, physics=cfg.trial_physics)
         st = _label_state(cfg, scene, trials, rng, np.random.default_rng([cfg.seed, index, 1] + ([k] if k else [])),
-                          os.path.join(cfg.out, f"{name}_{k}"), planner)
+                          os.path.join(cfg.out, f"{name}_{k}"), planner, camera)
         st["grasp_objects"] = [body_to_obj[b] for b in st.pop("kept_bodies")]
         lift = st.pop("lift")
         states.append(st)
@@ -222,15 +253,7 @@ def label_scene(cfg: DatasetConfig, index: int) -> dict:
             _step(scene)
         if not scene.remaining():
             break
-    entry = {"scene": name, "layout": scene.name, "object_ids": [body_to_obj[o.body_id] for o in scene.objects],
-             "shapes": [o.spec.shape for o in scene.objects], "centres": cfg.centres, "angles": cfg.angles,
-             "grasp_objects": [o for st in states for o in st["grasp_objects"]]}
-    for key in ("candidates", "network_candidates", "trials", "grasps", "negatives", "retests", "retest_successes"):
-        entry[key] = sum(st[key] for st in states)
-    if cfg.states > 1 or cfg.checkpoint:
-        entry["states"] = states
-    entry["cpu_s"] = time.process_time() - t0
-    return entry
+    return states
 
 
 SETTLE_AFTER_PICK_S = 0.5  # [s] of physics after an object is taken out, before the next state is labelled
@@ -256,7 +279,7 @@ _PLANNER = None
 
 
 def _label_state(cfg: DatasetConfig, scene, trials, rng: np.random.Generator, rrng: np.random.Generator, stem: str,
-                 planner) -> dict:
+                 planner, camera=None) -> dict:
     """Render, trial and write one state of a scene; returns its counts, the bodies of its positives and the
     body the loop would lift next (None: nothing held)."""
     import cv2
@@ -264,7 +287,7 @@ def _label_state(cfg: DatasetConfig, scene, trials, rng: np.random.Generator, rr
     from pipelines.picking.trials import jitter, render_observation, sample_candidates
     from ranet.data import NEGATIVES_SUFFIX, image_angle_to_jacquard
 
-    frame = render_observation(scene)
+    frame = render_observation(scene, camera)
     net = network_candidates(planner, frame, scene, cfg.mine_top) if planner is not None else []
     cands = net + sample_candidates(frame, scene, rng, n_centres=cfg.centres, n_angles=cfg.angles)
     held = [trials.robust_trial(c, rng) for c in cands]
@@ -291,7 +314,8 @@ def _label_state(cfg: DatasetConfig, scene, trials, rng: np.random.Generator, rr
     net_ok = [ok for ok in held[:len(net)]]
     return {"candidates": len(cands), "network_candidates": len(net), "network_held": int(sum(net_ok)),
             "trials": trials.trials - len(sample), "grasps": len(kept), "negatives": len(failed),
-            "retests": len(sample), "retest_successes": int(retest_ok), "kept_bodies": [c.body for c in kept],
+            "retests": len(sample), "retest_successes": int(retest_ok), "steps": trials.steps,
+            "kept_bodies": [c.body for c in kept],
             "lift": kept[0].body if kept else None}
 
 
@@ -357,7 +381,8 @@ def _make_dataset(cfg: DatasetConfig, out: str, on_scene, on_start) -> dict:
         # What defines the scenes must match; the label density (centres, angles) may change between runs
         # (each scene records its own).
         defaults = {"min_objects": None, "scene_types": "clutter", "families": None,  # indexes older than them
-                    "states": 1, "checkpoint": None, "mine_top": 8, "randomize_parts": DEFAULT_RANDOMIZE}
+                    "states": 1, "checkpoint": None, "mine_top": 8, "randomize_parts": DEFAULT_RANDOMIZE,
+                    "trial_physics": "exact"}
         for key in ("seed", "objects_per_scene", "objects_dir", "object_scale", "randomize", *defaults):
             if key not in old and key not in defaults:
                 continue
@@ -403,6 +428,12 @@ def _make_dataset(cfg: DatasetConfig, out: str, on_scene, on_start) -> dict:
     return report
 
 
+def _steps_per_label(infos: list[dict]) -> float | None:
+    counted = [i for i in infos if "steps" in i]
+    labels = sum(i["grasps"] + i.get("negatives", 0) for i in counted)
+    return sum(i["steps"] for i in counted) / labels if labels else None
+
+
 def summarize(scenes: dict, wall_s: float | None, workers: int, new: int) -> dict:
     infos = list(scenes.values())
     n = len(infos)
@@ -430,6 +461,8 @@ def summarize(scenes: dict, wall_s: float | None, workers: int, new: int) -> dic
         "images": sum(len(i.get("states", [None])) for i in infos if "skipped" not in i),
         # on-policy mining: how many of the network's own top candidates held (its precision on these states)
         "network_candidates": net,
+        # physics steps per label (scenes labelled since the count existed): what the trial physics costs
+        "trial_steps_per_label": _steps_per_label(infos),
         "network_held_rate": sum(st.get("network_held", 0) for i in infos for st in i.get("states", [])) / net
         if net else None,
     }

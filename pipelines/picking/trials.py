@@ -79,19 +79,34 @@ def build_trial_scene(rng: np.random.Generator, n_objects: int, objects=None, ob
                        families=families)
 
 
+TRIAL_PHYSICS = ("exact", "fast")
+"""How a trial is simulated. ``exact``: every body every step, each trial to its end (the closed loop's physics
+and the reference). ``fast``: MuJoCo's sleeping islands (bodies at rest skip collision and the solver until an
+awake body touches them) and a trial ends once its verdict is known: the fingers closed on nothing, or the target
+is out of the pads halfway up the lift and has not risen. ``python -m pipelines.bench_trials`` measures both: the
+cost of a trial and how many verdicts differ from ``exact``, next to how many a 10 µm shift of the grasp changes
+(the trial's own chaos)."""
+EMPTY_OPENING_M = 0.001  # [m] fingers closer than this after the close: nothing between them (``fast``)
+
+
 class GraspTrials:
     """Runs candidate grasps in a settled scene, each from the same initial state."""
 
-    def __init__(self, scene: Scene, timing: TrialTiming = TrialTiming()):
+    def __init__(self, scene: Scene, timing: TrialTiming = TrialTiming(), physics: str = "exact"):
+        if physics not in TRIAL_PHYSICS:
+            raise ValueError(f"unknown trial physics {physics!r}; valid: {', '.join(TRIAL_PHYSICS)}")
         self.scene = scene
         self.m, self.d = scene.model, scene.data
         self.gripper = FloatingGripper(self.m, self.d)
         self.timing = timing
+        self.physics = physics
+        self._sleep_flag = int(mujoco.mjtEnableBit.mjENBL_SLEEP)
         self.gripper.teleport((0.5, 0.0, PARK_Z_M), 0.0, GRIPPER_MAX_OPENING_M)
         self._spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self._state0 = np.empty(mujoco.mj_stateSize(self.m, self._spec))
         mujoco.mj_getState(self.m, self.d, self._state0, self._spec)
         self.trials = 0
+        self.steps = 0  # physics steps run by the trials (the cost the bench reports)
 
     def reset(self) -> None:
         mujoco.mj_setState(self.m, self.d, self._state0, self._spec)
@@ -100,33 +115,55 @@ class GraspTrials:
     def _steps(self, seconds: float) -> int:
         return max(1, int(round(seconds / self.m.opt.timestep)))
 
+    def _run(self, ctrl_rows: np.ndarray, adr) -> None:
+        """One physics step per row, the row written to ``ctrl[adr]`` before it."""
+        m, d = self.m, self.d
+        for row in ctrl_rows:
+            d.ctrl[adr] = row
+            mujoco.mj_step(m, d)
+        self.steps += len(ctrl_rows)
+
+    def _hold(self, n: int) -> None:
+        mujoco.mj_step(self.m, self.d, nstep=n)
+        self.steps += n
+
     def trial(self, position, yaw: float, opening_m: float, target_body: int) -> TrialResult:
         """Approach from above, descend, close, lift, hold; success if the target rose and is held."""
+        m = self.m
+        fast = self.physics == "fast"
+        flags = m.opt.enableflags
+        m.opt.enableflags = flags | self._sleep_flag if fast else flags & ~self._sleep_flag
+        try:
+            return self._trial(np.asarray(position, dtype=float), yaw, opening_m, target_body, fast)
+        finally:
+            m.opt.enableflags = flags
+
+    def _trial(self, pos: np.ndarray, yaw: float, opening_m: float, target_body: int, fast: bool) -> TrialResult:
         m, d, g, tm = self.m, self.d, self.gripper, self.timing
         self.trials += 1
         self.reset()
-        pos = np.asarray(position, dtype=float)
         z0 = float(d.xpos[target_body][2])
         top = pos + (0.0, 0.0, tm.pre_height_m)
         g.teleport(top, yaw, opening_m)
         n = self._steps(tm.descend_s)
-        for k in range(n):
-            g.command(top + (pos - top) * _smooth((k + 1) / n), yaw)
-            mujoco.mj_step(m, d)
-        for _ in range(self._steps(0.04)):
-            mujoco.mj_step(m, d)
+        self._run(g.joint_targets_along(top, pos - top, _smooth(np.arange(1, n + 1) / n), yaw), g.act)
+        self._hold(self._steps(0.04))
         if g.collides(exclude_bodies={target_body}):
             return TrialResult(False, Failure.COLLISION, 0.0)
-        n = self._steps(tm.close_s)
-        for k in range(n):  # the command slews at the arm's gripper speed, as ArmController does
-            g.set_opening(opening_m - GRIPPER_SPEED_M_S * (k + 1) * m.opt.timestep)
-            mujoco.mj_step(m, d)
+        n = self._steps(tm.close_s)  # the command slews at the arm's gripper speed, as ArmController does
+        self._run(g.openings(opening_m - GRIPPER_SPEED_M_S * np.arange(1, n + 1) * m.opt.timestep), [g.grip])
+        if fast and g.opening() < EMPTY_OPENING_M:
+            return TrialResult(False, Failure.MISSED, 0.0)  # closed on nothing
         n = self._steps(tm.lift_s)
-        for k in range(n):
-            g.command(pos + (0.0, 0.0, tm.lift_m * _smooth((k + 1) / n)), yaw)
-            mujoco.mj_step(m, d)
-        for _ in range(self._steps(tm.hold_s)):
-            mujoco.mj_step(m, d)
+        lift = g.joint_targets_along(pos, np.array([0.0, 0.0, tm.lift_m]), _smooth(np.arange(1, n + 1) / n), yaw)
+        half = n // 2 + 1 if fast else n
+        self._run(lift[:half], g.act)
+        if fast:
+            rise = float(d.xpos[target_body][2]) - z0
+            if target_body not in g.touching() and rise < 0.5 * tm.success_rise_m:
+                return TrialResult(False, Failure.MISSED, rise)  # out of the pads, not rising: it fell out
+            self._run(lift[half:], g.act)
+        self._hold(self._steps(tm.hold_s))
         if not np.all(np.isfinite(d.qpos)):
             return TrialResult(False, Failure.UNSTABLE, 0.0)
         rise = float(d.xpos[target_body][2]) - z0
@@ -154,12 +191,16 @@ def jitter(c: Candidate, rng: np.random.Generator, jitter_m: float = 0.0015,
     return pos, c.yaw + float(rng.uniform(-jitter_rad, jitter_rad))
 
 
-def _smooth(s: float) -> float:
-    """Smoothstep: zero velocity at both ends."""
+def _smooth(s):
+    """Smoothstep: zero velocity at both ends (a float or an array)."""
     return s * s * (3.0 - 2.0 * s)
 
 
-def render_observation(scene: Scene) -> RgbdFrame:
+def render_observation(scene: Scene, camera: Camera | None = None) -> RgbdFrame:
+    """The scene's RGB-D frame with segmentation, from ``camera`` (reused: a renderer costs more than a frame) or
+    a new one."""
+    if camera is not None:
+        return camera.render(scene.data, segmentation=True)
     cam = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
     try:
         return cam.render(scene.data, segmentation=True)
