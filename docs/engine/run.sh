@@ -39,9 +39,11 @@ case $STEP in
         $TRAIN --out runs/engine/m3 ;;
   eval)  # the shipped network's cells are docs/honest/runs/*_ranet_observed: same seeds, same rule
     CK=${CK:-runs/engine/m2}
-    ev() { local name=$1; shift; mkdir -p "docs/engine/runs/$name"
+    RUNS=${RUNS:-docs/engine/runs}  # round 3's network: CK=runs/engine/m3 RUNS=docs/engine/runs3
+    CELLS=${CELLS:-pile_heldout packed_heldout pile_primitive packed_primitive single}
+    ev() { local name=$1; shift; [[ " $CELLS " == *" $name "* ]] || return 0; mkdir -p "$RUNS/$name"
            $PY -m pipelines.evaluate "$@" --checkpoint "$CK" --planner ranet --collision-check observed \
-               --workers "$W" --out "docs/engine/runs/$name" --resume; }
+               --workers "$W" --out "$RUNS/$name" --resume; }
     ev pile_heldout --scene pile --families held-out --seed 2000000 --rounds 300
     ev packed_heldout --scene packed --families held-out --seed 2000000 --rounds 200
     ev pile_primitive --scene pile --seed 1000000 --rounds 100 --seed-blocks 2
