@@ -65,6 +65,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-augment", dest="augment", action="store_false", help="no training augmentation")
     p.add_argument("--size", type=int, default=INPUT_SIZE, help=f"network input side [px] (default {INPUT_SIZE})")
     p.add_argument("--max-train-images", type=int, default=None)
+    p.add_argument("--val-fraction", type=float, default=0.2, dest="test_fraction",
+                   help="share of the images (object-wise) held out for validation (default 0.2)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument("--no-progress", dest="progress", action="store_false")
     return p

@@ -107,6 +107,8 @@ class TrainConfig:
                                    ("precision", self.precision, PRECISIONS), ("depth", self.depth, DEPTH_FILES)):
             if value not in valid:
                 raise RanetError(f"unknown {name} {value!r}; choose one of {', '.join(valid)}")
+        if not 0.0 < self.test_fraction < 1.0:
+            raise RanetError(f"--val-fraction must be in (0, 1), got {self.test_fraction}")
         if self.epochs < 1 or self.batch_size < 1:
             raise RanetError(f"epochs and batch size must be >= 1, got {self.epochs} and {self.batch_size}")
         if self.batch_size > 1 and self.batch_size % 2:

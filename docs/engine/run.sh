@@ -33,10 +33,10 @@ case $STEP in
     # shellcheck disable=SC2086
     exec $PY -m pipelines.make_dataset --out data/engine3 --scenes "$SCENES" --seed 600000 $MIX --mine-top 16 \
         --trial-physics fast --checkpoint ranet/weights/candidates/ranet_rgbd_engine.safetensors ;;
-  train3)  # from round 2's network, on round 3's labels
+  train3)  # from round 2's network, on round 3's labels; a tenth of them (object-wise) validates
     # shellcheck disable=SC2086
     exec $PY -m pipelines.train --dataset data/engine3 --init ranet/weights/candidates/ranet_rgbd_engine.safetensors \
-        $TRAIN --out runs/engine/m3 ;;
+        $TRAIN --val-fraction 0.1 --out runs/engine/m3 ;;
   eval)  # the shipped network's cells are docs/honest/runs/*_ranet_observed: same seeds, same rule
     CK=${CK:-runs/engine/m2}
     RUNS=${RUNS:-docs/engine/runs}  # round 3's network: CK=runs/engine/m3 RUNS=docs/engine/runs3

@@ -278,7 +278,7 @@ COMMANDS: dict[str, Command] = {
          _F("--no-randomize", "switch"), _F("--centres", "cost"), _F("--angles", "cost"),
          _F("--scene-types", "text", "clutter", "pile,packed"), _F("--families", "text", "primitive", "seen"),
          _F("--states", "cost"), _F("--checkpoint", "in_file"), _F("--mine-top", "cost"),
-         _F("--randomize", "text", "lights", "camera,intrinsics"))),
+         _F("--randomize", "text", "lights", "camera,intrinsics"), _F("--trial-physics", "choice", "fast", "exact"))),
     "train": Command("pipelines.train", lambda s, d: [
         "--dataset", s.path("jacquard"), "--out", os.path.join(d.out, "run"), "--epochs", "1", "--batch-size", "2",
         "--base-width", "8", "--size", "32", "--max-train-images", "2", "--no-progress", "--precision", "fp32"],
@@ -292,6 +292,7 @@ COMMANDS: dict[str, Command] = {
          _F("--precision", "choice", "fp32", "bf16", "auto"),
          _F("--depth", "choice", "perfect_depth", "stereo_depth"), _F("--negative-weight", "float"),
          _F("--val-from", "choice", "test", "train"), _F("--select-on", "choice", "accuracy", "quality_auc"),
+         _F("--val-fraction", "float"),
          _F("--patience", "int"),
          _F("--no-augment", "switch"), _F("--size", "cost"), _F("--max-train-images", "cost"),
          _F("--resume", "switch"), _F("--no-progress", "switch"),

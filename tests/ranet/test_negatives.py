@@ -118,3 +118,18 @@ def test_patience_stops_a_flat_curve_and_a_resumed_stopped_run_stays_stopped(tin
     assert [r["epoch"] for r in again["epochs"]] == [1, 2, 3]
     full = train(TrainConfig(**{**base, "out": str(tmp_path / "full"), "patience": None}))
     assert not full["stopped_early"] and len(full["epochs"]) == 6
+
+
+def test_val_fraction_sets_the_validation_share_and_bad_ones_are_refused(tiny_jacquard, tmp_path):
+    from ranet.errors import RanetError
+    from ranet.train import TrainConfig, train
+
+    base = dict(dataset=tiny_jacquard, epochs=1, batch_size=4, base_width=8, size=64, progress=False,
+                augment=False, split="image")
+    small = train(TrainConfig(out=str(tmp_path / "a"), test_fraction=0.1, **base))
+    large = train(TrainConfig(out=str(tmp_path / "b"), test_fraction=0.5, **base))
+    assert small["val_images"] < large["val_images"]
+    assert small["train_images"] + small["val_images"] == large["train_images"] + large["val_images"]
+    for bad in (0.0, 1.0, -0.2):
+        with pytest.raises(RanetError, match="--val-fraction"):
+            TrainConfig(out=str(tmp_path / "c"), test_fraction=bad, **base)
