@@ -181,16 +181,16 @@ def _auc(s: dict) -> str:
     return "–" if a is None else f"{a:.2f}"
 
 
-def engine(root: str) -> str:
-    """Shipped RANET against the data engine's network, cell by cell, on the same seeds under the observed
-    check: grasp success and declutter with their intervals, the quality AUC of the executed attempts, and
-    whether the intervals of grasp success overlap."""
+def _run_summary(root: str, rel: str) -> dict | None:
+    return _load(root, rel) if os.path.isfile(os.path.join(root, rel)) else None
+
+
+def _engine_table(root: str, old_of: Callable[[str], dict | None], new_runs: str) -> str:
     rows = ["| cell (rounds) | shipped: GSR % [95 % CI] | engine: GSR % [95 % CI] | shipped / engine DR % | "
             "quality AUC shipped / engine | GSR intervals |", "|---|---|---|---|---|---|"]
     for key, label in HONEST_CELLS:
-        old = _summary(root, f"{key}_ranet_observed")
-        rel = os.path.join(ENGINE_RUNS, key, "summary.json")
-        new = _load(root, rel) if os.path.isfile(os.path.join(root, rel)) else None
+        old = old_of(key)
+        new = _run_summary(root, os.path.join(new_runs, key, "summary.json"))
         if old is None or new is None:
             rows.append(f"| {label} | {'–' if old is None else _pct(old['grasp_success_rate'])} | not measured "
                         "| | | |")
@@ -206,8 +206,26 @@ def engine(root: str) -> str:
     return "\n".join(rows) + "\n"
 
 
+def engine(root: str) -> str:
+    """Shipped RANET against the data engine's network, cell by cell, on the same seeds under the observed
+    check: grasp success and declutter with their intervals, the quality AUC of the executed attempts, and
+    whether the intervals of grasp success overlap."""
+    return _engine_table(root, lambda key: _summary(root, f"{key}_ranet_observed"), ENGINE_RUNS)
+
+
+ENGINE3_RUNS = "docs/engine/runs3"
+ENGINE3_SHIPPED_RUNS = "docs/engine/runs3_shipped"
+"""Round 3's network and the shipped one, both measured on one machine (``CK=... RUNS=... run.sh eval``)."""
+
+
+def engine3(root: str) -> str:
+    """As :func:`engine` for round 3's network, against the shipped network run on the same machine."""
+    return _engine_table(root, lambda key: _run_summary(root, os.path.join(ENGINE3_SHIPPED_RUNS, key,
+                                                                           "summary.json")), ENGINE3_RUNS)
+
+
 BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
-                                           "per-family": per_family, "engine": engine}
+                                           "per-family": per_family, "engine": engine, "engine3": engine3}
 
 
 def render(text: str, root: str = ROOT) -> str:
