@@ -18,6 +18,8 @@ Examples::
         --objects-per-scene 1-8 --families seen --checkpoint ranet/weights/ranet_rgbd.safetensors --states 4 --workers 2
     python -m pipelines.make_dataset --out data/piles --scenes 2000 --objects-per-scene 1-8 \
         --scene-types clutter,pile,packed --families seen --workers 2
+    # the trials as they were before sleeping islands and early verdicts (python -m pipelines.bench_trials)
+    python -m pipelines.make_dataset --out data/exact --scenes 100 --trial-physics exact --workers 2
 
 Re-running the same command resumes: scenes already in ``index.json`` are skipped. The same seed writes
 identical files.
