@@ -34,17 +34,16 @@ from collections.abc import Sequence
 
 from pipelines._cli import ArgumentParser, Progress, run_cli
 from pipelines.dataset import DatasetConfig, make_dataset, stereo_like_depth
-from pipelines.dataset.generate import DEFAULT_RANDOMIZE, RANDOMIZE_PARTS
+from pipelines.dataset.generate import DEFAULT_RANDOMIZE, RANDOMIZE_PARTS, parse_count_range
 from pipelines.picking.trials import TRIAL_PHYSICS
 
 __all__ = ["DatasetConfig", "build_parser", "main", "make_dataset", "stereo_like_depth"]
 
 def _count_range(text: str) -> tuple[int | None, int]:
-    lo, sep, hi = text.partition("-")
     try:
-        return (int(lo), int(hi)) if sep else (None, int(lo))
-    except ValueError:
-        raise ArgumentTypeError(f"expected N or MIN-MAX, got {text!r}") from None
+        return parse_count_range(text)
+    except ValueError as exc:
+        raise ArgumentTypeError(str(exc)) from None
 
 
 def build_parser() -> ArgumentParser:

@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 
 from pipelines.dataset.errors import DatasetError
-from pipelines.dataset.generate import SCENE_TYPES, DatasetConfig
+from pipelines.dataset.generate import SCENE_TYPES, DatasetConfig, parse_count_range
 from ranet.provenance import provenance
 
 
@@ -36,11 +36,10 @@ class BenchTrialsConfig:
             raise DatasetError(f"--shift must be > 0, got {self.shift_m}")
 
     def dataset_config(self) -> DatasetConfig:
-        lo, _, hi = self.objects.partition("-")
         try:
-            lo_n, hi_n = (int(lo), int(hi)) if hi else (None, int(lo))
-        except ValueError:
-            raise DatasetError(f"--objects expects N or MIN-MAX, got {self.objects!r}") from None
+            lo_n, hi_n = parse_count_range(self.objects)
+        except ValueError as exc:
+            raise DatasetError(f"--objects: {exc}") from None
         return DatasetConfig(out="unused", seed=self.seed, objects_per_scene=hi_n, min_objects=lo_n,
                              scene_types=self.scene_types, families=self.families, centres=self.centres,
                              angles=self.angles)
@@ -59,8 +58,8 @@ def bench_trials(cfg: BenchTrialsConfig, on_scene: Callable[[int], None] | None 
     )
 
     dcfg = cfg.dataset_config()
-    runs = {p: {"cpu_s": 0.0, "steps": 0, "verdicts": [], "reasons": Counter()} for p in TRIAL_PHYSICS}
-    runs["exact+shift"] = {"cpu_s": 0.0, "steps": 0, "verdicts": [], "reasons": Counter()}
+    runs = {p: {"cpu_s": 0.0, "steps": 0, "verdicts": [], "reasons": Counter()}
+            for p in (*TRIAL_PHYSICS, "exact+shift")}
     spec = mujoco.mjtState.mjSTATE_INTEGRATION
     for i in range(cfg.scenes):
         rng = np.random.default_rng([cfg.seed, i])

@@ -125,6 +125,16 @@ class DatasetConfig:
         return kind, n
 
 
+def parse_count_range(text: str) -> tuple[int | None, int]:
+    """``"N"`` -> ``(None, N)``, ``"MIN-MAX"`` -> ``(MIN, MAX)``: the ``min_objects``/``objects_per_scene`` of a
+    :class:`DatasetConfig`. Raises ValueError for anything else."""
+    lo, sep, hi = text.partition("-")
+    try:
+        return (int(lo), int(hi)) if sep else (None, int(lo))
+    except ValueError:
+        raise ValueError(f"expected N or MIN-MAX, got {text!r}") from None
+
+
 SCENE_TYPES = ("clutter", "pile", "packed")
 """Scene types of a dataset: the closed loop's ``clutter``, ``pile`` and ``packed`` layouts (one object:
 ``single`` for ``clutter``)."""
