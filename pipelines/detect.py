@@ -48,6 +48,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--precision", default="auto", help=f"one of {', '.join(PRECISIONS)} (auto: bf16 only where the "
                    "CPU has native bf16)")
     p.add_argument("--max-grasps", type=int, default=3)
+    p.add_argument("--critic", default=None, help="grasp critic (python -m pipelines.train_critic): the best grasp of "
+                   "an image is its choice among the network's top 8 peaks at 12 angles each, and the critic's AUC "
+                   "on the trials is reported next to the quality's")
     p.add_argument("--runtime", default=None,
                    help=f"inference runtime, one of {', '.join(RUNTIMES)} (default: the fastest installed "
                    "one of the precision on this CPU, printed at start-up)")
@@ -62,6 +65,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if isinstance(result, dict):
         auc = "" if result["quality_auc"] is None else (
             f", quality AUC {result['quality_auc']:.3f} ({result['positives']} held / {result['negatives']} failed)")
+        if result.get("critic_auc") is not None:
+            auc += f", critic AUC {result['critic_auc']:.3f}"
         print(f"{result['format']} {result['split']}: accuracy {result['accuracy']:.3f} "
               f"({result['correct']}/{result['images']} images){auc}")
     else:

@@ -72,6 +72,9 @@ def build_parser() -> ArgumentParser:
                    help="on-policy mining: trial this network's top candidates in every state (run folder or "
                    ".safetensors)")
     p.add_argument("--mine-top", type=int, default=8, help="network candidates trialled per state")
+    p.add_argument("--critic", default=None,
+                   help="with --checkpoint: the network's candidates in the order of this grasp critic "
+                   "(python -m pipelines.train_critic), so its own top choices are trialled (hard negatives)")
     p.add_argument("--trial-physics", default="fast", choices=TRIAL_PHYSICS,
                    help="fast (default): sleeping islands and early verdicts; exact: every body every step, every "
                    "trial to its end (python -m pipelines.bench_trials compares them)")
@@ -90,7 +93,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         workers=a.workers, objects_dir=a.objects_dir, object_scale=a.object_scale,
                         randomize=not a.no_randomize, centres=a.centres, angles=a.angles, states=a.states,
                         checkpoint=a.checkpoint, mine_top=a.mine_top, randomize_parts=a.randomize_parts,
-                        trial_physics=a.trial_physics)
+                        trial_physics=a.trial_physics, critic=a.critic)
     with Progress("scenes", unit="scene") as bar:
         r = make_dataset(cfg, on_scene=lambda info, done: bar.advance(done, grasps=info["grasps"]),
                          on_start=bar.on_start)

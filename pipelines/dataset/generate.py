@@ -56,6 +56,7 @@ class DatasetConfig:
     states: int = 1  # states labelled per scene: after each, the object the loop would lift is taken out
     checkpoint: str | None = None  # on-policy mining: trial this network's top candidates first in every state
     mine_top: int = 8  # network candidates trialled per state (with checkpoint)
+    critic: str | None = None  # with checkpoint: the network's candidates in the order of this grasp critic
     trial_physics: str = "fast"  # pipelines.picking.trials.TRIAL_PHYSICS: fast (sleeping islands, early ends), exact
 
     def __post_init__(self):
@@ -98,6 +99,12 @@ class DatasetConfig:
                 if not os.path.isfile(path):
                     raise DatasetError(f"checkpoint file {path!r} does not exist")
             load_checkpoint(self.checkpoint)  # a corrupt one fails here, before the first scene
+        if self.critic is not None:
+            if self.checkpoint is None:
+                raise DatasetError("--critic orders the network's candidates: it needs --checkpoint")
+            from ranet.critic import load_critic
+
+            load_critic(self.critic)  # a missing or corrupt one fails here (RanetError), before the first scene
 
 
     @property
@@ -222,7 +229,7 @@ def label_scene(cfg: DatasetConfig, index: int) -> dict:
     name = scene_name(index)
     body_to_obj = {o.body_id: f"{name}_{o.body_name}" if cfg.objects_dir is None else o.spec.name
                    for o in scene.objects}
-    planner = _mining_planner(cfg.checkpoint) if cfg.checkpoint else None
+    planner = _mining_planner(cfg.checkpoint, cfg.critic) if cfg.checkpoint else None
     camera = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)  # one renderer for every state
     try:
         states = _label_states(cfg, scene, index, rng, camera, planner, body_to_obj)
@@ -275,13 +282,13 @@ def _step(scene) -> None:
     mujoco.mj_step(scene.model, scene.data)
 
 
-def _mining_planner(checkpoint: str):
+def _mining_planner(checkpoint: str, critic: str | None = None):
     """The network planner whose candidates are trialled (one per process, loaded once)."""
     global _PLANNER
-    if _PLANNER is None or _PLANNER[0] != checkpoint:
+    if _PLANNER is None or _PLANNER[0] != (checkpoint, critic):
         from pipelines.picking.planners import RanetPlanner
 
-        _PLANNER = (checkpoint, RanetPlanner(checkpoint))
+        _PLANNER = ((checkpoint, critic), RanetPlanner(checkpoint, critic=critic))
     return _PLANNER[1]
 
 
@@ -392,7 +399,7 @@ def _make_dataset(cfg: DatasetConfig, out: str, on_scene, on_start) -> dict:
         # (each scene records its own).
         defaults = {"min_objects": None, "scene_types": "clutter", "families": None,  # indexes older than them
                     "states": 1, "checkpoint": None, "mine_top": 8, "randomize_parts": DEFAULT_RANDOMIZE,
-                    "trial_physics": "exact"}
+                    "trial_physics": "exact", "critic": None}
         for key in ("seed", "objects_per_scene", "objects_dir", "object_scale", "randomize", *defaults):
             if key not in old and key not in defaults:
                 continue

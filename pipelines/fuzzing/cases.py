@@ -241,7 +241,7 @@ _ROUND_FLAGS = (_F("--scene", "choice", "single", "pile", "packed", "clutter"),
                 _F("--checkpoint", "in_file"), _F("--depth-noise", "choice", "none", "gaussian", "stereo"),
                 _F("--runtime", "choice", *_RUNTIMES), _F("--families", "text", "primitive", "held-out"),
                 _F("--place", "choice", "park", "bin"), _F("--collision-check", "choice", "observed", "simulator"),
-                _F("--stop-below", "float"))
+                _F("--stop-below", "float"), _F("--critic", "in_file"))
 
 COMMANDS: dict[str, Command] = {
     "pick": Command("pipelines.pick", lambda s, d: ["--scene", "single", "--planner", "naive", "--no-log"],
@@ -261,7 +261,8 @@ COMMANDS: dict[str, Command] = {
                                                                   "stereo_depth"),
          _F("--seed", "int"), _F("--json", "out_file"), _F("--rgb", "in_file"), _F("--depth", "in_file"),
          _F("--out", "out_file"), _F("--precision", "choice", "fp32", "bf16"), _F("--max-grasps", "int"),
-         _F("--runtime", "choice", *_RUNTIMES), _F("--holdout-families", "text", "held-out", "cup,lid"))),
+         _F("--runtime", "choice", *_RUNTIMES), _F("--holdout-families", "text", "held-out", "cup,lid"),
+         _F("--critic", "in_file"))),
     "replay": Command("pipelines.replay", lambda s, d: [s.path("mcap", "tiny.mcap"), "--summary"],
                       (_F("--summary", "switch"), _F("--video", "out_file"),
                        _F("--camera", "text", "overhead", "perspective", "side"), _F("--view", "view"),
@@ -278,6 +279,7 @@ COMMANDS: dict[str, Command] = {
          _F("--no-randomize", "switch"), _F("--centres", "cost"), _F("--angles", "cost"),
          _F("--scene-types", "text", "clutter", "pile,packed"), _F("--families", "text", "primitive", "seen"),
          _F("--states", "cost"), _F("--checkpoint", "in_file"), _F("--mine-top", "cost"),
+         _F("--critic", "in_file"),
          _F("--randomize", "text", "lights", "camera,intrinsics"), _F("--trial-physics", "choice", "fast", "exact"))),
     "train": Command("pipelines.train", lambda s, d: [
         "--dataset", s.path("jacquard"), "--out", os.path.join(d.out, "run"), "--epochs", "1", "--batch-size", "2",

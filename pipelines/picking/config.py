@@ -11,6 +11,7 @@ from pipelines.common.flags import flag
 from pipelines.picking.errors import PickingError
 from pipelines.picking.information import COLLISION_CHECKS, OBSERVED, SIMULATOR
 from pipelines.picking.planners import CEILINGS, PLANNERS, check_planner_name
+from ranet.errors import RanetError
 from ranet.runtimes import RUNTIMES, RuntimeChoice, check_runtime, choose_runtime
 from scenes.noise import DEPTH_NOISE
 from scenes.objects import families_problem
@@ -18,6 +19,7 @@ from scenes.scene import SCENES, check_scene_name, scene_names
 
 DEFAULT_PLANNER = "ranet"
 PLACES = ("park", "bin")
+CRITIC_PLANNERS = ("ranet", "ranet-raw")  # planners whose candidates a grasp critic can re-order
 NETWORK_RUNTIME_PLANNERS = ("ranet", "ranet-raw", "ranet-lookahead", "sim-oracle")  # planners that run RANET
 
 
@@ -37,6 +39,9 @@ class RoundConfig:
         "extruded, organic, flat, carton, random; default: primitive)"))
     checkpoint: str | None = field(default=None, metadata=flag(
         "RANET checkpoint (run folder or model.safetensors; default: the shipped one)"))
+    critic: str | None = field(default=None, metadata=flag(
+        "grasp critic (folder or critic.safetensors, python -m pipelines.train_critic): the ranet planners try "
+        "their candidates in the order of its P(success) instead of the network's quality; default: off"))
     depth_noise: str = field(default="none", metadata=flag(
         "sensor noise on the depth the planner sees (gaussian: sigma 2 mm; stereo: the dataset's stereo-like depth)",
         choices=lambda: DEPTH_NOISE))
@@ -75,6 +80,16 @@ class RoundConfig:
         if self.collision_check == OBSERVED and self.planner in CEILINGS:
             raise PickingError(f"--collision-check observed: {self.planner} is a privileged planner (a ceiling) and "
                                "checks collisions in the simulator; leave the flag out")
+        if self.critic is not None:
+            if self.planner not in CRITIC_PLANNERS:
+                raise PickingError(f"--critic re-orders the network's candidates: it needs --planner "
+                                   f"{' or '.join(CRITIC_PLANNERS)}, not {self.planner!r}")
+            from ranet.critic import critic_paths
+
+            try:
+                critic_paths(self.critic)
+            except RanetError as exc:
+                raise PickingError(str(exc)) from None
         if self.depth_noise not in DEPTH_NOISE:
             raise PickingError(f"unknown depth noise {self.depth_noise!r}; valid: {', '.join(DEPTH_NOISE)}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral) or self.seed < 0:

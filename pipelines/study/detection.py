@@ -11,6 +11,7 @@ import numpy as np
 from pipelines.common.files import ensure_writable_dir, relative_path, require_file, write_json_atomic
 from pipelines.study.errors import StudyError
 from ranet.checkpoint import checkpoint_sha256
+from ranet.critic import Critic, critic_paths, critic_sha256, rerank
 from ranet.data import DEPTH_FILES, FORMATS, SPLITS, open_dataset, read_depth, read_rgb, split_entries
 from ranet.detector import PRECISIONS, GraspDetector
 from ranet.grasp import grasp_match
@@ -36,6 +37,8 @@ class DetectConfig:
     precision: str = "auto"  # bf16 only where the CPU has native bf16 (ranet.cpu)
     max_grasps: int = 3
     runtime: str | None = None  # inference runtime (ranet.runtimes.RUNTIMES; default ranet.runtimes.choose_runtime)
+    critic: str | None = None  # the best grasp is the critic's choice among the network's peaks at 12 angles each
+    critic_peaks: int = 8  # network peaks the critic chooses among
 
     def __post_init__(self) -> None:
         for name, value, valid in (("format", self.format, FORMATS), ("split", self.split, SPLITS),
@@ -44,6 +47,8 @@ class DetectConfig:
                 raise StudyError(f"unknown {name} {value!r}; choose one of {', '.join(valid)}")
         if self.runtime is not None:
             check_runtime(self.runtime)
+        if self.critic is not None:
+            critic_paths(self.critic)  # a missing critic is named before any image is scored
         if (self.dataset is None) == (self.rgb is None and self.depth_image is None):
             raise StudyError("give either --dataset DIR (with --json) or --rgb/--depth (with --out)")
 
@@ -53,14 +58,19 @@ def score(cfg: DetectConfig) -> dict:
     if not os.path.isdir(cfg.dataset):
         raise StudyError(f"dataset folder {cfg.dataset!r} does not exist")
     detector = GraspDetector(cfg.checkpoint, precision=cfg.precision, runtime=cfg.runtime)
+    critic = Critic(cfg.critic) if cfg.critic is not None else None
     ds = open_dataset(cfg.dataset, cfg.format, cfg.depth)
     _, test = split_entries(ds.entries, cfg.split, cfg.seed, cfg.test_fraction, cfg.holdout_families)
     correct, t0, per_image = 0, time.perf_counter(), []
     scores, held = [], []  # the network's quality at each trialled grasp's centre, and whether it held
+    critic_scores = []  # the critic's P(success) of each trialled grasp
     for e in test:
         s = ds.load(e)
         maps = detector.predict_maps(s.rgb, s.depth)
-        found = detector.grasps_in_image(maps, max_grasps=1)
+        if critic is None:
+            found = detector.grasps_in_image(maps, max_grasps=1)
+        else:
+            found = rerank(critic, s.depth, detector.grasps_in_image(maps, max_grasps=cfg.critic_peaks))
         ok = bool(found) and grasp_match(found[0], s.grasps)
         correct += ok
         per_image.append({"name": s.name, "correct": bool(ok), "families": list(e.families)})
@@ -68,10 +78,14 @@ def score(cfg: DetectConfig) -> dict:
             for g in grasps:
                 scores.append(_quality_at(maps, g.center))
                 held.append(label)
+            if critic is not None and grasps:
+                critic_scores += critic.score(s.depth, [(*g.center, g.angle, g.width_px) for g in grasps]).tolist()
     n_pos = int(sum(held))
+    extra = {} if critic is None else {"critic": relative_path(cfg.critic), "critic_sha256": critic_sha256(cfg.critic),
+                                       "critic_auc": rank_auc(critic_scores, held), "critic_peaks": cfg.critic_peaks}
     result = {"images": len(test), "correct": correct, "accuracy": correct / len(test) if test else float("nan"),
               # does the quality rank the trials? (datasets with _negatives.txt; None without both outcomes)
-              "quality_auc": rank_auc(scores, held), "positives": n_pos, "negatives": len(held) - n_pos,
+              "quality_auc": rank_auc(scores, held), "positives": n_pos, "negatives": len(held) - n_pos, **extra,
               "split": cfg.split, **({"holdout_families": list(cfg.holdout_families)} if cfg.split == "family"
                                      else {}), "format": cfg.format, "dataset": relative_path(cfg.dataset),
               "depth": cfg.depth, "precision": detector.precision,

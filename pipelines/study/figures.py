@@ -185,9 +185,9 @@ def _run_summary(root: str, rel: str) -> dict | None:
     return _load(root, rel) if os.path.isfile(os.path.join(root, rel)) else None
 
 
-def _engine_table(root: str, old_of: Callable[[str], dict | None], new_runs: str) -> str:
-    rows = ["| cell (rounds) | shipped: GSR % [95 % CI] | engine: GSR % [95 % CI] | shipped / engine DR % | "
-            "quality AUC shipped / engine | GSR intervals |", "|---|---|---|---|---|---|"]
+def _engine_table(root: str, old_of: Callable[[str], dict | None], new_runs: str, new: str = "engine") -> str:
+    rows = [f"| cell (rounds) | shipped: GSR % [95 % CI] | {new}: GSR % [95 % CI] | shipped / {new} DR % | "
+            f"quality AUC shipped / {new} | GSR intervals |", "|---|---|---|---|---|---|"]
     for key, label in HONEST_CELLS:
         old = old_of(key)
         new = _run_summary(root, os.path.join(new_runs, key, "summary.json"))
@@ -197,8 +197,8 @@ def _engine_table(root: str, old_of: Callable[[str], dict | None], new_runs: str
             continue
         lo_o, hi_o = old["grasp_success_ci95"]
         lo_n, hi_n = new["grasp_success_ci95"]
-        verdict = "overlap" if lo_n <= hi_o and lo_o <= hi_n else ("engine higher" if lo_n > hi_o else
-                                                                     "engine lower")
+        verdict = "overlap" if lo_n <= hi_o and lo_o <= hi_n else (f"{new} higher" if lo_n > hi_o else
+                                                                     f"{new} lower")
         rows.append(f"| {label} ({new['rounds']}) | {_pct(old['grasp_success_rate'], old['grasp_success_ci95'])} | "
                     f"{_pct(new['grasp_success_rate'], new['grasp_success_ci95'])} | "
                     f"{_pct(old['declutter_rate'])} / {_pct(new['declutter_rate'])} | {_auc(old)} / {_auc(new)} | "
@@ -224,8 +224,20 @@ def engine3(root: str) -> str:
                                                                            "summary.json")), ENGINE3_RUNS)
 
 
+CRITIC_RUNS = "docs/critic/runs"
+"""The shipped network with the shipped grasp critic ordering its candidates (``docs/critic/run.sh eval``)."""
+
+
+def critic(root: str) -> str:
+    """As :func:`engine3` for the shipped network + the grasp critic, against the shipped network alone run on the
+    same machine (the quality of the critic's rows is its P(success))."""
+    return _engine_table(root, lambda key: _run_summary(root, os.path.join(ENGINE3_SHIPPED_RUNS, key,
+                                                                           "summary.json")), CRITIC_RUNS, "critic")
+
+
 BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
-                                           "per-family": per_family, "engine": engine, "engine3": engine3}
+                                           "per-family": per_family, "engine": engine, "engine3": engine3,
+                                           "critic": critic}
 
 
 def render(text: str, root: str = ROOT) -> str:

@@ -55,10 +55,11 @@ def make_planner(name: str, checkpoint=None, round_cfg=None, runtime: str | None
         return OraclePlanner()
     if name == "naive":
         return NaivePlanner()
+    critic = getattr(round_cfg, "critic", None)
     if name == "ranet":
-        return RanetPlanner(checkpoint, runtime=runtime)
+        return RanetPlanner(checkpoint, runtime=runtime, critic=critic)
     if name == "ranet-raw":
-        return RanetPlanner(checkpoint, refine=False, runtime=runtime)
+        return RanetPlanner(checkpoint, refine=False, runtime=runtime, critic=critic)
     if name == "sim-oracle":
         return SimOraclePlanner(checkpoint, runtime=runtime)
     if name == "ranet-lookahead":

@@ -42,13 +42,18 @@ class RanetPlanner:
     privileged = False
 
     def __init__(self, checkpoint=None, precision: str = "auto", max_grasps: int = 8, refine: bool = True,
-                 runtime: str | None = None):
+                 runtime: str | None = None, critic=None):
         from ranet.detector import GraspDetector
 
         self.detector = GraspDetector(checkpoint, precision=precision, runtime=runtime)
         self.max_grasps = max_grasps
         self.refine = refine  # align each grasp with the object's narrowest local extent in the depth image
         self.name = "ranet" if refine else "ranet-raw"
+        self.critic = None
+        if critic is not None:  # re-order every candidate by the grasp critic's P(success) (ranet.critic)
+            from ranet.critic import Critic
+
+            self.critic = critic if isinstance(critic, Critic) else Critic(critic)
 
     def plan(self, frame: RgbdFrame, view, rng: np.random.Generator) -> PlanResult:
         depth = fill_depth_or_raise(frame.depth)
@@ -75,7 +80,20 @@ class RanetPlanner:
             self._fallbacks(peaks, maps, depth, frame, add)
         out = self.world_grasps(frame, depth, cands)
         below = len(cands) - len(out)
+        if self.critic is not None:
+            out = self.ranked_by_critic(depth, out)
         return PlanResult(out, f, {"below table": below} if below else {})
+
+    def ranked_by_critic(self, depth: np.ndarray, grasps: list[GraspPose]) -> list[GraspPose]:
+        """``grasps`` best first by the critic's P(success), which becomes their quality (the network's is kept
+        as ``image["network_quality"]``); ties keep the network's order."""
+        if not grasps:
+            return grasps
+        p = self.critic.score(depth, [(g.image["u"], g.image["v"], g.image["angle"], g.image["width_px"])
+                                      for g in grasps])
+        order = np.argsort(-p, kind="stable")
+        return [replace(grasps[i], quality=float(p[i]), image={**grasps[i].image, "network_quality": grasps[i].quality})
+                for i in order]
 
     def _fallbacks(self, peaks, maps, depth, frame, add) -> None:
         """More candidates after the peaks' own, for observations where those collide or cannot be reached:

@@ -88,3 +88,36 @@ def test_the_calibrated_stop_rule_ends_a_round_before_a_grasp_not_worth_trying_a
     assert s["stop_rule_stops"] == 1 and s["no_feasible_grasp_stops"] == 0
     with pytest.raises(PickingError, match="--stop-below must be a finite quality"):
         RoundConfig(stop_below=float("nan"))
+
+
+def test_a_critic_reorders_the_same_candidates_by_its_probability_and_keeps_the_networks_quality(tmp_path):
+    import torch
+
+    from pipelines.picking import RoundConfig, make_planner
+    from pipelines.picking.errors import PickingError
+    from ranet.critic import Critic, CriticConfig, GraspCritic, save_critic
+
+    scene = build_scene("clutter", rng=4242, n_objects=3)
+    cam = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
+    frame = cam.render(scene.data)
+    cam.close()
+    torch.manual_seed(1)
+    path = save_critic(str(tmp_path / "critic"), GraspCritic(CriticConfig(channels=(8, 8, 8), hidden=8)), {})
+    plain = make_planner("ranet").plan(frame, scene, np.random.default_rng(0)).grasps
+    ranked = make_planner("ranet", round_cfg=RoundConfig(scene="clutter", critic=path)).plan(
+        frame, scene, np.random.default_rng(0)).grasps
+
+    def key(g):
+        return round(g.image["u"], 3), round(g.image["v"], 3), round(g.image["angle"], 4), round(g.image["width_px"], 3)
+
+    assert sorted(map(key, plain)) == sorted(map(key, ranked))  # the same candidates ...
+    q = [g.quality for g in ranked]
+    assert q == sorted(q, reverse=True) and len(set(q)) > 1  # ... best first by the critic
+    expected = Critic(path).score(frame.depth, [key(g) for g in ranked])
+    np.testing.assert_allclose(q, expected, rtol=1e-5)
+    by_key = {key(g): g.quality for g in plain}
+    assert all(g.image["network_quality"] == by_key[key(g)] for g in ranked)
+    with pytest.raises(PickingError, match="--critic .* needs --planner"):
+        RoundConfig(scene="clutter", planner="oracle", critic=path)
+    with pytest.raises(PickingError, match="does not exist"):
+        RoundConfig(scene="clutter", critic=str(tmp_path / "nowhere"))

@@ -1,0 +1,216 @@
+"""Training the grasp critic (:mod:`ranet.critic`) on a dataset's trial outcomes.
+
+Every labelled grasp of a Jacquard-layout dataset with ``_negatives.txt`` is one example: ``_grasps.txt`` rows
+held, ``_negatives.txt`` rows failed. The validation side is object-wise (no object on both sides,
+:func:`ranet.data.split_entries`); the epoch kept is the one of the best validation AUC, and training stops once
+it has not improved for ``patience`` epochs. Augmentation: the crop mirrored along the closing direction and
+along the jaw (a parallel-jaw grasp and its mirror image hold alike).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from ranet.critic import CriticConfig, GraspCritic, TrialSet, finger_channel, load_critic, save_critic
+from ranet.data import open_dataset, split_entries
+from ranet.errors import RanetError
+from ranet.provenance import provenance
+from ranet.ranking import rank_auc
+
+
+@dataclass
+class CriticTrainConfig:
+    datasets: Sequence[str]
+    out: str
+    epochs: int = 10
+    batch_size: int = 256
+    lr: float = 2e-3
+    weight_decay: float = 1e-4
+    val_fraction: float = 0.1
+    patience: int = 3
+    seed: int = 0
+    depth: str = "perfect_depth"
+    threads: int | None = None
+    init: str | None = None  # start from this critic's weights (fine-tuning on new trials)
+
+
+def load_trials(roots: Sequence[str], depth: str = "perfect_depth", entries_filter=None,
+                progress: Callable[[str], None] | None = None) -> TrialSet:
+    """Every labelled grasp (held and failed) of the Jacquard datasets ``roots`` as a :class:`TrialSet`;
+    ``entries_filter(entries) -> entries`` picks the images (default: all)."""
+    trials = TrialSet()
+    for root in roots:
+        ds = open_dataset(root, "jacquard", depth)
+        entries = entries_filter(ds.entries) if entries_filter else ds.entries
+        for k, e in enumerate(entries):
+            s = ds.load(e)
+            trials.add(os.path.join(root, e.name), s.depth, s.grasps, s.negatives)
+            if progress and (k + 1) % 500 == 0:
+                progress(f"read {k + 1}/{len(entries)} images of {root}")
+    return trials
+
+
+def split_trials(roots: Sequence[str], val_fraction: float, seed: int, depth: str = "perfect_depth",
+                 progress=None) -> tuple[TrialSet, TrialSet]:
+    """(train, validation) trial sets, object-wise."""
+    train, val = TrialSet(), TrialSet()
+    for root in roots:
+        ds = open_dataset(root, "jacquard", depth)
+        tr, va = split_entries(ds.entries, "object", seed, val_fraction)
+        for side, entries in ((train, tr), (val, va)):
+            for e in entries:
+                s = ds.load(e)
+                side.add(os.path.join(root, e.name), s.depth, s.grasps, s.negatives)
+        if progress:
+            progress(f"{root}: {len(tr)} training images, {len(va)} validation images")
+    return train, val
+
+
+class _Examples:
+    """Depth crops (float16) + openings + labels, the finger channel rebuilt per batch."""
+
+    def __init__(self, trials: TrialSet, cfg: CriticConfig):
+        if not trials.held:
+            raise RanetError("no labelled grasps: the dataset has no _grasps.txt / _negatives.txt rows")
+        self.depth = torch.from_numpy(trials.depth_crops(cfg))
+        self.width = np.asarray(trials.grasps, np.float64)[:, 3]
+        self.held = torch.tensor(trials.held, dtype=torch.float32)
+        self.cfg = cfg
+
+    def __len__(self) -> int:
+        return len(self.held)
+
+    def batch(self, rows: np.ndarray, rng: np.random.Generator | None = None) -> torch.Tensor:
+        d = self.depth[torch.from_numpy(rows)].float()
+        f = torch.from_numpy(finger_channel(self.width[rows], self.cfg))
+        x = torch.stack([d, f], dim=1)
+        if rng is not None:  # mirror along the closing direction (x) and along the jaw (y), each half the time
+            for dim in (3, 2):
+                flip = torch.from_numpy(rng.random(len(rows)) < 0.5)
+                x[flip] = x[flip].flip(dim)
+        return x
+
+
+@torch.inference_mode()
+def predict(model: nn.Module, ex: _Examples, batch_size: int = 1024, mirrors: bool = False) -> np.ndarray:
+    """P(success) of every example (``mirrors``: averaged over the mirror images, as :class:`Critic` scores)."""
+    from ranet.critic import Critic
+
+    c = Critic(model, mirrors=mirrors)
+    out = [c.probabilities(ex.batch(np.arange(i, min(i + batch_size, len(ex)))))
+           for i in range(0, len(ex), batch_size)]
+    return np.concatenate(out) if out else np.zeros(0)
+
+
+def _plot(history: list[dict], path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ep = [h["epoch"] for h in history]
+    fig, ax1 = plt.subplots(figsize=(6, 3.5))
+    ax1.plot(ep, [h["train_loss"] for h in history], "b-o", label="train loss")
+    ax1.plot(ep, [h["val_loss"] for h in history], "c-o", label="val loss")
+    ax1.set_xlabel("epoch")
+    ax1.set_ylabel("BCE loss")
+    ax2 = ax1.twinx()
+    ax2.plot(ep, [h["val_auc"] for h in history], "r-s", label="val AUC")
+    ax2.set_ylabel("validation AUC (held vs failed)", color="r")
+    fig.legend(loc="lower center", ncol=3, fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def train_critic(cfg: CriticTrainConfig, progress: Callable[[str], None] = print) -> dict:
+    """Train a critic; writes ``critic.safetensors`` / ``critic.json`` (best epoch), ``metrics.json`` and
+    ``training_curve.png`` into ``cfg.out``; returns the metrics."""
+    if cfg.epochs < 1 or cfg.batch_size < 2 or not 0 < cfg.val_fraction < 1 or cfg.patience < 1:
+        raise RanetError("epochs >= 1, batch size >= 2, 0 < val fraction < 1 and patience >= 1 are needed, got "
+                         f"{cfg.epochs}, {cfg.batch_size}, {cfg.val_fraction}, {cfg.patience}")
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    start = load_critic(cfg.init) if cfg.init is not None else None  # a bad one fails before the data is read
+    ccfg = start.cfg if start is not None else CriticConfig()
+    t0 = time.time()
+    train_set, val_set = split_trials(cfg.datasets, cfg.val_fraction, cfg.seed, cfg.depth, progress)
+    tr, va = _Examples(train_set, ccfg), _Examples(val_set, ccfg)
+    progress(f"{len(tr)} training grasps ({int(tr.held.sum())} held), {len(va)} validation grasps "
+             f"({int(va.held.sum())} held); crops in {time.time() - t0:.0f} s")
+    model = GraspCritic(ccfg)
+    if start is not None:
+        model.load_state_dict(start.state_dict())
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    steps = cfg.epochs * math.ceil(len(tr) / cfg.batch_size)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, cfg.lr, total_steps=steps, pct_start=0.1)
+    lossf = nn.BCEWithLogitsLoss()
+    history: list[dict] = []
+    best, best_epoch = -1.0, 0
+    os.makedirs(cfg.out, exist_ok=True)
+    for epoch in range(1, cfg.epochs + 1):
+        model.train()
+        order = rng.permutation(len(tr))
+        total, n = 0.0, 0
+        te = time.time()
+        batches = [order[i:i + cfg.batch_size] for i in range(0, len(order), cfg.batch_size)]
+        for b, rows in enumerate(batches):
+            if len(rows) < 2:
+                continue
+            loss = lossf(model(tr.batch(rows, rng)), tr.held[torch.from_numpy(rows)])
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            sched.step()
+            total += float(loss.detach()) * len(rows)
+            n += len(rows)
+            if (b + 1) % 200 == 0:
+                progress(f"epoch {epoch} batch {b + 1}/{len(batches)} loss {total / n:.4f}")
+        p = predict(model, va, mirrors=True)  # as the planner scores
+        eps = 1e-6
+        y = va.held.numpy()
+        val_loss = float(-np.mean(y * np.log(p + eps) + (1 - y) * np.log(1 - p + eps)))
+        auc = rank_auc(p, y > 0.5)
+        row = {"epoch": epoch, "train_loss": total / max(n, 1), "val_loss": val_loss, "val_auc": auc,
+               "seconds": time.time() - te}
+        history.append(row)
+        progress(json.dumps(row))
+        if best_epoch == 0 or (auc is not None and auc > best):  # the first epoch is kept even without an AUC
+            best, best_epoch = (auc if auc is not None else -1.0), epoch
+            save_critic(cfg.out, model, {"epoch": epoch, "val_auc": auc, "datasets": list(cfg.datasets),
+                                         "init": cfg.init, "provenance": provenance()})
+        _plot(history, os.path.join(cfg.out, "training_curve.png"))
+        if epoch - best_epoch >= cfg.patience:
+            progress(f"no better validation AUC for {cfg.patience} epochs: stopping")
+            break
+    metrics = {"config": {k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in asdict(cfg).items()},
+               "critic": asdict(ccfg), "train_grasps": len(tr), "train_held": int(tr.held.sum()),
+               "val_grasps": len(va), "val_held": int(va.held.sum()), "best_epoch": best_epoch,
+               "best_val_auc": best, "history": history, "seconds": time.time() - t0, "provenance": provenance()}
+    with open(os.path.join(cfg.out, "metrics.json"), "w") as f:
+        json.dump(metrics, f, indent=2)
+    return metrics
+
+
+def score_datasets(critic, roots: Sequence[str], depth: str = "perfect_depth") -> dict:
+    """The critic's AUC (held vs failed) on every labelled grasp of the datasets ``roots`` (never augmented)."""
+    from ranet.critic import Critic
+
+    c = critic if isinstance(critic, Critic) else Critic(critic)
+    ex = _Examples(load_trials(roots, depth), c.cfg)
+    p = predict(c.model, ex, mirrors=c.mirrors)
+    y = ex.held.numpy() > 0.5
+    return {"datasets": list(roots), "grasps": len(ex), "held": int(y.sum()), "auc": rank_auc(p, y),
+            "mean_p_held": float(p[y].mean()) if y.any() else None,
+            "mean_p_failed": float(p[~y].mean()) if (~y).any() else None}

@@ -1,0 +1,91 @@
+"""python -m pipelines.train_critic: a critic trained on a small simulated dataset's trial outcomes, scored, and
+used by a closed-loop round."""
+
+import json
+
+import pytest
+
+from pipelines.make_dataset import DatasetConfig, make_dataset
+from pipelines.train_critic import main
+
+
+@pytest.fixture(scope="module")
+def trials(tmp_path_factory):
+    out = tmp_path_factory.mktemp("trials")
+    make_dataset(DatasetConfig(out=str(out), scenes=4, seed=11, objects_per_scene=2, centres=3, angles=4,
+                               retests=0, scene_types="pile"))
+    return str(out)
+
+
+def test_training_keeps_the_best_validation_epoch_and_scores_a_test_set(trials, tmp_path, capsys):
+    out = tmp_path / "critic"
+    assert main(["--dataset", trials, "--out", str(out), "--epochs", "2", "--batch-size", "16", "--patience", "5",
+                 "--val-fraction", "0.3", "--test", trials, "--threads", "1"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert [h["epoch"] for h in m["history"]] == [1, 2]
+    best = max(m["history"], key=lambda h: h["val_auc"])
+    assert m["best_epoch"] == best["epoch"] and m["best_val_auc"] == best["val_auc"]
+    assert json.loads((out / "critic.json").read_text())["epoch"] == best["epoch"]
+    assert m["train_grasps"] + m["val_grasps"] == m["test"]["grasps"] > 0  # every trial is an example
+    assert 0 <= m["test"]["auc"] <= 1 and (out / "training_curve.png").stat().st_size > 0
+    assert "test AUC" in capsys.readouterr().out
+    assert main(["--score", str(out), "--dataset", trials]) == 0
+    assert json.loads(capsys.readouterr().out)["auc"] == pytest.approx(m["test"]["auc"])
+    # fine-tuning starts from the given critic: with a zero learning rate its weights stay
+    from safetensors.torch import load_file
+
+    tuned = tmp_path / "tuned"
+    assert main(["--dataset", trials, "--out", str(tuned), "--epochs", "1", "--batch-size", "16", "--lr", "0",
+                 "--val-fraction", "0.3", "--init", str(out)]) == 0
+    assert json.loads((tuned / "critic.json").read_text())["init"] == str(out)
+    a, b = load_file(str(out / "critic.safetensors")), load_file(str(tuned / "critic.safetensors"))
+    assert all(a[k].equal(b[k]) for k in a if k.endswith("weight"))
+
+
+def test_a_round_with_the_critic_tries_its_best_grasp_first(trials, tmp_path):
+    from pipelines.picking import RoundConfig, run_round
+
+    out = tmp_path / "critic"
+    main(["--dataset", trials, "--out", str(out), "--epochs", "1", "--batch-size", "16", "--val-fraction", "0.3"])
+    res = run_round(RoundConfig(scene="single", planner="ranet", seed=777, critic=str(out)))
+    a = res.attempts[0]
+    assert a.grasp is not None and "network_quality" in a.grasp.image and 0 < a.grasp.quality < 1
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--dataset", "nowhere", "--out", "x"], "does not exist"),
+    (["--dataset", "{trials}"], "--out is needed"),
+    (["--dataset", "{trials}", "--score", "nowhere"], "critic 'nowhere'"),
+    (["--dataset", "{trials}", "--out", "{tmp}", "--epochs", "0"], "epochs >= 1"),
+    (["--dataset", "{trials}", "--out", "{tmp}", "--depth", "lidar"], "unknown --depth"),
+])
+def test_bad_input_is_one_line_and_exit_2(trials, tmp_path, argv, needle, capsys):
+    from pipelines._cli import run_cli
+
+    argv = [a.format(trials=trials, tmp=tmp_path / "o") for a in argv]
+    assert run_cli(main, argv) == 2
+    err = capsys.readouterr().err
+    assert needle in err and err.count("\n") == 1
+
+
+def test_mining_with_a_critic_trials_the_critics_top_candidates(trials, tmp_path):
+    from pipelines.dataset.errors import DatasetError
+    from pipelines.dataset.generate import _mining_planner
+    from ranet.checkpoint import DEFAULT_CHECKPOINT
+    from ranet.errors import RanetError
+
+    critic = tmp_path / "critic"
+    main(["--dataset", trials, "--out", str(critic), "--epochs", "1", "--batch-size", "16", "--val-fraction", "0.3"])
+    cfg = DatasetConfig(out=str(tmp_path / "mined"), scenes=1, seed=3, objects_per_scene=2, centres=1, angles=1,
+                        retests=0, scene_types="pile", checkpoint=DEFAULT_CHECKPOINT, mine_top=3,
+                        critic=str(critic))
+    make_dataset(cfg)
+    info = json.loads((tmp_path / "mined" / "index.json").read_text())
+    assert info["config"]["critic"] == str(critic)
+    assert info["scenes"]["s000000"]["network_candidates"] == 3
+    planner = _mining_planner(DEFAULT_CHECKPOINT, str(critic))
+    assert planner.critic is not None  # the mined candidates are the critic's order of the network's
+    with pytest.raises(DatasetError, match="needs --checkpoint"):
+        DatasetConfig(out=str(tmp_path / "x"), critic=str(critic))
+    with pytest.raises(RanetError, match="does not exist"):
+        DatasetConfig(out=str(tmp_path / "x"), checkpoint=DEFAULT_CHECKPOINT, critic=str(tmp_path / "nowhere"))

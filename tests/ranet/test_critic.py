@@ -1,0 +1,101 @@
+"""The grasp critic: crops in the grasp's frame, weights on disk, scores."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from ranet.critic import Critic, CriticConfig, GraspCritic, TrialSet, grasp_crops, load_critic, save_critic
+from ranet.errors import RanetError
+
+
+def _bar_scene(size=128, z_table=0.7, z_top=0.65):
+    """A depth image of a table with a bar 10 px wide (along u) and 60 px long (along v) centred at (64, 64)."""
+    d = np.full((size, size), z_table, np.float32)
+    d[34:94, 59:69] = z_top
+    return d
+
+
+def test_the_crop_turns_with_the_grasp_so_the_closing_direction_runs_along_x():
+    d = _bar_scene()
+    cfg = CriticConfig()
+    across, along = grasp_crops(d, [(64, 64, 0.0, 20.0), (64, 64, math.pi / 2, 20.0)], cfg)
+    c = cfg.crop_px // 2
+    on = lambda crop: crop[0] < 0.5 * (0.05 / cfg.depth_scale_m)  # noqa: E731 - at the bar's top (0 relative)
+    # closing across the bar (angle 0: along +u): the bar is narrow along x and long along y
+    assert on(across)[c, :].sum() < on(across)[:, c].sum()
+    # closing along it (the crop turned by 90 degrees): the other way round
+    assert on(along)[c, :].sum() > on(along)[:, c].sum()
+    assert across[0].min() == pytest.approx(0.0) and across[0].max() == pytest.approx(0.05 / cfg.depth_scale_m)
+    # the finger channel: two bars at +- width / 2 along x, the same in every row
+    cols = np.flatnonzero(across[1][0] > 0)
+    xs = (cols - (cfg.crop_px - 1) / 2) * cfg.px_per_sample
+    assert len(cols) >= 2 and np.all(np.abs(np.abs(xs) - 10.0) <= cfg.finger_px / 2)
+    assert np.array_equal(across[1], np.repeat(across[1][:1], cfg.crop_px, axis=0))
+    with pytest.raises(RanetError, match="H x W"):
+        grasp_crops(d[None], [(64, 64, 0.0, 20.0)])
+
+
+def test_the_crop_is_relative_to_the_grasps_top_so_the_same_shape_higher_up_gives_the_same_crop():
+    low, high = _bar_scene(), _bar_scene(z_table=0.6, z_top=0.55)
+    a = grasp_crops(low, [(64, 64, 0.3, 24.0)])
+    b = grasp_crops(high, [(64, 64, 0.3, 24.0)])
+    np.testing.assert_allclose(a, b, atol=1e-5)
+
+
+def test_saved_critic_loads_with_its_config_and_scores_alike(tmp_path):
+    torch.manual_seed(0)
+    model = GraspCritic(CriticConfig(channels=(8, 16, 16, 16), hidden=16)).eval()
+    path = save_critic(str(tmp_path / "c"), model, {"epoch": 3})
+    meta = json.loads((tmp_path / "c" / "critic.json").read_text())
+    assert meta["epoch"] == 3 and meta["critic"]["channels"] == [8, 16, 16, 16]
+    assert load_critic(str(tmp_path / "c")).cfg == model.cfg
+    d = _bar_scene()
+    g = [(64, 64, 0.0, 20.0), (64, 64, math.pi / 2, 20.0), (20, 20, 0.1, 30.0)]
+    a, b = Critic(model).score(d, g), Critic(path).score(d, g)
+    np.testing.assert_allclose(a, b, rtol=1e-5)
+    assert a.shape == (3,) and np.all((a > 0) & (a < 1))
+    assert Critic(model).score(d, []).shape == (0,)
+
+
+@pytest.mark.parametrize("damage, needle", [("missing", "does not exist"), ("weights", "bad critic weights"),
+                                             ("config", "bad critic config")])
+def test_a_missing_or_corrupt_critic_is_a_ranet_error(tmp_path, damage, needle):
+    save_critic(str(tmp_path / "c"), GraspCritic(CriticConfig(channels=(8, 8), hidden=8)), {})
+    if damage == "missing":
+        (tmp_path / "c" / "critic.safetensors").unlink()
+    elif damage == "weights":
+        (tmp_path / "c" / "critic.safetensors").write_bytes(b"not safetensors")
+    else:
+        (tmp_path / "c" / "critic.json").write_text("{")
+    with pytest.raises(RanetError, match=needle):
+        load_critic(str(tmp_path / "c"))
+
+
+def test_trial_set_crops_every_grasp_of_every_image_in_order():
+    from ranet.grasp import Grasp2D
+
+    t = TrialSet()
+    d0, d1 = _bar_scene(), _bar_scene(z_table=0.6, z_top=0.58)
+    t.add("a", d0, [Grasp2D((64, 64), 0.0, 20.0, 8.0)], [Grasp2D((64, 64), math.pi / 2, 20.0, 8.0)])
+    t.add("b", d1, [], [Grasp2D((30, 30), 0.2, 25.0, 8.0)])
+    assert t.held == [True, False, False] and t.image == [0, 0, 1]
+    crops = t.depth_crops(CriticConfig())
+    assert crops.dtype == np.float16 and crops.shape == (3, 48, 48)
+    np.testing.assert_allclose(crops[2], grasp_crops(d1, [t.grasps[2]])[0, 0], atol=2e-3)
+
+
+def test_mirrored_scoring_averages_the_logit_of_a_grasp_and_its_three_mirror_images():
+    torch.manual_seed(2)
+    model = GraspCritic(CriticConfig(channels=(8, 8, 8), hidden=8)).eval()
+    d = _bar_scene()
+    d[40:50, 20:30] = 0.6  # something off to one side, so that the mirror images differ
+    g = [(64, 64, 0.2, 20.0), (30, 40, -0.7, 28.0)]
+    x = torch.from_numpy(grasp_crops(d, g))
+    with torch.no_grad():
+        logits = torch.stack([model(x), model(x.flip(3)), model(x.flip(2)), model(x.flip((2, 3)))])
+    np.testing.assert_allclose(Critic(model).score(d, g), torch.sigmoid(logits.mean(0)).numpy(), rtol=1e-5)
+    np.testing.assert_allclose(Critic(model, mirrors=False).score(d, g), torch.sigmoid(logits[0]).numpy(), rtol=1e-5)
+    assert not np.allclose(logits[0].numpy(), logits[1].numpy())
