@@ -2,7 +2,7 @@
 
 RANET's quality map is one number per pixel: it cannot tell two grasps at one centre apart when they differ only
 in angle or opening, and on the loop's own peaks a failed trial and a held one often share their centre
-(``docs/engine.md``). The critic scores a *grasp* (u, v, angle, opening) instead, as Dex-Net's GQ-CNN does: a
+(README, "The data engine"). The critic scores a *grasp* (u, v, angle, opening) instead, as Dex-Net's GQ-CNN does: a
 :data:`CROP_PX` × :data:`CROP_PX` window of the depth image around the grasp centre, turned so that the closing
 direction runs along the window's rows, its depth taken relative to the grasp's top (the nearest surface in a
 7 × 7 window, the height the loop descends from), plus the two finger footprints as a second channel. It is
@@ -27,6 +27,8 @@ from torch import nn
 from ranet.errors import RanetError
 
 CROP_PX = 48  # the critic's window, in samples
+DEFAULT_CRITIC = os.path.join(os.path.dirname(os.path.abspath(__file__)), "weights", "critic.safetensors")
+NO_CRITIC = "none"  # --critic none: the network's own order
 TOP_WINDOW_PX = 7  # the grasp's top: the nearest surface in this window around the centre (as the planner's)
 
 
@@ -168,7 +170,7 @@ class Critic:
 
     ``mirrors=True`` (the default) averages the logit over the crop and its three mirror images (along the
     closing direction, the jaw, both: the same grasp, as training augments it); on the held-out families' trials
-    that ranks a little better (``docs/critic/README.md``) at four times the (small) cost."""
+    that ranks a little better (AUC 0.869 → 0.874 for a mid-training critic) at four times the (small) cost."""
 
     def __init__(self, path_or_model, mirrors: bool = True):
         self.model = load_critic(path_or_model) if isinstance(path_or_model, (str, os.PathLike)) else path_or_model

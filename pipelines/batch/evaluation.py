@@ -116,10 +116,11 @@ def _evaluate(cfg: EvaluateConfig, out: str, on_round, warn, on_start) -> dict:
     summary["provenance"] = provenance(choice and choice.name, choice and choice.precision)
     if choice is not None:  # the network's exact weights
         summary["checkpoint_sha256"] = checkpoint_sha256(cfg.round.checkpoint)
-    if cfg.round.critic is not None:  # and the critic's that ordered its candidates
+    critic = cfg.round.resolved_critic()
+    if critic is not None:  # and the critic's that ordered its candidates
         from ranet.critic import critic_sha256
 
-        summary["critic_sha256"] = critic_sha256(cfg.round.critic)
+        summary["critic_sha256"] = critic_sha256(critic)
     write_json_atomic(os.path.join(out, SUMMARY_FILE), summary)
     plot_success(summary, os.path.join(out, PLOT_FILE))
     return summary

@@ -54,8 +54,9 @@ def planner_for(cfg: RoundConfig):
     is built anew)."""
     if ":" in cfg.planner:
         return None
-    key = (cfg.planner, cfg.checkpoint, _checkpoint_stamp(cfg.checkpoint), cfg.runtime, cfg.critic,
-           _checkpoint_stamp(cfg.critic))
+    critic = cfg.resolved_critic()
+    key = (cfg.planner, cfg.checkpoint, _checkpoint_stamp(cfg.checkpoint), cfg.runtime, critic,
+           _checkpoint_stamp(critic))
     if key not in _PLANNERS:
         _PLANNERS.clear()  # one network at a time in memory
         _PLANNERS[key] = make_planner(cfg.planner, cfg.checkpoint, cfg)

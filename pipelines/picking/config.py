@@ -10,7 +10,8 @@ from dataclasses import dataclass, field
 from pipelines.common.flags import flag
 from pipelines.picking.errors import PickingError
 from pipelines.picking.information import COLLISION_CHECKS, OBSERVED, SIMULATOR
-from pipelines.picking.planners import CEILINGS, PLANNERS, check_planner_name
+from pipelines.picking.planners import CEILINGS, CRITIC_PLANNERS, PLANNERS, check_planner_name, resolve_critic
+from ranet.critic import NO_CRITIC
 from ranet.errors import RanetError
 from ranet.runtimes import RUNTIMES, RuntimeChoice, check_runtime, choose_runtime
 from scenes.noise import DEPTH_NOISE
@@ -19,7 +20,6 @@ from scenes.scene import SCENES, check_scene_name, scene_names
 
 DEFAULT_PLANNER = "ranet"
 PLACES = ("park", "bin")
-CRITIC_PLANNERS = ("ranet", "ranet-raw")  # planners whose candidates a grasp critic can re-order
 NETWORK_RUNTIME_PLANNERS = ("ranet", "ranet-raw", "ranet-lookahead", "sim-oracle")  # planners that run RANET
 
 
@@ -41,7 +41,8 @@ class RoundConfig:
         "RANET checkpoint (run folder or model.safetensors; default: the shipped one)"))
     critic: str | None = field(default=None, metadata=flag(
         "grasp critic (folder or critic.safetensors, python -m pipelines.train_critic): the ranet planners try "
-        "their candidates in the order of its P(success) instead of the network's quality; default: off"))
+        "their candidates in the order of its P(success) instead of the network's quality; default: the shipped "
+        "one (ranet/weights/critic.safetensors) for ranet and ranet-raw; none: the network's own order"))
     depth_noise: str = field(default="none", metadata=flag(
         "sensor noise on the depth the planner sees (gaussian: sigma 2 mm; stereo: the dataset's stereo-like depth)",
         choices=lambda: DEPTH_NOISE))
@@ -80,7 +81,7 @@ class RoundConfig:
         if self.collision_check == OBSERVED and self.planner in CEILINGS:
             raise PickingError(f"--collision-check observed: {self.planner} is a privileged planner (a ceiling) and "
                                "checks collisions in the simulator; leave the flag out")
-        if self.critic is not None:
+        if self.critic is not None and self.critic != NO_CRITIC:
             if self.planner not in CRITIC_PLANNERS:
                 raise PickingError(f"--critic re-orders the network's candidates: it needs --planner "
                                    f"{' or '.join(CRITIC_PLANNERS)}, not {self.planner!r}")
@@ -115,6 +116,11 @@ class RoundConfig:
         if self.planner in CEILINGS:
             return SIMULATOR
         return self.collision_check or OBSERVED
+
+    def resolved_critic(self) -> str | None:
+        """The critic this config's planner uses: the given one, the shipped one by default for the planners it
+        orders (:data:`CRITIC_PLANNERS`), None for ``none`` and for every other planner."""
+        return resolve_critic(self.planner, self.critic)
 
     def inference_choice(self) -> RuntimeChoice | None:
         """The network's runtime, precision and why, for planners that run RANET (None for the others)."""

@@ -185,9 +185,9 @@ def _run_summary(root: str, rel: str) -> dict | None:
     return _load(root, rel) if os.path.isfile(os.path.join(root, rel)) else None
 
 
-def _engine_table(root: str, old_of: Callable[[str], dict | None], new_runs: str, new: str = "engine") -> str:
-    rows = [f"| cell (rounds) | shipped: GSR % [95 % CI] | {new}: GSR % [95 % CI] | shipped / {new} DR % | "
-            f"quality AUC shipped / {new} | GSR intervals |", "|---|---|---|---|---|---|"]
+def _engine_table(root: str, old_of: Callable[[str], dict | None], new_runs: str, name: str = "engine") -> str:
+    rows = [f"| cell (rounds) | shipped: GSR % [95 % CI] | {name}: GSR % [95 % CI] | shipped / {name} DR % | "
+            f"quality AUC shipped / {name} | GSR intervals |", "|---|---|---|---|---|---|"]
     for key, label in HONEST_CELLS:
         old = old_of(key)
         new = _run_summary(root, os.path.join(new_runs, key, "summary.json"))
@@ -197,8 +197,8 @@ def _engine_table(root: str, old_of: Callable[[str], dict | None], new_runs: str
             continue
         lo_o, hi_o = old["grasp_success_ci95"]
         lo_n, hi_n = new["grasp_success_ci95"]
-        verdict = "overlap" if lo_n <= hi_o and lo_o <= hi_n else (f"{new} higher" if lo_n > hi_o else
-                                                                     f"{new} lower")
+        verdict = "overlap" if lo_n <= hi_o and lo_o <= hi_n else (f"{name} higher" if lo_n > hi_o else
+                                                                     f"{name} lower")
         rows.append(f"| {label} ({new['rounds']}) | {_pct(old['grasp_success_rate'], old['grasp_success_ci95'])} | "
                     f"{_pct(new['grasp_success_rate'], new['grasp_success_ci95'])} | "
                     f"{_pct(old['declutter_rate'])} / {_pct(new['declutter_rate'])} | {_auc(old)} / {_auc(new)} | "

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import os
 
 from pipelines.picking.errors import PickingError
 from pipelines.picking.information import collision_rule
@@ -28,15 +29,28 @@ from pipelines.picking.planners.oracle import OraclePlanner
 from pipelines.picking.planners.ranet import RanetPlanner, refine_grasp
 from pipelines.picking.planners.sim_oracle import RanetLookaheadPlanner, SimOraclePlanner
 
-__all__ = ["CEILINGS", "PLANNERS", "GraspPose", "NaivePlanner", "OraclePlanner", "PlanResult", "Planner",
-           "RanetLookaheadPlanner", "RanetPlanner", "SimOraclePlanner", "check_planner_name", "fill_depth_or_raise",
-           "make_planner", "refine_grasp", "workspace_mask"]
+__all__ = ["CEILINGS", "CRITIC_PLANNERS", "PLANNERS", "GraspPose", "NaivePlanner", "OraclePlanner", "PlanResult",
+           "Planner", "RanetLookaheadPlanner", "RanetPlanner", "SimOraclePlanner", "check_planner_name",
+           "fill_depth_or_raise", "make_planner", "refine_grasp", "resolve_critic", "workspace_mask"]
 
 # ranet-raw: the network's grasps as they are, unrefined; sim-oracle: the oracle's and the network's candidates
 # looked ahead in a copy of the world; ranet-lookahead: the network's own candidates looked ahead (ceilings)
 PLANNERS = ("ranet", "ranet-raw", "oracle", "sim-oracle", "ranet-lookahead", "naive")
 # The privileged planners (they read the simulator): every table labels their figures as ceilings
 CEILINGS = ("oracle", "sim-oracle", "ranet-lookahead")
+CRITIC_PLANNERS = ("ranet", "ranet-raw")  # planners whose candidates a grasp critic orders (ranet.critic)
+
+
+def resolve_critic(planner: str, critic: str | None) -> str | None:
+    """The critic a planner uses: ``critic`` if given, the shipped one (``ranet.critic.DEFAULT_CRITIC``) by default
+    for :data:`CRITIC_PLANNERS`, None for ``none`` and for every other planner."""
+    from ranet.critic import DEFAULT_CRITIC, NO_CRITIC
+
+    if planner not in CRITIC_PLANNERS or critic == NO_CRITIC:
+        return None
+    if critic is None:
+        return DEFAULT_CRITIC if os.path.isfile(DEFAULT_CRITIC) else None
+    return critic
 
 
 def check_planner_name(name: str) -> str:
@@ -55,7 +69,7 @@ def make_planner(name: str, checkpoint=None, round_cfg=None, runtime: str | None
         return OraclePlanner()
     if name == "naive":
         return NaivePlanner()
-    critic = getattr(round_cfg, "critic", None)
+    critic = resolve_critic(name, getattr(round_cfg, "critic", None))
     if name == "ranet":
         return RanetPlanner(checkpoint, runtime=runtime, critic=critic)
     if name == "ranet-raw":

@@ -9,7 +9,7 @@ from pipelines.batch.runner import planner_for
 from pipelines.envs import PickEnv, PlannerPolicy
 from pipelines.picking import RoundConfig
 
-ROUND = RoundConfig(scene="single", planner="ranet", seed=6)  # seeds 6-8: a success, a miss, two misses
+ROUND = RoundConfig(scene="single", planner="ranet", seed=6, critic="none")  # seeds 6-8: a success, a miss, two misses
 ROUNDS = 3  # seed 8's second attempt passes over a candidate (it repeats the failed grasp) and misses again
 
 

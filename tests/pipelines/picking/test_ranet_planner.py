@@ -57,7 +57,11 @@ def test_raw_ranet_planner_commands_the_network_grasps_and_refined_adds_aligned_
     cam = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
     frame = cam.render(scene.data)
     cam.close()
-    raw_planner, refined_planner = make_planner("ranet-raw"), make_planner("ranet")
+    from pipelines.picking import RoundConfig
+
+    own_order = RoundConfig(scene="single", critic="none")  # the network's order (the critic's is tested below)
+    raw_planner = make_planner("ranet-raw", round_cfg=own_order)
+    refined_planner = make_planner("ranet", round_cfg=RoundConfig(scene="single", critic="none"))
     assert (raw_planner.name, refined_planner.name) == ("ranet-raw", "ranet")
     raw = raw_planner.plan(frame, scene, np.random.default_rng(0)).grasps
     refined = refined_planner.plan(frame, scene, np.random.default_rng(0)).grasps
@@ -103,7 +107,8 @@ def test_a_critic_reorders_the_same_candidates_by_its_probability_and_keeps_the_
     cam.close()
     torch.manual_seed(1)
     path = save_critic(str(tmp_path / "critic"), GraspCritic(CriticConfig(channels=(8, 8, 8), hidden=8)), {})
-    plain = make_planner("ranet").plan(frame, scene, np.random.default_rng(0)).grasps
+    plain = make_planner("ranet", round_cfg=RoundConfig(scene="clutter", critic="none")).plan(
+        frame, scene, np.random.default_rng(0)).grasps
     ranked = make_planner("ranet", round_cfg=RoundConfig(scene="clutter", critic=path)).plan(
         frame, scene, np.random.default_rng(0)).grasps
 
@@ -121,3 +126,11 @@ def test_a_critic_reorders_the_same_candidates_by_its_probability_and_keeps_the_
         RoundConfig(scene="clutter", planner="oracle", critic=path)
     with pytest.raises(PickingError, match="does not exist"):
         RoundConfig(scene="clutter", critic=str(tmp_path / "nowhere"))
+    # the shipped critic is the default of the planners it orders, and none turns it off
+    from ranet.critic import DEFAULT_CRITIC
+
+    assert RoundConfig(scene="clutter").resolved_critic() == DEFAULT_CRITIC
+    assert make_planner("ranet").critic is not None and make_planner("ranet-raw").critic is not None
+    assert RoundConfig(scene="clutter", critic="none").resolved_critic() is None
+    assert RoundConfig(scene="clutter", planner="oracle").resolved_critic() is None
+    assert RoundConfig(scene="clutter", planner="oracle", critic="none").resolved_critic() is None
