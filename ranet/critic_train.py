@@ -147,6 +147,7 @@ def train_critic(cfg: CriticTrainConfig, progress: Callable[[str], None] = print
     t0 = time.time()
     train_set, val_set = split_trials(cfg.datasets, cfg.val_fraction, cfg.seed, cfg.depth, progress)
     tr, va = _Examples(train_set, ccfg), _Examples(val_set, ccfg)
+    del train_set, val_set  # the crops are all training needs: let the depth images go
     progress(f"{len(tr)} training grasps ({int(tr.held.sum())} held), {len(va)} validation grasps "
              f"({int(va.held.sum())} held); crops in {time.time() - t0:.0f} s")
     model = GraspCritic(ccfg)

@@ -67,6 +67,12 @@ def round_metadata(cfg) -> dict:
     ckpt = d.get("checkpoint")
     if ckpt and os.path.isfile(ckpt):
         d["checkpoint_sha256"] = file_sha256(ckpt)
+    critic = cfg.resolved_critic() if hasattr(cfg, "resolved_critic") else None
+    if critic is not None:  # the grasp critic that ordered the candidates (the shipped one by default)
+        from ranet.critic import critic_sha256
+
+        d["critic_used"] = critic
+        d["critic_sha256"] = critic_sha256(critic)
     return d
 
 

@@ -29,6 +29,10 @@ class RanetPlanner:
     from its angle and with ``FALLBACK_WIDEN_M`` more opening, the weaker peaks down to ``FALLBACK_THRESHOLD``,
     and every peak (weak ones included) at every ``FALLBACK_STEP_RAD`` and shifted along the jaw by
     ``FALLBACK_SHIFTS_M``. ``ranet-raw`` has none of these.
+
+    With ``critic`` (a path or a :class:`ranet.critic.Critic`) the same candidates are tried in the order of the
+    critic's P(success) (:meth:`ranked_by_critic`); this class has none by default, the registry
+    (:func:`~pipelines.picking.planners.make_planner`) gives the shipped one unless ``--critic none``.
     """
 
     FALLBACK_THRESHOLD = 0.1  # quality of the extra peaks, at least
