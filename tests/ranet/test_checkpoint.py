@@ -86,7 +86,8 @@ def test_optimizer_roundtrip(tmp_path):
     assert torch.equal(s1["state"][0]["exp_avg"], s2["state"][0]["exp_avg"])
 
 
-SHIPPED = sorted(str(p) for p in pathlib.Path(ck.DEFAULT_CHECKPOINT).parent.rglob("*.safetensors"))
+SHIPPED = sorted(str(p) for p in pathlib.Path(ck.DEFAULT_CHECKPOINT).parent.rglob("*.safetensors")
+                 if p.name != "critic.safetensors")  # the grasp critic is no network: tests/ranet/test_critic.py
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: os.path.relpath(p, os.path.dirname(ck.DEFAULT_CHECKPOINT)))

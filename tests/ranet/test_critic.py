@@ -99,3 +99,11 @@ def test_mirrored_scoring_averages_the_logit_of_a_grasp_and_its_three_mirror_ima
     np.testing.assert_allclose(Critic(model).score(d, g), torch.sigmoid(logits.mean(0)).numpy(), rtol=1e-5)
     np.testing.assert_allclose(Critic(model, mirrors=False).score(d, g), torch.sigmoid(logits[0]).numpy(), rtol=1e-5)
     assert not np.allclose(logits[0].numpy(), logits[1].numpy())
+
+
+def test_the_shipped_critic_loads_and_prefers_closing_across_a_bar_to_closing_along_it():
+    from ranet.critic import DEFAULT_CRITIC
+
+    c = Critic(DEFAULT_CRITIC)
+    across, along = c.score(_bar_scene(), [(64, 64, 0.0, 22.0), (64, 64, math.pi / 2, 22.0)])
+    assert 0 <= along < across <= 1
