@@ -61,18 +61,14 @@ def load_trials(roots: Sequence[str], depth: str = "perfect_depth", entries_filt
 
 def split_trials(roots: Sequence[str], val_fraction: float, seed: int, depth: str = "perfect_depth",
                  progress=None) -> tuple[TrialSet, TrialSet]:
-    """(train, validation) trial sets, object-wise."""
-    train, val = TrialSet(), TrialSet()
-    for root in roots:
-        ds = open_dataset(root, "jacquard", depth)
-        tr, va = split_entries(ds.entries, "object", seed, val_fraction)
-        for side, entries in ((train, tr), (val, va)):
-            for e in entries:
-                s = ds.load(e)
-                side.add(os.path.join(root, e.name), s.depth, s.grasps, s.negatives)
-        if progress:
-            progress(f"{root}: {len(tr)} training images, {len(va)} validation images")
-    return train, val
+    """(train, validation) trial sets, object-wise within each dataset (:func:`ranet.data.split_entries`)."""
+    sides = tuple(load_trials(roots, depth, lambda entries, k=k: split_entries(entries, "object", seed,
+                                                                                 val_fraction)[k])
+                  for k in (0, 1))
+    if progress:
+        progress(f"{', '.join(roots)}: {len(sides[0].depths)} training images, {len(sides[1].depths)} validation "
+                 "images")
+    return sides
 
 
 class _Examples:
