@@ -56,14 +56,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ensure_writable_dir(args.out)
     cfg = CriticTrainConfig(args.dataset, args.out, args.epochs, args.batch_size, args.lr,
                             val_fraction=args.val_fraction, patience=args.patience, seed=args.seed, depth=args.depth,
-                            threads=args.threads, init=args.init)
+                            threads=args.threads, init=args.init, test=args.test)
     metrics = train_critic(cfg, progress=lambda m: print(m, flush=True))
     print(f"best validation AUC {metrics['best_val_auc']:.3f} at epoch {metrics['best_epoch']}; run in {args.out}")
     if args.test:
-        test = score_datasets(args.out, args.test, args.depth)
-        metrics["test"] = test
-        with open(os.path.join(args.out, "metrics.json"), "w") as f:
-            json.dump(metrics, f, indent=2)
+        test = metrics["test"]
         print(f"test AUC {test['auc']:.3f} on {test['grasps']} grasps ({test['held']} held) of {', '.join(args.test)}")
     return 0
 

@@ -41,6 +41,7 @@ class CriticTrainConfig:
     depth: str = "perfect_depth"
     threads: int | None = None
     init: str | None = None  # start from this critic's weights (fine-tuning on new trials)
+    test: Sequence[str] = ()  # datasets scored with the kept epoch (never used to choose it)
 
 
 def load_trials(roots: Sequence[str], depth: str = "perfect_depth", entries_filter=None,
@@ -195,6 +196,8 @@ def train_critic(cfg: CriticTrainConfig, progress: Callable[[str], None] = print
                "critic": asdict(ccfg), "train_grasps": len(tr), "train_held": int(tr.held.sum()),
                "val_grasps": len(va), "val_held": int(va.held.sum()), "best_epoch": best_epoch,
                "best_val_auc": best, "history": history, "seconds": time.time() - t0, "provenance": provenance()}
+    if cfg.test:
+        metrics["test"] = score_datasets(cfg.out, cfg.test, cfg.depth)
     with open(os.path.join(cfg.out, "metrics.json"), "w") as f:
         json.dump(metrics, f, indent=2)
     return metrics
