@@ -29,7 +29,7 @@ from robot.model import (
     add_table_plane,
     load_arm_spec,
 )
-from robot.trajectory import JointTrajectory, plan_joint_trajectory
+from robot.trajectory import JointTrajectory, plan_joint_trajectory, plan_path_trajectory
 from robot.visual import (
     DisplayTwin,
     add_panda_meshes,
@@ -70,5 +70,6 @@ __all__ = [
     "load_arm_spec",
     "panda_meshes_available",
     "plan_joint_trajectory",
+    "plan_path_trajectory",
     "top_down_quat",
 ]

@@ -76,6 +76,18 @@ def _rotation_angle(mat_a: np.ndarray, mat_b: np.ndarray) -> float:
     return float(math.acos(min(1.0, max(-1.0, cos))))
 
 
+def _slerp(qa: np.ndarray, qb: np.ndarray, alpha: float) -> np.ndarray:
+    """Spherical interpolation of unit quaternions (w, x, y, z), the shorter way round."""
+    dot = float(np.dot(qa, qb))
+    if dot < 0.0:
+        qb, dot = -qb, -dot
+    if dot > 0.9995:
+        q = qa + alpha * (qb - qa)
+        return q / np.linalg.norm(q)
+    theta = math.acos(dot)
+    return (math.sin((1 - alpha) * theta) * qa + math.sin(alpha * theta) * qb) / math.sin(theta)
+
+
 class IKSolver:
     """Position + orientation IK for the ``tcp`` site.
 
@@ -308,6 +320,36 @@ class IKSolver:
             iterations=iterations,
             reason=reason,
         )
+
+    def line_path(self, q_start: np.ndarray, q_end: np.ndarray, step_m: float = 0.01) -> np.ndarray | None:
+        """Joint knots (K, 7) [rad] whose tcp poses lie on the straight line from the tcp at ``q_start`` to the
+        tcp at ``q_end``, at most ``step_m`` [m] apart (orientation slerped), for
+        :func:`robot.trajectory.plan_path_trajectory`; ``None`` if a knot has no IK solution.
+
+        Knot k is solved from the joint-space blend of the two ends (also the posture it is pulled towards), so
+        the knots stay on the branch of both ends and vary smoothly; the ends are ``q_start`` and ``q_end``.
+        """
+        if not (np.isfinite(step_m) and step_m > 0.0):
+            raise RobotError(f"step_m must be a positive number of metres, got {step_m!r}")
+        qa = np.asarray(q_start, dtype=float).reshape(-1)
+        qb = np.asarray(q_end, dtype=float).reshape(-1)
+        if qa.shape != (7,) or qb.shape != (7,):
+            raise RobotError(f"q_start and q_end must have shape (7,), got {qa.shape} and {qb.shape}")
+        pa, ra = self.fk(qa)
+        pb, rb = self.fk(qb)
+        n = max(1, int(math.ceil(float(np.linalg.norm(pb - pa)) / step_m - 1e-9)))
+        quat_a, quat_b = np.empty(4), np.empty(4)
+        mujoco.mju_mat2Quat(quat_a, ra.ravel())
+        mujoco.mju_mat2Quat(quat_b, rb.ravel())
+        knots = [qa.copy()]
+        for k in range(1, n):
+            alpha = k / n
+            result = self.solve(pa + alpha * (pb - pa), _slerp(quat_a, quat_b, alpha), (1 - alpha) * qa + alpha * qb)
+            if not result.success:
+                return None
+            knots.append(result.q)
+        knots.append(qb.copy())
+        return np.array(knots)
 
     def solve_top_down(
         self, target_pos: np.ndarray, yaw_rad: float, q_init: np.ndarray | None = None

@@ -2,7 +2,9 @@
 
 :class:`GraspExecutor` finds the joint targets of a grasp (IK for pre-grasp, grasp and lift; an opening that
 does not put the open fingers into anything) and runs it (open, approach, descend, close, lift, hold), then
-says whether an object is held and rose by the protocol's ``LIFT_SUCCESS_M``. The closed loop runs it on the
+says whether an object is held and rose by the protocol's ``LIFT_SUCCESS_M``. The descent from the pre-grasp
+and the lift move the tcp on a straight vertical line (:meth:`robot.ik.IKSolver.line_path`), the motion the
+observed collision check sweeps and the dataset's trials make. The closed loop runs it on the
 real world; the ``sim-oracle`` planner runs it on a :meth:`GraspExecutor.shadow` copy to look ahead, which
 MuJoCo's determinism makes an exact preview of what the real execution will do.
 
@@ -45,6 +47,7 @@ MOVED_M = 0.008  # [m] an object moved by more than this (in x, y) was pushed
 OFF_OBJECT_M = 0.015  # [m] a grasp centre this far (in x, y) from every surface point of every object is off-object
 PAD_REACH_M = 0.01  # [m] the pads reach this far below the TCP
 
+LINE_STEP_M = 0.01  # [m] knot spacing of the straight descent and lift (the tcp then stays within 0.1 mm of the line)
 GRIPPER_PREOPEN_S = 0.5  # [s] at most, to open the gripper to the planned width before the approach
 HOLD_S = 0.3  # [s] held in the air before the grasp is judged
 
@@ -198,6 +201,25 @@ class GraspExecutor:
         t["sim"] += time.perf_counter() - t0
         return bool(res.ok)
 
+    def _move_straight(self, q_target, t: dict) -> bool:
+        """Move the tcp along the straight line to its pose at ``q_target`` (the vertical descent and lift that
+        the observed collision check sweeps and the dataset's floating gripper makes); a joint-space move if a
+        knot of the line has no IK solution."""
+        from robot.trajectory import plan_path_trajectory
+
+        t0 = time.perf_counter()
+        knots = self.ik.line_path(self.arm.q(), np.asarray(q_target), LINE_STEP_M)
+        t["ik"] += time.perf_counter() - t0
+        if knots is None:
+            return self._move(q_target, t)
+        t0 = time.perf_counter()
+        traj = plan_path_trajectory(knots, speed_fraction=self.speed_fraction, dt=self.scene.model.opt.timestep)
+        t["plan"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        res = self.arm.execute(traj, on_step=self._step)
+        t["sim"] += time.perf_counter() - t0
+        return bool(res.ok)
+
     def gripper(self, fn, t: dict, *args):
         """Run a controller method that steps physics, accounting its sim and wall time."""
         t0 = time.perf_counter()
@@ -217,7 +239,7 @@ class GraspExecutor:
         try:
             self.gripper(self.arm.move_gripper, t, mo.grasp.width_m, GRIPPER_PREOPEN_S)
             ok = self._move(mo.q_pre, t)
-            ok = ok and self._move(mo.q_grasp, t)
+            ok = ok and self._move_straight(mo.q_grasp, t)
             contacts.phase = CLOSE
             heights = {o.body_name: float(data.xpos[o.body_id][2]) for o in self.scene.objects}
             xy1 = data.xpos[target.body_id][:2].copy() if target is not None else None
@@ -226,7 +248,7 @@ class GraspExecutor:
                 self.gripper(self.arm.close_gripper, t)
                 held_closed = target is not None and target.body_id in self.arm.pad_contacts()
                 xy2 = data.xpos[target.body_id][:2].copy() if target is not None else None
-                ok = self._move(mo.q_lift, t)
+                ok = self._move_straight(mo.q_lift, t)
             if ok:
                 self.gripper(self.arm.hold, t, HOLD_S)
         finally:

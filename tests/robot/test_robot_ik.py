@@ -101,3 +101,40 @@ def test_bad_inputs_raise(solver):
         solver.solve([0.5, 0.0, 0.1], top_down_quat(0.0), q_init=np.zeros(6))
     with pytest.raises(RobotError, match="invalid target"):
         solver.solve([0.5, 0.0, 0.1], [0.0, 0.0, 0.0, 0.0])
+
+
+def test_line_path_keeps_the_tcp_on_the_line(solver):
+    """A top-down descent of 12 cm: the knots' tcps lie on the vertical line, and so does the trajectory through
+    them; one joint-space move between the same ends bows off it by millimetres."""
+    from robot import plan_joint_trajectory, plan_path_trajectory
+
+    rng = np.random.default_rng(3)
+    bows = []
+    for pos, yaw in list(_random_targets(rng, 4)):
+        pos[2] = min(pos[2], 0.1)
+        pre, yaw = solver.solve_top_down(pos + [0, 0, 0.12], yaw, READY_Q)
+        grasp = solver.solve(pos, top_down_quat(yaw), pre.q)
+        assert pre.success and grasp.success
+        knots = solver.line_path(pre.q, grasp.q, step_m=0.01)
+        assert knots.shape == (13, 7)
+        np.testing.assert_array_equal(knots[0], pre.q)
+        np.testing.assert_array_equal(knots[-1], grasp.q)
+        traj = plan_path_trajectory(knots, speed_fraction=0.6)
+        for q in traj.q[::10]:
+            p, R = solver.fk(q)
+            assert np.linalg.norm(p[:2] - pos[:2]) < 3e-4
+            assert R[2, 2] == pytest.approx(-1.0, abs=1e-4)
+        joint = plan_joint_trajectory(pre.q, grasp.q, speed_fraction=0.6)
+        bows.append(max(np.linalg.norm(solver.fk(q)[0][:2] - pos[:2]) for q in joint.q[::10]))
+    assert max(bows) > 3e-3
+
+
+def test_line_path_reports_an_unreachable_line(solver):
+    start = solver.solve_top_down(np.array([0.5, 0.0, 0.2]), 0.0, READY_Q)[0].q
+    end = start.copy()
+    end[1] += 1.2  # the tcp at the far end is below the table: the line crosses it
+    assert solver.line_path(start, end) is None
+    with pytest.raises(RobotError, match="step_m"):
+        solver.line_path(start, start, step_m=0.0)
+    with pytest.raises(RobotError, match="shape"):
+        solver.line_path(start[:6], start)

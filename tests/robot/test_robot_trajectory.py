@@ -76,3 +76,55 @@ def test_bad_inputs_raise():
         plan_joint_trajectory(READY_Q, goal)
     with pytest.raises(RobotError, match="dt"):
         plan_joint_trajectory(READY_Q, READY_Q, dt=0.0)
+
+
+def _bowed_path(n: int = 9) -> np.ndarray:
+    """Knots on a bent joint-space path (not a straight line between its ends)."""
+    s = np.linspace(0.0, 1.0, n)[:, None]
+    q0, q1 = READY_Q, READY_Q + np.array([0.4, -0.3, 0.2, 0.5, -0.3, 0.4, 0.6])
+    return q0 + s * (q1 - q0) + np.sin(np.pi * s) * np.array([0.0, 0.15, 0.0, -0.1, 0.0, 0.1, 0.0])
+
+
+@pytest.mark.parametrize("fraction", [0.3, 1.0])
+def test_path_trajectory_passes_its_knots_within_the_limits(fraction):
+    from scipy.interpolate import CubicSpline
+
+    from robot import plan_path_trajectory
+
+    knots = _bowed_path()
+    traj = plan_path_trajectory(knots, speed_fraction=fraction, dt=0.002)
+    np.testing.assert_allclose(traj.q[0], knots[0], atol=1e-12)
+    np.testing.assert_allclose(traj.q[-1], knots[-1], atol=1e-12)
+    np.testing.assert_allclose(traj.qd[[0, -1]], 0.0, atol=1e-9)
+    assert np.all(np.abs(traj.qd) <= VELOCITY_LIMITS * fraction + 1e-9)
+    assert np.all(np.abs(traj.qdd) <= ACCELERATION_LIMITS * fraction * TOL)
+    dt = np.diff(traj.t)[:, None]
+    np.testing.assert_allclose(np.diff(traj.q, axis=0) / dt, 0.5 * (traj.qd[1:] + traj.qd[:-1]), atol=2e-3)
+    # every sample lies on the spline through the knots: no corner is cut between them
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(knots, axis=0), axis=1))])
+    spline = CubicSpline(s, knots, axis=0, bc_type="natural")
+    dense = spline(np.linspace(0.0, s[-1], 4000))
+    gap = np.min(np.linalg.norm(traj.q[:, None, :] - dense[None, ::4, :], axis=2), axis=1)
+    assert gap.max() < 2e-3
+    straight = plan_joint_trajectory(knots[0], knots[-1], speed_fraction=fraction)
+    mid = straight.q[len(straight) // 2]
+    assert np.min(np.linalg.norm(traj.q - mid, axis=1)) > 0.05  # the straight joint move leaves the path
+
+
+def test_path_trajectory_rejects_bad_paths():
+    from robot import plan_path_trajectory
+
+    with pytest.raises(RobotError, match="shape"):
+        plan_path_trajectory(np.zeros((1, 7)))
+    with pytest.raises(RobotError, match="shape"):
+        plan_path_trajectory(np.zeros((3, 6)))
+    with pytest.raises(RobotError, match="finite"):
+        plan_path_trajectory(np.full((3, 7), np.nan))
+    bad = _bowed_path()
+    bad[2, 3] = JOINT_UPPER[3] + 0.5
+    with pytest.raises(RobotError, match="knot 2: joint4"):
+        plan_path_trajectory(bad)
+    with pytest.raises(RobotError, match="speed_fraction"):
+        plan_path_trajectory(_bowed_path(), speed_fraction=0.0)
+    rest = plan_path_trajectory(np.stack([READY_Q, READY_Q]))
+    np.testing.assert_allclose(rest.q, READY_Q[None, :], atol=1e-12)
