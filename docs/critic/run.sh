@@ -2,10 +2,10 @@
 # The grasp critic (issue 25): train it on round 3's trial outcomes, mine its own top choices, fine-tune, and
 # decide by the closed loop. Every step is resumable or short; datasets in data/ (never committed), runs in
 # runs/critic/, the committed figures in docs/critic/.
-# Usage: bash docs/critic/run.sh <step> [workers]     steps: train1 mine1 train2 eval
+# Usage: bash docs/critic/run.sh <step> [workers]     steps: train1 mine1 train2 mine2 train3 eval
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-STEP=${1:?step: train1 mine1 train2 eval}
+STEP=${1:?step: train1 mine1 train2 mine2 train3 eval}
 W=${2:-2}
 PY=${PY:-.venv/bin/python}
 NET=ranet/weights/ranet_rgbd.safetensors  # the shipped network: the critic orders its candidates
@@ -21,19 +21,28 @@ case $STEP in
   train2)  # fine-tune round 1's critic on both: its own mistakes are the new negatives
     exec $PY -m pipelines.train_critic --dataset data/engine3 --dataset data/critic_r1 --init runs/critic/c1 \
         --epochs "${EPOCHS:-4}" --lr 1e-3 --out runs/critic/c2 --test data/fam/held_out ;;
-  eval)  # the shipped network's cells on this machine are docs/engine/runs3_shipped (same seeds, same rule)
+  mine2)  # round 2 of the critic's own choices: the shipped critic (2) picks, new seeds
+    exec $PY -m pipelines.make_dataset --out data/critic_r2 --scenes "${SCENES:-400}" --seed 800000 \
+        --scene-types pile,packed,clutter --objects-per-scene 1-8 --families seen,random --states 3 \
+        --randomize lights,table,camera,intrinsics --workers "$W" --mine-top 16 --trial-physics fast \
+        --checkpoint $NET --critic "${MINER:-ranet/weights/critic.safetensors}" ;;
+  train3)  # fine-tune the shipped critic on all three
+    exec $PY -m pipelines.train_critic --dataset data/engine3 --dataset data/critic_r1 --dataset data/critic_r2 \
+        --init ranet/weights/critic.safetensors --epochs "${EPOCHS:-3}" --lr 1e-3 --out runs/critic/c3 \
+        --test data/fam/held_out ;;
+  eval)  # CRITIC=none: the network's own order. The shipped network's cells on this machine are
+        # docs/engine/runs3_shipped (same seeds, same rule)
     CRITIC=${CRITIC:-ranet/weights/critic.safetensors}
     RUNS=${RUNS:-docs/critic/runs}
     CK=${CK:-$NET}
     CELLS=${CELLS:-pile_heldout packed_heldout pile_primitive packed_primitive single}
     ev() { local name=$1; shift; [[ " $CELLS " == *" $name "* ]] || return 0; mkdir -p "$RUNS/$name"
-           local critic=(); [[ $CRITIC == none ]] || critic=(--critic "$CRITIC")
-           $PY -m pipelines.evaluate "$@" --checkpoint "$CK" "${critic[@]}" --planner ranet \
+           $PY -m pipelines.evaluate "$@" --checkpoint "$CK" --critic "$CRITIC" --planner ranet \
                --collision-check observed --workers "$W" --out "$RUNS/$name" --resume; }
     ev pile_heldout --scene pile --families held-out --seed 2000000 --rounds 300
     ev packed_heldout --scene packed --families held-out --seed 2000000 --rounds 200
     ev pile_primitive --scene pile --seed 1000000 --rounds 100 --seed-blocks 2
     ev packed_primitive --scene packed --seed 1000000 --rounds 100 --seed-blocks 2
     ev single --scene single --seed 100000 --rounds "${SINGLE_ROUNDS:-1000}" ;;
-  *) echo "unknown step $STEP; choose one of train1 mine1 train2 eval" >&2; exit 2 ;;
+  *) echo "unknown step $STEP; choose one of train1 mine1 train2 mine2 train3 eval" >&2; exit 2 ;;
 esac
