@@ -185,9 +185,10 @@ def _run_summary(root: str, rel: str) -> dict | None:
     return _load(root, rel) if os.path.isfile(os.path.join(root, rel)) else None
 
 
-def _engine_table(root: str, old_of: Callable[[str], dict | None], new_runs: str, name: str = "engine") -> str:
-    rows = [f"| cell (rounds) | shipped: GSR % [95 % CI] | {name}: GSR % [95 % CI] | shipped / {name} DR % | "
-            f"quality AUC shipped / {name} | GSR intervals |", "|---|---|---|---|---|---|"]
+def _engine_table(root: str, old_of: Callable[[str], dict | None], new_runs: str, name: str = "engine",
+                  old_name: str = "shipped") -> str:
+    rows = [f"| cell (rounds) | {old_name}: GSR % [95 % CI] | {name}: GSR % [95 % CI] | {old_name} / {name} DR % | "
+            f"quality AUC {old_name} / {name} | GSR intervals |", "|---|---|---|---|---|---|"]
     for key, label in HONEST_CELLS:
         old = old_of(key)
         new = _run_summary(root, os.path.join(new_runs, key, "summary.json"))
@@ -235,9 +236,21 @@ def critic(root: str) -> str:
                                                                            "summary.json")), CRITIC_RUNS, "critic")
 
 
+LINE_RUNS = "docs/line/runs"
+"""The shipped network and critic with the straight vertical descent and lift (``RUNS=docs/line/runs
+docs/critic/run.sh eval``)."""
+
+
+def line(root: str) -> str:
+    """The shipped network + critic with the straight descent and lift, against the same weights with the earlier
+    joint-space descent (:data:`CRITIC_RUNS`), same seeds, rule and machine."""
+    return _engine_table(root, lambda key: _run_summary(root, os.path.join(CRITIC_RUNS, key, "summary.json")),
+                         LINE_RUNS, "straight", "joint-space")
+
+
 BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
                                            "per-family": per_family, "engine": engine, "engine3": engine3,
-                                           "critic": critic}
+                                           "critic": critic, "line": line}
 
 
 def render(text: str, root: str = ROOT) -> str:
