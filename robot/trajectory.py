@@ -56,6 +56,27 @@ def _as_joint_vector(value, name: str) -> np.ndarray:
     return arr
 
 
+def _check_rate(speed_fraction, dt) -> None:
+    if not (isinstance(speed_fraction, int | float) and 0.0 < float(speed_fraction) <= 1.0):
+        raise RobotError(f"speed_fraction must be in (0, 1], got {speed_fraction!r}")
+    if not (np.isfinite(dt) and dt > 0.0):
+        raise RobotError(f"dt must be a positive number of seconds, got {dt!r}")
+
+
+def _timed(inp: InputParameter, dof: int, dt: float, what: str) -> tuple[Trajectory, np.ndarray]:
+    """ruckig's trajectory for ``inp`` and its sample times every ``dt`` [s], the end included."""
+    traj = Trajectory(dof)
+    result = Ruckig(dof).calculate(inp, traj)
+    if result not in (Result.Working, Result.Finished):
+        raise RobotError(f"ruckig could not plan the {what}: {result.name}")
+    duration = float(traj.duration)
+    n = int(np.floor(duration / dt + 1e-9)) + 1
+    times = np.arange(n) * dt
+    if times[-1] < duration - 1e-12:
+        times = np.append(times, duration)
+    return traj, times
+
+
 def plan_joint_trajectory(
     q0,
     q1,
@@ -75,10 +96,7 @@ def plan_joint_trajectory(
     Raises:
         RobotError: on invalid arguments or when ruckig cannot compute a trajectory.
     """
-    if not (isinstance(speed_fraction, int | float) and 0.0 < float(speed_fraction) <= 1.0):
-        raise RobotError(f"speed_fraction must be in (0, 1], got {speed_fraction!r}")
-    if not (np.isfinite(dt) and dt > 0.0):
-        raise RobotError(f"dt must be a positive number of seconds, got {dt!r}")
+    _check_rate(speed_fraction, dt)
     q0 = _as_joint_vector(q0, "q0")
     q1 = _as_joint_vector(q1, "q1")
     qd0 = np.zeros(_DOF) if qd0 is None else _as_joint_vector(qd0, "qd0")
@@ -99,16 +117,8 @@ def plan_joint_trajectory(
     inp.max_acceleration = (ACCELERATION_LIMITS * frac).tolist()
     inp.max_jerk = (JERK_LIMITS * frac).tolist()
 
-    traj = Trajectory(_DOF)
-    result = Ruckig(_DOF).calculate(inp, traj)
-    if result not in (Result.Working, Result.Finished):
-        raise RobotError(f"ruckig could not plan the trajectory: {result.name}")
-
+    traj, times = _timed(inp, _DOF, dt, "trajectory")
     duration = float(traj.duration)
-    n = int(np.floor(duration / dt + 1e-9)) + 1
-    times = np.arange(n) * dt
-    if times[-1] < duration - 1e-12:
-        times = np.append(times, duration)
     q = np.empty((times.size, _DOF))
     qd = np.empty_like(q)
     qdd = np.empty_like(q)
@@ -139,10 +149,7 @@ def plan_path_trajectory(
     """
     from scipy.interpolate import CubicSpline
 
-    if not (isinstance(speed_fraction, int | float) and 0.0 < float(speed_fraction) <= 1.0):
-        raise RobotError(f"speed_fraction must be in (0, 1], got {speed_fraction!r}")
-    if not (np.isfinite(dt) and dt > 0.0):
-        raise RobotError(f"dt must be a positive number of seconds, got {dt!r}")
+    _check_rate(speed_fraction, dt)
     knots = np.asarray(path_q, dtype=float)
     if knots.ndim != 2 or knots.shape[1] != _DOF or knots.shape[0] < 2:
         raise RobotError(f"path_q must have shape (K >= 2, 7), got {np.shape(path_q)}")
@@ -177,15 +184,8 @@ def plan_path_trajectory(
     inp.max_velocity = [v_s]
     inp.max_acceleration = [a_s]
     inp.max_jerk = [0.8 * float(np.min(JERK_LIMITS * frac / slope))]
-    traj = Trajectory(1)
-    result = Ruckig(1).calculate(inp, traj)
-    if result not in (Result.Working, Result.Finished):
-        raise RobotError(f"ruckig could not plan the path: {result.name}")
+    traj, times = _timed(inp, 1, dt, "path")
     duration = float(traj.duration)
-    n = int(np.floor(duration / dt + 1e-9)) + 1
-    times = np.arange(n) * dt
-    if times[-1] < duration - 1e-12:
-        times = np.append(times, duration)
     sva = np.array([[v[0] for v in traj.at_time(float(t))] for t in times])  # (N, 3): s, ds/dt, d2s/dt2
     s = np.clip(sva[:, 0], 0.0, length)
     d1, d2 = spline(s, 1), spline(s, 2)

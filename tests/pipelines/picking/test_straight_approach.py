@@ -14,8 +14,7 @@ from robot.model import TCP_SITE
 def test_descent_and_lift_stay_on_the_vertical_line(yaw):
     rnd = Round(RoundConfig(scene="single", seed=3, critic="none", collision_check="observed"))
     try:
-        m, d = rnd.scene.model, rnd.scene.data
-        tcp = m.site(TCP_SITE).id
+        tcp = rnd.scene.model.site(TCP_SITE).id
         g = GraspPose(position=np.array([0.62, 0.15, 0.03]), yaw=yaw, width_m=0.05, quality=1.0)  # free table
         [(_, mo)] = list(rnd.executor.motions([g], rnd.arm.q(), collides=lambda *a: False))
         path = []
