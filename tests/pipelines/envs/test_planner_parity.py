@@ -9,8 +9,10 @@ from pipelines.batch.runner import planner_for
 from pipelines.envs import PickEnv, PlannerPolicy
 from pipelines.picking import RoundConfig
 
-ROUND = RoundConfig(scene="single", planner="ranet", seed=6, critic="none")  # seeds 6-8: a success, a miss, two misses
-ROUNDS = 3  # seed 8's second attempt passes over a candidate (it repeats the failed grasp) and misses again
+# seeds 0-8 hold misses and attempts that pass over a candidate (on a 2-core AMD EPYC: seed 5 misses once, seed 8
+# passes over one); nine rounds, so that other CPUs' physics (which differs in the last bits) still has both
+ROUND = RoundConfig(scene="single", planner="ranet", seed=0, critic="none")
+ROUNDS = 9
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +43,7 @@ def _play(env: PickEnv, policy: PlannerPolicy, seed: int) -> tuple[dict, list[di
 
 @pytest.mark.parametrize("action", ["pixel", "world"])
 def test_ranet_through_the_env_plays_evaluates_rounds(evaluated, action):
-    assert [e["seed"] for e in evaluated] == [6, 7, 8]
+    assert [e["seed"] for e in evaluated] == list(range(ROUNDS))
     assert sum(len(e["attempts"]) for e in evaluated) > sum(e["successes"] for e in evaluated) > 0
     assert any(a["candidates_tried"] > 1 for e in evaluated for a in e["attempts"])
     policy = PlannerPolicy(planner_for(ROUND), np.random.default_rng(0), action=action)  # evaluate's planner
