@@ -87,7 +87,7 @@ def test_optimizer_roundtrip(tmp_path):
 
 
 SHIPPED = sorted(str(p) for p in pathlib.Path(ck.DEFAULT_CHECKPOINT).parent.rglob("*.safetensors")
-                 if p.name != "critic.safetensors")  # the grasp critic is no network: tests/ranet/test_critic.py
+                 if not p.name.startswith("critic"))  # grasp critics are no networks: tests/ranet/test_critic.py
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: os.path.relpath(p, os.path.dirname(ck.DEFAULT_CHECKPOINT)))
