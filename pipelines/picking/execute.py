@@ -47,7 +47,7 @@ MOVED_M = 0.008  # [m] an object moved by more than this (in x, y) was pushed
 OFF_OBJECT_M = 0.015  # [m] a grasp centre this far (in x, y) from every surface point of every object is off-object
 PAD_REACH_M = 0.01  # [m] the pads reach this far below the TCP
 
-LINE_STEP_M = 0.01  # [m] knot spacing of the straight descent and lift (the tcp then stays within 0.1 mm of the line)
+LINE_STEP_M = 0.01  # [m] knot spacing of the straight descent and lift (planned tcp within 0.1 mm of the line)
 GRIPPER_PREOPEN_S = 0.5  # [s] at most, to open the gripper to the planned width before the approach
 HOLD_S = 0.3  # [s] held in the air before the grasp is judged
 
