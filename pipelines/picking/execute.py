@@ -196,6 +196,10 @@ class GraspExecutor:
         traj = plan_joint_trajectory(self.arm.q(), np.asarray(q_target), speed_fraction=self.speed_fraction,
                                      dt=self.scene.model.opt.timestep)
         t["plan"] += time.perf_counter() - t0
+        return self._run(traj, t)
+
+    def _run(self, traj, t: dict) -> bool:
+        """Execute a planned trajectory under the controller, accounting its sim and wall time."""
         t0 = time.perf_counter()
         res = self.arm.execute(traj, on_step=self._step)
         t["sim"] += time.perf_counter() - t0
@@ -215,10 +219,7 @@ class GraspExecutor:
         t0 = time.perf_counter()
         traj = plan_path_trajectory(knots, speed_fraction=self.speed_fraction, dt=self.scene.model.opt.timestep)
         t["plan"] += time.perf_counter() - t0
-        t0 = time.perf_counter()
-        res = self.arm.execute(traj, on_step=self._step)
-        t["sim"] += time.perf_counter() - t0
-        return bool(res.ok)
+        return self._run(traj, t)
 
     def gripper(self, fn, t: dict, *args):
         """Run a controller method that steps physics, accounting its sim and wall time."""
