@@ -38,6 +38,9 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--depth", default="perfect_depth", help=f"Jacquard depth file: {', '.join(DEPTH_FILES)}")
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     p.add_argument("--init", default=None, metavar="CRITIC", help="start from this critic's weights (fine-tuning)")
+    p.add_argument("--rgb", action="store_true",
+                   help="a new critic that also reads the colour image around the grasp (the edges between objects); "
+                   "with --init the critic's own kind is kept")
     return p
 
 
@@ -56,7 +59,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ensure_writable_dir(args.out)
     cfg = CriticTrainConfig(args.dataset, args.out, args.epochs, args.batch_size, args.lr,
                             val_fraction=args.val_fraction, patience=args.patience, seed=args.seed, depth=args.depth,
-                            threads=args.threads, init=args.init, test=args.test)
+                            threads=args.threads, init=args.init, test=args.test, rgb=args.rgb)
     metrics = train_critic(cfg, progress=lambda m: print(m, flush=True))
     print(f"best validation AUC {metrics['best_val_auc']:.3f} at epoch {metrics['best_epoch']}; run in {args.out}")
     if args.test:

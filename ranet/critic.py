@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -43,39 +43,87 @@ class CriticConfig:
     finger_px: float = 4.0  # the width of a finger footprint in the second channel [image px]
     channels: tuple[int, ...] = (16, 32, 64, 64)
     hidden: int = 128
+    rgb: bool = False  # three more channels: the colour image in the same window, less its mean (object edges)
 
     @property
     def px_per_sample(self) -> float:
         return self.span_px / self.crop_px
 
+    @property
+    def in_channels(self) -> int:
+        return 2 + (RGB_CHANNELS if self.rgb else 0)
 
-def grasp_crops(depth: np.ndarray, grasps: np.ndarray, cfg: CriticConfig = CriticConfig()) -> np.ndarray:
+
+RGB_CHANNELS = 3
+RGB_SCALE = 0.25  # colour channels: (rgb / 255 - the window's mean colour) / this
+
+
+def _window(u: float, v: float, a: float, cfg: CriticConfig) -> np.ndarray:
+    """The affine map (2 × 3) from the critic's window (x: the closing direction (cos a, -sin a), y: the jaw) to
+    the image, centred on (u, v)."""
+    S, s = cfg.crop_px, cfg.px_per_sample
+    c = (S - 1) / 2.0
+    dcu, dcv = math.cos(a), -math.sin(a)  # closing direction in the image
+    dju, djv = -dcv, dcu  # jaw direction
+    return np.array([[s * dcu, s * dju, u - c * s * (dcu + dju)],
+                     [s * dcv, s * djv, v - c * s * (dcv + djv)]], np.float64)
+
+
+def _warp(img: np.ndarray, m: np.ndarray, S: int) -> np.ndarray:
+    return cv2.warpAffine(img, m, (S, S), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                          borderMode=cv2.BORDER_REPLICATE)
+
+
+def grasp_crops(depth: np.ndarray, grasps: np.ndarray, cfg: CriticConfig = CriticConfig(),
+                rgb: np.ndarray | None = None) -> np.ndarray:
     """The critic's input for each grasp ``(u, v, angle, width_px)`` (rows of ``grasps``) on ``depth``
-    (H × W metres, holes filled): (N, 2, S, S) float32. Channel 0: depth minus the grasp's top, over
+    (H × W metres, holes filled): (N, C, S, S) float32. Channel 0: depth minus the grasp's top, over
     ``depth_scale_m``, clipped; the window's x axis is the closing direction (cos θ, -sin θ), its y axis the jaw.
-    Channel 1: 1 on the two finger footprints at ± width / 2 along x, 0 elsewhere."""
+    Channel 1: 1 on the two finger footprints at ± width / 2 along x, 0 elsewhere. With ``cfg.rgb``, channels
+    2-4: ``rgb`` (H × W × 3 uint8, needed then) in the same window, as :func:`rgb_crops` makes them."""
     depth = np.asarray(depth, np.float32)
     g = np.asarray(grasps, np.float64).reshape(-1, 4)
     if depth.ndim != 2:
         raise RanetError(f"depth must be H x W, got shape {depth.shape}")
     H, W = depth.shape
-    S, s = cfg.crop_px, cfg.px_per_sample
-    c = (S - 1) / 2.0
-    out = np.empty((len(g), 2, S, S), np.float32)
+    S = cfg.crop_px
+    out = np.empty((len(g), cfg.in_channels, S, S), np.float32)
     r = TOP_WINDOW_PX // 2
     for i, (u, v, a) in enumerate(g[:, :3]):
         ui = int(np.clip(round(u), 0, W - 1))
         vi = int(np.clip(round(v), 0, H - 1))
         top = float(depth[max(vi - r, 0):vi + r + 1, max(ui - r, 0):ui + r + 1].min())
-        dcu, dcv = math.cos(a), -math.sin(a)  # closing direction in the image
-        dju, djv = -dcv, dcu  # jaw direction
-        m = np.array([[s * dcu, s * dju, u - c * s * (dcu + dju)],
-                      [s * dcv, s * djv, v - c * s * (dcv + djv)]], np.float64)
-        crop = cv2.warpAffine(depth, m, (S, S), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                              borderMode=cv2.BORDER_REPLICATE)
+        crop = _warp(depth, _window(u, v, a, cfg), S)
         out[i, 0] = np.clip((crop - top) / cfg.depth_scale_m, -cfg.depth_clip, cfg.depth_clip)
     out[:, 1] = finger_channel(g[:, 3], cfg)
+    if cfg.rgb:
+        if rgb is None:
+            raise RanetError("this critic reads colour (its config has rgb): score it with the RGB image too")
+        if np.shape(rgb) != (H, W, 3):
+            raise RanetError(f"rgb must be {H} x {W} x 3 like the depth, got shape {np.shape(rgb)}")
+        out[:, 2:] = rgb_channels(rgb_crops(rgb, g, cfg))
     return out
+
+
+def rgb_crops(rgb: np.ndarray, grasps: np.ndarray, cfg: CriticConfig = CriticConfig()) -> np.ndarray:
+    """The colour image ``rgb`` (H × W × 3 uint8) in each grasp's window: (N, 3, S, S) uint8 (stored compactly
+    for training; :func:`rgb_channels` makes the network's channels of them)."""
+    g = np.asarray(grasps, np.float64).reshape(-1, 4)
+    img = np.ascontiguousarray(rgb, np.uint8)
+    out = np.empty((len(g), RGB_CHANNELS, cfg.crop_px, cfg.crop_px), np.uint8)
+    for i, (u, v, a) in enumerate(g[:, :3]):
+        out[i] = _warp(img, _window(u, v, a, cfg), cfg.crop_px).transpose(2, 0, 1)
+    return out
+
+
+def rgb_channels(crops):
+    """Colour windows (N, 3, S, S) uint8 (numpy or torch) → float32 channels: each window's colour less its mean
+    colour, over :data:`RGB_SCALE`: the edges between objects, not the lighting."""
+    if isinstance(crops, np.ndarray):
+        x = crops.astype(np.float32) / 255.0
+        return (x - x.mean(axis=(2, 3), keepdims=True)) / RGB_SCALE
+    x = crops.float() / 255.0
+    return (x - x.mean(dim=(2, 3), keepdim=True)) / RGB_SCALE
 
 
 def finger_channel(width_px: np.ndarray, cfg: CriticConfig = CriticConfig()) -> np.ndarray:
@@ -94,7 +142,8 @@ class GraspCritic(nn.Module):
     def __init__(self, cfg: CriticConfig = CriticConfig()):
         super().__init__()
         self.cfg = cfg
-        layers: list[nn.Module] = [nn.Conv2d(2, cfg.channels[0], 5, stride=2, padding=2), nn.ReLU(inplace=True)]
+        layers: list[nn.Module] = [nn.Conv2d(cfg.in_channels, cfg.channels[0], 5, stride=2, padding=2),
+                                   nn.ReLU(inplace=True)]
         cin = cfg.channels[0]
         for cout in cfg.channels[1:]:
             layers += [nn.Conv2d(cin, cout, 3, padding=1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True),
@@ -122,8 +171,23 @@ def save_critic(out_dir: str, model: GraspCritic, meta: dict) -> str:
     return path
 
 
+ENSEMBLE_SEP = ","  # --critic a,b: an ensemble of critics, their logits averaged
+
+
+def critic_members(spec: str) -> list[str]:
+    """The critics of ``spec``: one folder or ``.safetensors``, or several joined by commas (an ensemble)."""
+    parts = [p.strip() for p in str(spec).split(ENSEMBLE_SEP)]
+    if not all(parts):
+        raise RanetError(f"critic {spec!r}: an empty name in the list (give paths joined by '{ENSEMBLE_SEP}')")
+    return parts
+
+
 def critic_paths(path: str) -> tuple[str, str]:
-    """(weights, config) of a critic given as its folder or its ``.safetensors``; RanetError when missing."""
+    """(weights, config) of a critic given as its folder or its ``.safetensors``; RanetError when missing.
+    For an ensemble (comma-separated) every member is checked and the first one's are returned."""
+    members = critic_members(path)
+    if len(members) > 1:
+        return [critic_paths(m) for m in members][0]
     if os.path.isdir(path):
         weights = os.path.join(path, "critic.safetensors")
     else:
@@ -137,12 +201,45 @@ def critic_paths(path: str) -> tuple[str, str]:
 
 
 def critic_sha256(path: str) -> str:
-    """sha256 (hex) of a critic's weights file: what ties a result to the exact critic that ordered its grasps."""
+    """sha256 (hex) of a critic's weights file: what ties a result to the exact critic that ordered its grasps;
+    an ensemble's are its members', joined by commas in their order."""
     import hashlib
 
+    members = critic_members(path)
+    if len(members) > 1:
+        return ENSEMBLE_SEP.join(critic_sha256(m) for m in members)
     weights, _ = critic_paths(path)
     with open(weights, "rb") as f:
         return hashlib.sha256(f.read()).hexdigest()
+
+
+def critic_config(path: str) -> CriticConfig:
+    """The config saved beside one critic's weights (RanetError when missing or bad)."""
+    _, cfg_path = critic_paths(path)
+    try:
+        with open(cfg_path) as f:
+            raw = json.load(f)["critic"]
+        return CriticConfig(**{**raw, "channels": tuple(raw["channels"])})
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise RanetError(f"bad critic config {cfg_path}: {exc}") from None
+
+
+def _geometry(cfg: CriticConfig) -> dict:
+    """What an ensemble's members must share: everything of the crop (the network's size may differ)."""
+    return {k: v for k, v in asdict(cfg).items() if k not in ("channels", "hidden")}
+
+
+def _check_geometries(cfgs: list[CriticConfig]) -> None:
+    for other in cfgs[1:]:
+        if _geometry(other) != _geometry(cfgs[0]):
+            raise RanetError("the critics of an ensemble must share their crop geometry: "
+                             f"{_geometry(cfgs[0])} vs {_geometry(other)}")
+
+
+def check_critic(spec: str) -> None:
+    """RanetError unless every critic of ``spec`` (one, or an ensemble) exists, has a good config, and the members
+    share their crop geometry; reads the configs only (cheap: for checking flags)."""
+    _check_geometries([critic_config(m) for m in critic_members(spec)])
 
 
 def load_critic(path: str) -> GraspCritic:
@@ -150,14 +247,8 @@ def load_critic(path: str) -> GraspCritic:
     from safetensors import SafetensorError
     from safetensors.torch import load_file
 
-    weights, cfg_path = critic_paths(path)
-    try:
-        with open(cfg_path) as f:
-            raw = json.load(f)["critic"]
-        cfg = CriticConfig(**{**raw, "channels": tuple(raw["channels"])})
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise RanetError(f"bad critic config {cfg_path}: {exc}") from None
-    model = GraspCritic(cfg)
+    weights, _ = critic_paths(path)
+    model = GraspCritic(critic_config(path))
     try:
         model.load_state_dict(load_file(weights))
     except (SafetensorError, RuntimeError, OSError) as exc:
@@ -170,46 +261,59 @@ class Critic:
 
     ``mirrors=True`` (the default) averages the logit over the crop and its three mirror images (along the
     closing direction, the jaw, both: the same grasp, as training augments it); on the held-out families' trials
-    that ranks a little better (AUC 0.869 → 0.874 for a mid-training critic) at four times the (small) cost."""
+    that ranks a little better (AUC 0.869 → 0.874 for a mid-training critic) at four times the (small) cost.
+
+    ``path_or_model`` may name several critics joined by commas, or be a list of models: an ensemble, whose logits
+    are averaged. Its members must share one geometry (:class:`CriticConfig`), so that one crop serves them all."""
 
     def __init__(self, path_or_model, mirrors: bool = True):
-        self.model = load_critic(path_or_model) if isinstance(path_or_model, (str, os.PathLike)) else path_or_model
-        self.model.eval()
+        if isinstance(path_or_model, (str, os.PathLike)):
+            models = [load_critic(p) for p in critic_members(os.fspath(path_or_model))]
+        elif isinstance(path_or_model, (list, tuple)):
+            models = list(path_or_model)
+        else:
+            models = [path_or_model]
+        if not models:
+            raise RanetError("a critic ensemble needs at least one member")
+        _check_geometries([m.cfg for m in models])
+        self.models = [m.eval() for m in models]
+        self.model = self.models[0]
         self.cfg = self.model.cfg
         self.mirrors = mirrors
 
     @torch.inference_mode()
-    def score(self, depth: np.ndarray, grasps) -> np.ndarray:
+    def score(self, depth: np.ndarray, grasps, rgb: np.ndarray | None = None) -> np.ndarray:
+        """P(success) of each grasp; ``rgb`` (H × W × 3 uint8) is needed by a critic that reads colour."""
         g = np.asarray(grasps, np.float64).reshape(-1, 4)
         if not len(g):
             return np.zeros(0)
-        return self.probabilities(torch.from_numpy(grasp_crops(depth, g, self.cfg)))
+        return self.probabilities(torch.from_numpy(grasp_crops(depth, g, self.cfg, rgb)))
 
     @torch.inference_mode()
     def probabilities(self, crops: torch.Tensor) -> np.ndarray:
         """P(success) of crops (N, 2, S, S) as :func:`grasp_crops` makes them."""
-        self.model.eval()
-        if not self.mirrors:
-            return torch.sigmoid(self.model(crops)).double().numpy()
         n = len(crops)
-        four = torch.cat([crops, crops.flip(3), crops.flip(2), crops.flip((2, 3))])
-        logit = self.model(four).reshape(4, n).mean(0)
+        x = torch.cat([crops, crops.flip(3), crops.flip(2), crops.flip((2, 3))]) if self.mirrors else crops
+        logit = torch.stack([m.eval()(x).reshape(-1, n).mean(0) for m in self.models]).mean(0)
         return torch.sigmoid(logit).double().numpy()
 
 
 @dataclass
 class TrialSet:
-    """Trialled grasps of a dataset: image index, (u, v, angle, width_px), held or not, and the images."""
+    """Trialled grasps of a dataset: image index, (u, v, angle, width_px), held or not, and the images (the
+    colour images only where they were added: a colour critic's training)."""
 
     depths: list[np.ndarray] = field(default_factory=list)
     names: list[str] = field(default_factory=list)
     image: list[int] = field(default_factory=list)
     grasps: list[tuple[float, float, float, float]] = field(default_factory=list)
     held: list[bool] = field(default_factory=list)
+    rgbs: list[np.ndarray | None] = field(default_factory=list)
 
-    def add(self, name: str, depth: np.ndarray, positives, negatives) -> None:
+    def add(self, name: str, depth: np.ndarray, positives, negatives, rgb: np.ndarray | None = None) -> None:
         k = len(self.depths)
         self.depths.append(np.asarray(depth, np.float32))
+        self.rgbs.append(None if rgb is None else np.asarray(rgb, np.uint8))
         self.names.append(name)
         for gs, ok in ((positives, True), (negatives, False)):
             for g in gs:
@@ -219,29 +323,43 @@ class TrialSet:
 
     def depth_crops(self, cfg: CriticConfig, rows: np.ndarray | None = None) -> np.ndarray:
         """Channel 0 of the crops of ``rows`` (default: all) as float16 (N, S, S), image by image."""
+        depth_only = replace(cfg, rgb=False)
+        return self._by_image(lambda k, g: grasp_crops(self.depths[k], g, depth_only)[:, 0], rows,
+                              (cfg.crop_px, cfg.crop_px), np.float16)
+
+    def rgb_crops(self, cfg: CriticConfig, rows: np.ndarray | None = None) -> np.ndarray:
+        """The colour windows of ``rows`` (default: all) as uint8 (N, 3, S, S); RanetError if an image has no
+        colour."""
+        def one(k, g):
+            if self.rgbs[k] is None:
+                raise RanetError(f"image {self.names[k]} was added without its colour image (a colour critic needs it)")
+            return rgb_crops(self.rgbs[k], g, cfg)
+
+        return self._by_image(one, rows, (RGB_CHANNELS, cfg.crop_px, cfg.crop_px), np.uint8)
+
+    def _by_image(self, fn, rows, shape, dtype) -> np.ndarray:
+        """``fn(image index, its grasps)`` for the grasps of ``rows`` grouped by image, back in ``rows``' order."""
         image = np.asarray(self.image)
         grasps = np.asarray(self.grasps, np.float64).reshape(-1, 4)
         rows = np.arange(len(image)) if rows is None else np.asarray(rows)
-        out = np.empty((len(rows), cfg.crop_px, cfg.crop_px), np.float16)
+        out = np.empty((len(rows), *shape), dtype)
         order = np.argsort(image[rows], kind="stable")
         sorted_rows = rows[order]
         bounds = np.flatnonzero(np.diff(image[sorted_rows])) + 1
         for chunk, idx in zip(np.split(sorted_rows, bounds), np.split(order, bounds), strict=True):
             if len(chunk):
-                out[idx] = grasp_crops(self.depths[image[chunk[0]]], grasps[chunk], cfg)[:, 0]
+                out[idx] = fn(image[chunk[0]], grasps[chunk])
         return out
 
 
-def rerank(critic: Critic, depth: np.ndarray, grasps, angle_steps: int = 12) -> list:
+def rerank(critic: Critic, depth: np.ndarray, grasps, angle_steps: int = 12, rgb: np.ndarray | None = None) -> list:
     """The critic's order of ``grasps`` (:class:`ranet.grasp.Grasp2D`, e.g. the network's peaks), each also at
     every π / ``angle_steps`` turn about its centre: best first, ``quality`` = the critic's P(success)."""
-    from dataclasses import replace
-
     from ranet.grasp import wrap_angle
 
     cands = [replace(g, angle=wrap_angle(g.angle + k * math.pi / angle_steps)) for g in grasps
              for k in range(angle_steps)]
     if not cands:
         return []
-    p = critic.score(depth, [(g.center[0], g.center[1], g.angle, g.width_px) for g in cands])
+    p = critic.score(depth, [(g.center[0], g.center[1], g.angle, g.width_px) for g in cands], rgb)
     return [replace(cands[i], quality=float(p[i])) for i in np.argsort(-p, kind="stable")]

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from ranet.critic import CriticConfig, GraspCritic, TrialSet, finger_channel, load_critic, save_critic
+from ranet.critic import CriticConfig, GraspCritic, TrialSet, finger_channel, load_critic, rgb_channels, save_critic
 from ranet.data import open_dataset, split_entries
 from ranet.errors import RanetError
 from ranet.provenance import provenance
@@ -42,29 +42,30 @@ class CriticTrainConfig:
     threads: int | None = None
     init: str | None = None  # start from this critic's weights (fine-tuning on new trials)
     test: Sequence[str] = ()  # datasets scored with the kept epoch (never used to choose it)
+    rgb: bool = False  # a new critic reads the colour image too (CriticConfig.rgb); fine-tuning keeps init's
 
 
 def load_trials(roots: Sequence[str], depth: str = "perfect_depth", entries_filter=None,
-                progress: Callable[[str], None] | None = None) -> TrialSet:
+                progress: Callable[[str], None] | None = None, rgb: bool = False) -> TrialSet:
     """Every labelled grasp (held and failed) of the Jacquard datasets ``roots`` as a :class:`TrialSet`;
-    ``entries_filter(entries) -> entries`` picks the images (default: all)."""
+    ``entries_filter(entries) -> entries`` picks the images (default: all); ``rgb``: keep the colour images."""
     trials = TrialSet()
     for root in roots:
         ds = open_dataset(root, "jacquard", depth)
         entries = entries_filter(ds.entries) if entries_filter else ds.entries
         for k, e in enumerate(entries):
             s = ds.load(e)
-            trials.add(os.path.join(root, e.name), s.depth, s.grasps, s.negatives)
+            trials.add(os.path.join(root, e.name), s.depth, s.grasps, s.negatives, s.rgb if rgb else None)
             if progress and (k + 1) % 500 == 0:
                 progress(f"read {k + 1}/{len(entries)} images of {root}")
     return trials
 
 
 def split_trials(roots: Sequence[str], val_fraction: float, seed: int, depth: str = "perfect_depth",
-                 progress=None) -> tuple[TrialSet, TrialSet]:
+                 progress=None, rgb: bool = False) -> tuple[TrialSet, TrialSet]:
     """(train, validation) trial sets, object-wise within each dataset (:func:`ranet.data.split_entries`)."""
     sides = tuple(load_trials(roots, depth, lambda entries, k=k: split_entries(entries, "object", seed,
-                                                                                 val_fraction)[k])
+                                                                                 val_fraction)[k], rgb=rgb)
                   for k in (0, 1))
     if progress:
         progress(f"{', '.join(roots)}: {len(sides[0].depths)} training images, {len(sides[1].depths)} validation "
@@ -79,6 +80,7 @@ class _Examples:
         if not trials.held:
             raise RanetError("no labelled grasps: the dataset has no _grasps.txt / _negatives.txt rows")
         self.depth = torch.from_numpy(trials.depth_crops(cfg))
+        self.rgb = torch.from_numpy(trials.rgb_crops(cfg)) if cfg.rgb else None
         self.width = np.asarray(trials.grasps, np.float64)[:, 3]
         self.held = torch.tensor(trials.held, dtype=torch.float32)
         self.cfg = cfg
@@ -90,6 +92,8 @@ class _Examples:
         d = self.depth[torch.from_numpy(rows)].float()
         f = torch.from_numpy(finger_channel(self.width[rows], self.cfg))
         x = torch.stack([d, f], dim=1)
+        if self.rgb is not None:
+            x = torch.cat([x, rgb_channels(self.rgb[torch.from_numpy(rows)])], dim=1)
         if rng is not None:  # mirror along the closing direction (x) and along the jaw (y), each half the time
             for dim in (3, 2):
                 flip = torch.from_numpy(rng.random(len(rows)) < 0.5)
@@ -98,11 +102,12 @@ class _Examples:
 
 
 @torch.inference_mode()
-def predict(model: nn.Module, ex: _Examples, batch_size: int = 1024, mirrors: bool = False) -> np.ndarray:
-    """P(success) of every example (``mirrors``: averaged over the mirror images, as :class:`Critic` scores)."""
+def predict(model, ex: _Examples, batch_size: int = 1024, mirrors: bool = False) -> np.ndarray:
+    """P(success) of every example (``mirrors``: averaged over the mirror images, as :class:`Critic` scores);
+    ``model`` is a critic network or a :class:`Critic` (an ensemble too), whose own ``mirrors`` then count."""
     from ranet.critic import Critic
 
-    c = Critic(model, mirrors=mirrors)
+    c = model if isinstance(model, Critic) else Critic(model, mirrors=mirrors)
     out = [c.probabilities(ex.batch(np.arange(i, min(i + batch_size, len(ex)))))
            for i in range(0, len(ex), batch_size)]
     return np.concatenate(out) if out else np.zeros(0)
@@ -140,9 +145,9 @@ def train_critic(cfg: CriticTrainConfig, progress: Callable[[str], None] = print
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     start = load_critic(cfg.init) if cfg.init is not None else None  # a bad one fails before the data is read
-    ccfg = start.cfg if start is not None else CriticConfig()
+    ccfg = start.cfg if start is not None else CriticConfig(rgb=cfg.rgb)
     t0 = time.time()
-    train_set, val_set = split_trials(cfg.datasets, cfg.val_fraction, cfg.seed, cfg.depth, progress)
+    train_set, val_set = split_trials(cfg.datasets, cfg.val_fraction, cfg.seed, cfg.depth, progress, ccfg.rgb)
     tr, va = _Examples(train_set, ccfg), _Examples(val_set, ccfg)
     del train_set, val_set  # the crops are all training needs: let the depth images go
     progress(f"{len(tr)} training grasps ({int(tr.held.sum())} held), {len(va)} validation grasps "
@@ -208,8 +213,8 @@ def score_datasets(critic, roots: Sequence[str], depth: str = "perfect_depth") -
     from ranet.critic import Critic
 
     c = critic if isinstance(critic, Critic) else Critic(critic)
-    ex = _Examples(load_trials(roots, depth), c.cfg)
-    p = predict(c.model, ex, mirrors=c.mirrors)
+    ex = _Examples(load_trials(roots, depth, rgb=c.cfg.rgb), c.cfg)
+    p = predict(c, ex)
     y = ex.held.numpy() > 0.5
     return {"datasets": list(roots), "grasps": len(ex), "held": int(y.sum()), "auc": rank_auc(p, y),
             "mean_p_held": float(p[y].mean()) if y.any() else None,

@@ -54,9 +54,11 @@ def planner_for(cfg: RoundConfig):
     is built anew)."""
     if ":" in cfg.planner:
         return None
+    from ranet.critic import critic_members
+
     critic = cfg.resolved_critic()
     key = (cfg.planner, cfg.checkpoint, _checkpoint_stamp(cfg.checkpoint), cfg.runtime, critic,
-           _checkpoint_stamp(critic))
+           critic and tuple(_checkpoint_stamp(p) for p in critic_members(critic)))
     if key not in _PLANNERS:
         _PLANNERS.clear()  # one network at a time in memory
         _PLANNERS[key] = make_planner(cfg.planner, cfg.checkpoint, cfg)

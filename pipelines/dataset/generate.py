@@ -102,9 +102,9 @@ class DatasetConfig:
         if self.critic is not None:
             if self.checkpoint is None:
                 raise DatasetError("--critic orders the network's candidates: it needs --checkpoint")
-            from ranet.critic import load_critic
+            from ranet.critic import Critic
 
-            load_critic(self.critic)  # a missing or corrupt one fails here (RanetError), before the first scene
+            Critic(self.critic)  # a missing or corrupt critic (or ensemble) fails here, before the first scene
 
 
     @property

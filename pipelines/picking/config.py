@@ -41,8 +41,9 @@ class RoundConfig:
         "RANET checkpoint (run folder or model.safetensors; default: the shipped one)"))
     critic: str | None = field(default=None, metadata=flag(
         "grasp critic (folder or critic.safetensors, python -m pipelines.train_critic): the ranet planners try "
-        "their candidates in the order of its P(success) instead of the network's quality; default: the shipped "
-        "one (ranet/weights/critic.safetensors) for ranet and ranet-raw; none: the network's own order"))
+        "their candidates in the order of its P(success) instead of the network's quality; several joined by "
+        "commas: an ensemble, its logits averaged; default: the shipped one (ranet/weights/critic.safetensors) for "
+        "ranet and ranet-raw; none: the network's own order"))
     depth_noise: str = field(default="none", metadata=flag(
         "sensor noise on the depth the planner sees (gaussian: sigma 2 mm; stereo: the dataset's stereo-like depth)",
         choices=lambda: DEPTH_NOISE))
@@ -85,10 +86,10 @@ class RoundConfig:
             if self.planner not in CRITIC_PLANNERS:
                 raise PickingError(f"--critic re-orders the network's candidates: it needs --planner "
                                    f"{' or '.join(CRITIC_PLANNERS)}, not {self.planner!r}")
-            from ranet.critic import critic_paths
+            from ranet.critic import check_critic
 
             try:
-                critic_paths(self.critic)
+                check_critic(self.critic)
             except RanetError as exc:
                 raise PickingError(str(exc)) from None
         if self.depth_noise not in DEPTH_NOISE:

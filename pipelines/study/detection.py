@@ -11,7 +11,7 @@ import numpy as np
 from pipelines.common.files import ensure_writable_dir, relative_path, require_file, write_json_atomic
 from pipelines.study.errors import StudyError
 from ranet.checkpoint import checkpoint_sha256
-from ranet.critic import Critic, critic_paths, critic_sha256, rerank
+from ranet.critic import Critic, check_critic, critic_sha256, rerank
 from ranet.data import DEPTH_FILES, FORMATS, SPLITS, open_dataset, read_depth, read_rgb, split_entries
 from ranet.detector import PRECISIONS, GraspDetector
 from ranet.grasp import grasp_match
@@ -48,7 +48,7 @@ class DetectConfig:
         if self.runtime is not None:
             check_runtime(self.runtime)
         if self.critic is not None:
-            critic_paths(self.critic)  # a missing critic is named before any image is scored
+            check_critic(self.critic)  # a missing critic is named before any image is scored
         if (self.dataset is None) == (self.rgb is None and self.depth_image is None):
             raise StudyError("give either --dataset DIR (with --json) or --rgb/--depth (with --out)")
 
@@ -70,7 +70,8 @@ def score(cfg: DetectConfig) -> dict:
         if critic is None:
             found = detector.grasps_in_image(maps, max_grasps=1)
         else:
-            found = rerank(critic, s.depth, detector.grasps_in_image(maps, max_grasps=cfg.critic_peaks))
+            found = rerank(critic, s.depth, detector.grasps_in_image(maps, max_grasps=cfg.critic_peaks),
+                           rgb=s.rgb)
         ok = bool(found) and grasp_match(found[0], s.grasps)
         correct += ok
         per_image.append({"name": s.name, "correct": bool(ok), "families": list(e.families)})
@@ -79,7 +80,8 @@ def score(cfg: DetectConfig) -> dict:
                 scores.append(_quality_at(maps, g.center))
                 held.append(label)
             if critic is not None and grasps:
-                critic_scores += critic.score(s.depth, [(*g.center, g.angle, g.width_px) for g in grasps]).tolist()
+                critic_scores += critic.score(s.depth, [(*g.center, g.angle, g.width_px) for g in grasps],
+                                              s.rgb).tolist()
     n_pos = int(sum(held))
     extra = {} if critic is None else {"critic": relative_path(cfg.critic), "critic_sha256": critic_sha256(cfg.critic),
                                        "critic_auc": rank_auc(critic_scores, held), "critic_peaks": cfg.critic_peaks}

@@ -89,3 +89,33 @@ def test_mining_with_a_critic_trials_the_critics_top_candidates(trials, tmp_path
         DatasetConfig(out=str(tmp_path / "x"), critic=str(critic))
     with pytest.raises(RanetError, match="does not exist"):
         DatasetConfig(out=str(tmp_path / "x"), checkpoint=DEFAULT_CHECKPOINT, critic=str(tmp_path / "nowhere"))
+
+
+def test_a_colour_critic_trains_scores_and_orders_a_round_and_an_ensemble_orders_one_too(trials, tmp_path, capsys):
+    from pipelines import pick
+    from pipelines._cli import run_cli
+    from pipelines.picking import RoundConfig, run_round
+    from ranet.critic import Critic
+
+    out = tmp_path / "rgb"
+    assert main(["--dataset", trials, "--out", str(out), "--epochs", "1", "--batch-size", "16",
+                 "--val-fraction", "0.3", "--rgb", "--threads", "1"]) == 0
+    c = Critic(str(out))
+    assert c.cfg.rgb and c.model.features[0].in_channels == 5
+    assert json.loads((out / "critic.json").read_text())["critic"]["rgb"] is True
+    capsys.readouterr()
+    assert main(["--score", str(out), "--dataset", trials]) == 0
+    assert 0 <= json.loads(capsys.readouterr().out)["auc"] <= 1
+    a = run_round(RoundConfig(scene="single", planner="ranet", seed=777, critic=str(out))).attempts[0]
+    assert a.grasp is not None and 0 < a.grasp.quality < 1  # the round gave it the frame's colour image
+    depth = tmp_path / "depth"
+    main(["--dataset", trials, "--out", str(depth), "--epochs", "1", "--batch-size", "16", "--val-fraction", "0.3"])
+    one = run_round(RoundConfig(scene="single", planner="ranet", seed=777, critic=str(depth))).attempts[0]
+    two = run_round(RoundConfig(scene="single", planner="ranet", seed=777, critic=f"{depth},{depth}")).attempts[0]
+    assert two.grasp.quality == pytest.approx(one.grasp.quality)  # an ensemble of one critic twice is that critic
+    capsys.readouterr()
+    assert run_cli(pick.main, ["--scene", "single", "--critic", f"{depth},{tmp_path / 'nowhere'}"]) == 2
+    err = capsys.readouterr().err
+    assert "nowhere" in err and "does not exist" in err and err.count("\n") == 1
+    assert run_cli(pick.main, ["--scene", "single", "--critic", f"{depth},{out}"]) == 2
+    assert "crop geometry" in capsys.readouterr().err

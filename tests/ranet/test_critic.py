@@ -107,3 +107,55 @@ def test_the_shipped_critic_loads_and_prefers_closing_across_a_bar_to_closing_al
     c = Critic(DEFAULT_CRITIC)
     across, along = c.score(_bar_scene(), [(64, 64, 0.0, 22.0), (64, 64, math.pi / 2, 22.0)])
     assert 0 <= along < across <= 1
+
+
+def test_an_ensemble_averages_its_members_logits_and_names_every_member(tmp_path):
+    from ranet.critic import critic_sha256
+
+    torch.manual_seed(3)
+    a = GraspCritic(CriticConfig(channels=(8, 8, 8), hidden=8)).eval()
+    b = GraspCritic(CriticConfig(channels=(8, 16, 16), hidden=16)).eval()  # another size, the same crop
+    pa, pb = save_critic(str(tmp_path / "a"), a, {}), save_critic(str(tmp_path / "b"), b, {})
+    d = _bar_scene()
+    g = [(64, 64, 0.2, 20.0), (30, 40, -0.7, 28.0), (64, 64, math.pi / 2, 22.0)]
+    x = torch.from_numpy(grasp_crops(d, g))
+    with torch.no_grad():
+        mean_logit = 0.5 * (a(x) + b(x))
+    for ens in (Critic(f"{pa},{pb}", mirrors=False), Critic([a, b], mirrors=False)):
+        np.testing.assert_allclose(ens.score(d, g), torch.sigmoid(mean_logit).numpy(), rtol=1e-5)
+    assert not np.allclose(Critic(pa, mirrors=False).score(d, g), Critic(f"{pa},{pb}", mirrors=False).score(d, g))
+    assert critic_sha256(f"{pa},{pb}") == f"{critic_sha256(pa)},{critic_sha256(pb)}"
+    with pytest.raises(RanetError, match="does not exist"):
+        Critic(f"{pa},{tmp_path / 'missing'}")
+    with pytest.raises(RanetError, match="empty name"):
+        Critic(f"{pa},")
+    other = save_critic(str(tmp_path / "c"), GraspCritic(CriticConfig(crop_px=32, channels=(8, 8), hidden=8)), {})
+    with pytest.raises(RanetError, match="crop geometry"):
+        Critic(f"{pa},{other}")
+
+
+def test_a_colour_critic_sees_the_edge_between_two_touching_objects_of_one_height():
+    from ranet.critic import rgb_crops
+
+    d = np.full((128, 128), 0.65, np.float32)  # two boxes side by side, one top: no edge in the depth
+    rgb = np.zeros((128, 128, 3), np.uint8)
+    rgb[:, :64] = (200, 40, 40)
+    rgb[:, 64:] = (40, 40, 200)
+    cfg = CriticConfig(rgb=True)
+    g = [(64, 64, 0.0, 20.0), (64, 64, math.pi / 2, 20.0)]
+    across, along = grasp_crops(d, g, cfg, rgb)
+    assert across.shape == (5, 48, 48) and np.allclose(across[0], 0.0)
+    assert np.array_equal(across[:2], grasp_crops(d, g, CriticConfig())[0])  # the depth channels are as before
+    # each window's mean colour is taken out: what is left is which side of the edge a sample lies on
+    np.testing.assert_allclose(across[2:].mean(axis=(1, 2)), 0.0, atol=1e-6)
+    red = across[2]
+    assert red[:, :20].mean() > 0.5 and red[:, -20:].mean() < -0.5  # closing across: the edge runs along y
+    red = along[2]
+    assert abs(red[:, :20].mean() - red[:, -20:].mean()) < 0.1  # turned by 90 degrees: along y instead
+    assert abs(red[:20].mean() - red[-20:].mean()) > 1.0
+    assert rgb_crops(rgb, g, cfg).dtype == np.uint8
+    with pytest.raises(RanetError, match="colour"):
+        grasp_crops(d, g, cfg)
+    with pytest.raises(RanetError, match="128 x 128 x 3"):
+        grasp_crops(d, g, cfg, rgb[:64])
+

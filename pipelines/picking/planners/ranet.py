@@ -85,16 +85,18 @@ class RanetPlanner:
         out = self.world_grasps(frame, depth, cands)
         below = len(cands) - len(out)
         if self.critic is not None:
-            out = self.ranked_by_critic(depth, out)
+            out = self.ranked_by_critic(depth, out, frame.rgb)
         return PlanResult(out, f, {"below table": below} if below else {})
 
-    def ranked_by_critic(self, depth: np.ndarray, grasps: list[GraspPose]) -> list[GraspPose]:
+    def ranked_by_critic(self, depth: np.ndarray, grasps: list[GraspPose],
+                         rgb: np.ndarray | None = None) -> list[GraspPose]:
         """``grasps`` best first by the critic's P(success), which becomes their quality (the network's is kept
-        as ``image["network_quality"]``); ties keep the network's order."""
+        as ``image["network_quality"]``); ties keep the network's order. ``rgb``: the frame's colour image, which
+        a colour critic reads."""
         if not grasps:
             return grasps
         p = self.critic.score(depth, [(g.image["u"], g.image["v"], g.image["angle"], g.image["width_px"])
-                                      for g in grasps])
+                                      for g in grasps], rgb)
         order = np.argsort(-p, kind="stable")
         return [replace(grasps[i], quality=float(p[i]), image={**grasps[i].image, "network_quality": grasps[i].quality})
                 for i in order]
