@@ -39,8 +39,8 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     p.add_argument("--init", default=None, metavar="CRITIC", help="start from this critic's weights (fine-tuning)")
     p.add_argument("--rgb", action="store_true",
-                   help="a new critic that also reads the colour image around the grasp (the edges between objects); "
-                   "with --init the critic's own kind is kept")
+                   help="a critic that also reads the colour image around the grasp (the edges between objects); with "
+                   "--init of a depth-only critic, that one gains the colour inputs (their weights zero at the start)")
     return p
 
 

@@ -14,7 +14,7 @@ import math
 import os
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 import torch
@@ -42,7 +42,8 @@ class CriticTrainConfig:
     threads: int | None = None
     init: str | None = None  # start from this critic's weights (fine-tuning on new trials)
     test: Sequence[str] = ()  # datasets scored with the kept epoch (never used to choose it)
-    rgb: bool = False  # a new critic reads the colour image too (CriticConfig.rgb); fine-tuning keeps init's
+    rgb: bool = False  # the critic reads the colour image too (CriticConfig.rgb); with a depth-only init, that one
+    # gains the colour channels, their weights zero at the start (so it starts as the init scores)
 
 
 def load_trials(roots: Sequence[str], depth: str = "perfect_depth", entries_filter=None,
@@ -113,6 +114,20 @@ def predict(model, ex: _Examples, batch_size: int = 1024, mirrors: bool = False)
     return np.concatenate(out) if out else np.zeros(0)
 
 
+def with_colour_inputs(state: dict, model: GraspCritic) -> dict:
+    """A depth-only critic's weights for ``model``, the same critic with colour inputs: the first layer's weights
+    of the colour channels are zero, everything else is copied, so the two score every grasp alike."""
+    state = dict(state)
+    key = "features.0.weight"
+    w = model.state_dict()[key].clone()
+    if w.shape[1] <= state[key].shape[1]:
+        raise RanetError(f"the critic to extend already has {state[key].shape[1]} input channels")
+    w.zero_()
+    w[:, :state[key].shape[1]] = state[key]
+    state[key] = w
+    return state
+
+
 def _plot(history: list[dict], path: str) -> None:
     import matplotlib
 
@@ -145,7 +160,7 @@ def train_critic(cfg: CriticTrainConfig, progress: Callable[[str], None] = print
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     start = load_critic(cfg.init) if cfg.init is not None else None  # a bad one fails before the data is read
-    ccfg = start.cfg if start is not None else CriticConfig(rgb=cfg.rgb)
+    ccfg = CriticConfig(rgb=cfg.rgb) if start is None else replace(start.cfg, rgb=start.cfg.rgb or cfg.rgb)
     t0 = time.time()
     train_set, val_set = split_trials(cfg.datasets, cfg.val_fraction, cfg.seed, cfg.depth, progress, ccfg.rgb)
     tr, va = _Examples(train_set, ccfg), _Examples(val_set, ccfg)
@@ -154,7 +169,8 @@ def train_critic(cfg: CriticTrainConfig, progress: Callable[[str], None] = print
              f"({int(va.held.sum())} held); crops in {time.time() - t0:.0f} s")
     model = GraspCritic(ccfg)
     if start is not None:
-        model.load_state_dict(start.state_dict())
+        model.load_state_dict(with_colour_inputs(start.state_dict(), model) if ccfg.rgb and not start.cfg.rgb
+                              else start.state_dict())
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps = cfg.epochs * math.ceil(len(tr) / cfg.batch_size)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, cfg.lr, total_steps=steps, pct_start=0.1)

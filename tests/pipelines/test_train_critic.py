@@ -119,3 +119,29 @@ def test_a_colour_critic_trains_scores_and_orders_a_round_and_an_ensemble_orders
     assert "nowhere" in err and "does not exist" in err and err.count("\n") == 1
     assert run_cli(pick.main, ["--scene", "single", "--critic", f"{depth},{out}"]) == 2
     assert "crop geometry" in capsys.readouterr().err
+
+
+def test_a_depth_critic_gains_colour_inputs_and_starts_by_scoring_as_it_did(trials, tmp_path):
+    import numpy as np
+    from safetensors.torch import load_file
+
+    from ranet.critic import Critic, CriticConfig, GraspCritic, load_critic
+    from ranet.critic_train import load_trials, with_colour_inputs
+
+    depth, colour = tmp_path / "depth", tmp_path / "colour"
+    main(["--dataset", trials, "--out", str(depth), "--epochs", "1", "--batch-size", "16", "--val-fraction", "0.3"])
+    a = load_critic(str(depth))
+    wide = GraspCritic(CriticConfig(rgb=True)).eval()
+    wide.load_state_dict(with_colour_inputs(a.state_dict(), wide))
+    t = load_trials([trials], rgb=True)
+    k = t.image[0]
+    g = [gr for gr, i in zip(t.grasps, t.image, strict=True) if i == k]
+    np.testing.assert_allclose(Critic(wide).score(t.depths[k], g, t.rgbs[k]), Critic(a).score(t.depths[k], g),
+                               rtol=1e-5)
+    # the command does the same: with a zero learning rate the depth weights stay and the colour ones stay zero
+    assert main(["--dataset", trials, "--out", str(colour), "--epochs", "1", "--batch-size", "16", "--lr", "0",
+                 "--val-fraction", "0.3", "--init", str(depth), "--rgb"]) == 0
+    assert Critic(str(colour)).cfg.rgb
+    w0, w1 = load_file(str(depth / "critic.safetensors")), load_file(str(colour / "critic.safetensors"))
+    first = w1["features.0.weight"]
+    assert first.shape[1] == 5 and first[:, :2].equal(w0["features.0.weight"]) and not first[:, 2:].any()
