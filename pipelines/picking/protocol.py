@@ -26,7 +26,11 @@ GRIPPER_MAX_OPENING_M = GRIPPER_MAX_WIDTH_M  # [m] the gripper's full stroke (0.
 FINGER_CLEARANCE_M = 0.012  # [m] extra opening beyond the object on each side (total margin: twice this)
 MAX_OBJECT_WIDTH_M = MAX_GRASP_WIDTH  # [m] widest object width a grasp may close on (stroke minus margin)
 WIDEN_STEP_M = 0.015  # [m] an opening that would put the open fingers into the object is widened by this first
-GRASP_DEPTH_M = 0.022  # [m] how far the TCP (the pads' centre) goes below the object's top
+# [m] how far the TCP (the pads' centre) goes below the object's top. The pads are 20 mm tall (± 10 mm about the
+# TCP), so at 12 mm their upper edge is 2 mm below the top: a part whose material is all near its top (a bracket's
+# raised plate, a rim) is between them. At the former 22 mm they spanned 12-32 mm below the top and closed under such
+# plates on nothing (issue 25, round 6: README "The grasp depth").
+GRASP_DEPTH_M = 0.012
 MIN_TCP_Z_M = TABLE_TOP_Z + 0.014  # [m] the TCP never lower: the pads reach 1 cm below it, IK keeps 3 mm
 
 

@@ -248,9 +248,21 @@ def line(root: str) -> str:
                          LINE_RUNS, "straight", "joint-space")
 
 
+DEPTH_RUNS = "docs/depth/runs"
+"""The shipped network and critic with the TCP 12 mm below the grasp's top instead of 22 (``RUNS=docs/depth/runs
+docs/critic/run.sh eval``)."""
+
+
+def depth(root: str) -> str:
+    """The shipped network + critic grasping 12 mm below the top, against the same weights at 22 mm with the same
+    straight descent (:data:`LINE_RUNS`), same seeds, rule and machine."""
+    return _engine_table(root, lambda key: _run_summary(root, os.path.join(LINE_RUNS, key, "summary.json")),
+                         DEPTH_RUNS, "12 mm", "22 mm")
+
+
 BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
                                            "per-family": per_family, "engine": engine, "engine3": engine3,
-                                           "critic": critic, "line": line}
+                                           "critic": critic, "line": line, "depth": depth}
 
 
 def render(text: str, root: str = ROOT) -> str:
