@@ -291,7 +291,7 @@ class Critic:
 
     @torch.inference_mode()
     def probabilities(self, crops: torch.Tensor) -> np.ndarray:
-        """P(success) of crops (N, 2, S, S) as :func:`grasp_crops` makes them."""
+        """P(success) of crops (N, C, S, S) as :func:`grasp_crops` makes them (every member, every mirror)."""
         n = len(crops)
         x = torch.cat([crops, crops.flip(3), crops.flip(2), crops.flip((2, 3))]) if self.mirrors else crops
         logit = torch.stack([m.eval()(x).reshape(-1, n).mean(0) for m in self.models]).mean(0)
