@@ -183,11 +183,8 @@ def critic_members(spec: str) -> list[str]:
 
 
 def critic_paths(path: str) -> tuple[str, str]:
-    """(weights, config) of a critic given as its folder or its ``.safetensors``; RanetError when missing.
-    For an ensemble (comma-separated) every member is checked and the first one's are returned."""
-    members = critic_members(path)
-    if len(members) > 1:
-        return [critic_paths(m) for m in members][0]
+    """(weights, config) of one critic given as its folder or its ``.safetensors``; RanetError when missing (an
+    ensemble's members: :func:`critic_members`, all checked by :func:`check_critic`)."""
     if os.path.isdir(path):
         weights = os.path.join(path, "critic.safetensors")
     else:
