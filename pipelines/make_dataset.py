@@ -78,6 +78,9 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--trial-physics", default="fast", choices=TRIAL_PHYSICS,
                    help="fast (default): sleeping islands and early verdicts; exact: every body every step, every "
                    "trial to its end (python -m pipelines.bench_trials compares them)")
+    p.add_argument("--trial-lift-s", type=float, default=0.25,
+                   help="seconds a trial takes for its 15 cm lift (default 0.25, the labels so far); 0.75 lifts "
+                   "like the arm (pipelines.picking.trials.ARM_LIFT_S)")
     return p
 
 
@@ -93,7 +96,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         workers=a.workers, objects_dir=a.objects_dir, object_scale=a.object_scale,
                         randomize=not a.no_randomize, centres=a.centres, angles=a.angles, states=a.states,
                         checkpoint=a.checkpoint, mine_top=a.mine_top, randomize_parts=a.randomize_parts,
-                        trial_physics=a.trial_physics, critic=a.critic)
+                        trial_physics=a.trial_physics, critic=a.critic,
+                        trial_lift_s=a.trial_lift_s)
     with Progress("scenes", unit="scene") as bar:
         r = make_dataset(cfg, on_scene=lambda info, done: bar.advance(done, grasps=info["grasps"]),
                          on_start=bar.on_start)

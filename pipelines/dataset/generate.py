@@ -58,6 +58,7 @@ class DatasetConfig:
     mine_top: int = 8  # network candidates trialled per state (with checkpoint)
     critic: str | None = None  # with checkpoint: the network's candidates in the order of this grasp critic
     trial_physics: str = "fast"  # pipelines.picking.trials.TRIAL_PHYSICS: fast (sleeping islands, early ends), exact
+    trial_lift_s: float = 0.25  # [s] a trial's 15 cm lift; pipelines.picking.trials.ARM_LIFT_S lifts like the arm
 
     def __post_init__(self):
         if self.scenes < 1:
@@ -90,6 +91,8 @@ class DatasetConfig:
 
         if self.trial_physics not in TRIAL_PHYSICS:
             raise DatasetError(f"unknown --trial-physics {self.trial_physics!r}; valid: {', '.join(TRIAL_PHYSICS)}")
+        if not (isinstance(self.trial_lift_s, int | float) and 0.05 <= self.trial_lift_s <= 5.0):
+            raise DatasetError(f"--trial-lift-s must be in [0.05, 5] seconds, got {self.trial_lift_s!r}")
         if self.states < 1 or self.mine_top < 1:
             raise DatasetError(f"--states and --mine-top must be >= 1, got {self.states}, {self.mine_top}")
         if self.checkpoint is not None:
@@ -251,12 +254,13 @@ def _label_states(cfg: DatasetConfig, scene, index: int, rng: np.random.Generato
                   body_to_obj: dict) -> list[dict]:
     """Label up to ``cfg.states`` states of a built scene (see :func:`label_scene`), drawing from the scene's
     ``rng`` after its build; returns each state's counts."""
-    from pipelines.picking.trials import GraspTrials
+    from pipelines.picking.trials import GraspTrials, TrialTiming
 
     name = scene_name(index)
     states = []
+    timing = TrialTiming(lift_s=float(cfg.trial_lift_s))
     for k in range(cfg.states):
-        trials = GraspTrials(scene, physics=cfg.trial_physics)
+        trials = GraspTrials(scene, timing, physics=cfg.trial_physics)
         st = _label_state(cfg, scene, trials, rng, np.random.default_rng([cfg.seed, index, 1] + ([k] if k else [])),
                           os.path.join(cfg.out, f"{name}_{k}"), planner, camera)
         st["grasp_objects"] = [body_to_obj[b] for b in st.pop("kept_bodies")]
@@ -399,7 +403,7 @@ def _make_dataset(cfg: DatasetConfig, out: str, on_scene, on_start) -> dict:
         # (each scene records its own).
         defaults = {"min_objects": None, "scene_types": "clutter", "families": None,  # indexes older than them
                     "states": 1, "checkpoint": None, "mine_top": 8, "randomize_parts": DEFAULT_RANDOMIZE,
-                    "trial_physics": "exact", "critic": None}
+                    "trial_physics": "exact", "critic": None, "trial_lift_s": 0.25}
         for key in ("seed", "objects_per_scene", "objects_dir", "object_scale", "randomize", *defaults):
             if key not in old and key not in defaults:
                 continue

@@ -57,11 +57,18 @@ class TrialResult:
     rise_m: float
 
 
+ARM_LIFT_S = 0.75  # [s] the arm's straight 15 cm lift at the loop's speed (GraspExecutor, speed_fraction 0.6)
+"""How long the arm's lift takes: :func:`robot.trajectory.plan_path_trajectory` times the straight 15 cm line at
+0.75-0.77 s across the workspace. A trial lifting in 0.25 s pulls about ten times the arm's acceleration, so
+it drops grasps the arm holds (``docs/labels/label_agreement.py``); ``TrialTiming(lift_s=ARM_LIFT_S)`` lifts
+like the arm (``make_dataset --trial-lift-s``)."""
+
+
 @dataclass(frozen=True)
 class TrialTiming:
     descend_s: float = 0.15
     close_s: float = 0.25
-    lift_s: float = 0.25
+    lift_s: float = 0.25  # the labels' lift so far; ARM_LIFT_S lifts like the arm
     hold_s: float = 0.15
     pre_height_m: float = TRIAL_DESCENT_M  # [m] the protocol's values (pipelines.picking.protocol)
     lift_m: float = LIFT_HEIGHT_M
