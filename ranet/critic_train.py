@@ -128,7 +128,7 @@ def with_colour_inputs(state: dict, model: GraspCritic) -> dict:
     return state
 
 
-def _plot(history: list[dict], path: str) -> None:
+def _plot(history: list[dict], path: str, init_auc: float | None = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -142,6 +142,8 @@ def _plot(history: list[dict], path: str) -> None:
     ax1.set_ylabel("BCE loss")
     ax2 = ax1.twinx()
     ax2.plot(ep, [h["val_auc"] for h in history], "r-s", label="val AUC")
+    if init_auc is not None:  # a fine-tuning run: what its init scored on the same validation split
+        ax2.axhline(init_auc, color="r", ls=":", label="init's val AUC")
     ax2.set_ylabel("validation AUC (held vs failed)", color="r")
     fig.legend(loc="lower center", ncol=3, fontsize=8)
     fig.tight_layout()
@@ -168,9 +170,13 @@ def train_critic(cfg: CriticTrainConfig, progress: Callable[[str], None] = print
     progress(f"{len(tr)} training grasps ({int(tr.held.sum())} held), {len(va)} validation grasps "
              f"({int(va.held.sum())} held); crops in {time.time() - t0:.0f} s")
     model = GraspCritic(ccfg)
+    init_auc = None
     if start is not None:
         model.load_state_dict(with_colour_inputs(start.state_dict(), model) if ccfg.rgb and not start.cfg.rgb
                               else start.state_dict())
+        init_auc = rank_auc(predict(model, va, mirrors=True), va.held.numpy() > 0.5)  # the bar to beat
+        progress(f"the init {cfg.init} scores validation AUC "
+                 f"{'n/a' if init_auc is None else f'{init_auc:.4f}'} on this split")
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps = cfg.epochs * math.ceil(len(tr) / cfg.batch_size)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, cfg.lr, total_steps=steps, pct_start=0.1)
@@ -209,14 +215,14 @@ def train_critic(cfg: CriticTrainConfig, progress: Callable[[str], None] = print
             best, best_epoch = (auc if auc is not None else -1.0), epoch
             save_critic(cfg.out, model, {"epoch": epoch, "val_auc": auc, "datasets": list(cfg.datasets),
                                          "init": cfg.init, "provenance": provenance()})
-        _plot(history, os.path.join(cfg.out, "training_curve.png"))
+        _plot(history, os.path.join(cfg.out, "training_curve.png"), init_auc)
         if epoch - best_epoch >= cfg.patience:
             progress(f"no better validation AUC for {cfg.patience} epochs: stopping")
             break
     metrics = {"config": {k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in asdict(cfg).items()},
                "critic": asdict(ccfg), "train_grasps": len(tr), "train_held": int(tr.held.sum()),
                "val_grasps": len(va), "val_held": int(va.held.sum()), "best_epoch": best_epoch,
-               "best_val_auc": best, "history": history, "seconds": time.time() - t0, "provenance": provenance()}
+               "best_val_auc": best, "init_val_auc": init_auc, "history": history, "seconds": time.time() - t0, "provenance": provenance()}
     if cfg.test:
         metrics["test"] = score_datasets(cfg.out, cfg.test, cfg.depth)
     with open(os.path.join(cfg.out, "metrics.json"), "w") as f:

@@ -38,6 +38,15 @@ def test_training_keeps_the_best_validation_epoch_and_scores_a_test_set(trials, 
     assert main(["--dataset", trials, "--out", str(tuned), "--epochs", "1", "--batch-size", "16", "--lr", "0",
                  "--val-fraction", "0.3", "--init", str(out)]) == 0
     assert json.loads((tuned / "critic.json").read_text())["init"] == str(out)
+    tm = json.loads((tuned / "metrics.json").read_text())
+    assert m["init_val_auc"] is None  # trained from scratch: no bar
+    # fine-tuning reports what its init scored on the same validation split: the bar its epochs must beat
+    from ranet.critic import Critic
+    from ranet.critic_train import CriticConfig, _Examples, predict, rank_auc, split_trials
+
+    _, val = split_trials([trials], 0.3, 0)
+    ex = _Examples(val, CriticConfig())
+    assert tm["init_val_auc"] == pytest.approx(rank_auc(predict(Critic(str(out)), ex), ex.held.numpy() > 0.5))
     a, b = load_file(str(out / "critic.safetensors")), load_file(str(tuned / "critic.safetensors"))
     assert all(a[k].equal(b[k]) for k in a if k.endswith("weight"))
 
