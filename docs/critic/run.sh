@@ -2,10 +2,10 @@
 # The grasp critic (issue 25): train it on round 3's trial outcomes, mine its own top choices, fine-tune, and
 # decide by the closed loop. Every step is resumable or short; datasets in data/ (never committed), runs in
 # runs/critic/, the committed figures in docs/critic/.
-# Usage: bash docs/critic/run.sh <step> [workers]     steps: train1 mine1 train2 mine2 train3 mine3 train4 eval
+# Usage: bash docs/critic/run.sh <step> [workers]     steps: train1 mine1 train2 mine2 train3 mine3 train4 mine4 train5 eval
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-STEP=${1:?step: train1 mine1 train2 mine2 train3 mine3 train4 eval}
+STEP=${1:?step: train1 mine1 train2 mine2 train3 mine3 train4 mine4 train5 eval}
 W=${2:-2}
 PY=${PY:-.venv/bin/python}
 NET=ranet/weights/ranet_rgbd.safetensors  # the shipped network: the critic orders its candidates
@@ -38,6 +38,15 @@ case $STEP in
   train4)  # fine-tune the shipped critic on the labels of the arm as it is now (12 mm, the arm's lift) and round 2's
     exec $PY -m pipelines.train_critic --dataset data/critic_r3 ${MORE:-} --init ranet/weights/critic.safetensors \
         --epochs "${EPOCHS:-3}" --lr "${LR:-1e-3}" --out "${OUTDIR:-runs/critic/c4}" --test data/fam/held_out ;;
+  mine4)  # round 4: critic 4 picks, 5 states a scene (the last objects of a pile are where the loop misses most)
+    exec $PY -m pipelines.make_dataset --out data/critic_r4 --scenes "${SCENES:-300}" --seed 1100000 \
+        --scene-types pile,packed,clutter --objects-per-scene 1-8 --families seen,random --states 5 \
+        --randomize lights,table,camera,intrinsics --workers "$W" --mine-top 16 --trial-physics fast \
+        --trial-lift-s 0.75 --checkpoint $NET --critic "${MINER:-ranet/weights/candidates/critic_c4.safetensors}" ;;
+  train5)  # fine-tune critic 4 on both 12 mm rounds and rounds 1-2
+    exec $PY -m pipelines.train_critic --dataset data/critic_r4 --dataset data/critic_r3 --dataset data/critic_r2 \
+        --dataset data/critic_r1 --init ranet/weights/candidates/critic_c4.safetensors --epochs "${EPOCHS:-3}" \
+        --lr "${LR:-1e-3}" --out runs/critic/c5 --test data/fam/held_out ;;
   eval)  # CRITIC=none: the network's own order. The shipped network's cells on this machine are
         # docs/engine/runs3_shipped (same seeds, same rule)
     CRITIC=${CRITIC:-ranet/weights/critic.safetensors}
@@ -52,5 +61,5 @@ case $STEP in
     ev pile_primitive --scene pile --seed 1000000 --rounds 100 --seed-blocks 2
     ev packed_primitive --scene packed --seed 1000000 --rounds 100 --seed-blocks 2
     ev single --scene single --seed 100000 --rounds "${SINGLE_ROUNDS:-1000}" ;;
-  *) echo "unknown step $STEP; choose one of train1 mine1 train2 mine2 train3 mine3 train4 eval" >&2; exit 2 ;;
+  *) echo "unknown step $STEP; choose one of train1 mine1 train2 mine2 train3 mine3 train4 mine4 train5 eval" >&2; exit 2 ;;
 esac

@@ -1,7 +1,8 @@
 r"""One-off diagnosis (issue 25, round 6): does the arm's attempt agree with the floating-gripper trial of the same
 grasp in the same state? The trials are every label of the network and the critic; where the two disagree, the label
 is wrong for the arm. Round 7 trials each grasp a second time with the arm's lift timing (``trial_arm_lift``,
-``pipelines.picking.trials.ARM_LIFT_S``) and reports both agreements.
+``pipelines.picking.trials.ARM_LIFT_S``) and a third time with that lift and the arm's 0.3 s hold
+(``trial_arm_lift_hold``), and reports the three agreements.
 
 Before each attempt of an ``evaluate``-like round (the shipped network and critic, ``--collision-check observed``), the
 objects' poses and velocities are copied into a floating-gripper scene built from the same seed (the same objects),
@@ -51,14 +52,18 @@ def run(scene: str, families: str, seed0: int, rounds: int, path: str, critic: s
         if target is not None:
             body = ts.objects[arm.objects.index(target)].body_id
             g, trials, rng = mo.grasp, GraspTrials(ts, physics="exact"), np.random.default_rng(0)
+            # both start from this state: a GraspTrials keeps the state it was made in as the one every trial resets to
+            arm_timed = GraspTrials(ts, TrialTiming(lift_s=ARM_LIFT_S), physics="exact")  # round 7's labels
+            arm_held = GraspTrials(ts, TrialTiming(lift_s=ARM_LIFT_S, hold_s=ex.HOLD_S), physics="exact")
             r = trials.trial(np.asarray(g.position), g.yaw, g.width_m, body)
             rec["trial"] = [bool(r.success), str(r.reason)]
             rec["jittered"] = [bool(trials.trial(np.asarray(g.position) + np.r_[rng.uniform(-0.002, 0.002, 2), 0.0],
                                                  g.yaw + rng.uniform(-0.05, 0.05), g.width_m, body).success)
                                for _ in range(4)]
-            arm_timed = GraspTrials(ts, TrialTiming(lift_s=ARM_LIFT_S), physics="exact")  # round 7's labels
             r = arm_timed.trial(np.asarray(g.position), g.yaw, g.width_m, body)
             rec["trial_arm_lift"] = [bool(r.success), str(r.reason)]
+            r = arm_held.trial(np.asarray(g.position), g.yaw, g.width_m, body)  # and the arm's hold after it
+            rec["trial_arm_lift_hold"] = [bool(r.success), str(r.reason)]
         out = execute(self, mo, t)
         rec.update(arm=bool(out.success), cause=out.diagnosis, quality=float(mo.grasp.quality),
                    shape=out.target.spec.shape if out.target is not None else None)
@@ -98,10 +103,10 @@ def summary(out: str, paths: list[str]) -> dict:
          "arm_missed_trial_held_jittered_held_of_4": [sum(r["jittered"]) for r in rows
                                                       if not r["arm"] and r["trial"][0]],
          "agreement": {key: sum(r["arm"] == r[key][0] for r in rows if key in r) / max(1, sum(key in r for r in rows))
-                       for key in ("trial", "trial_arm_lift")},
-         "pairs_arm_lift": dict(collections.Counter(
-             f"arm {'held' if r['arm'] else 'missed'}, trial {'held' if r['trial_arm_lift'][0] else 'failed'}"
-             for r in rows if "trial_arm_lift" in r).most_common()),
+                       for key in ("trial", "trial_arm_lift", "trial_arm_lift_hold")},
+         **{f"pairs_{key}": dict(collections.Counter(
+             f"arm {'held' if r['arm'] else 'missed'}, trial {'held' if r[key][0] else r[key][1]}"
+             for r in rows if key in r).most_common()) for key in ("trial_arm_lift", "trial_arm_lift_hold")},
          "rows": paths, "provenance": provenance()}
     with open(out, "w") as f:
         json.dump(s, f, indent=2)
