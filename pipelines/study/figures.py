@@ -260,9 +260,31 @@ def depth(root: str) -> str:
                          DEPTH_RUNS, "12 mm", "22 mm")
 
 
+RELABEL_RUNS = (("shipped critic", DEPTH_RUNS), ("critic 4", "docs/relabel/runs"), ("critic 5", "docs/relabel/runs_c5"))
+"""Round 7: the shipped network ordered by the shipped critic and by the critics fine-tuned on trials at the 12 mm
+grasp depth (``RUNS=... CRITIC=... docs/critic/run.sh eval``), same seeds, rule and machine."""
+
+
+def relabel(root: str) -> str:
+    """Grasp success [95 % CI] and the executed attempts' quality AUC of every critic of :data:`RELABEL_RUNS`, cell
+    by cell; a critic whose cell was not run shows "not run"."""
+    rows = ["| cell (rounds) | " + " | ".join(f"{name}: GSR % [95 % CI], AUC" for name, _ in RELABEL_RUNS) + " |",
+            "|---|" + "---|" * len(RELABEL_RUNS)]
+    for key, label in HONEST_CELLS:
+        sums = [_run_summary(root, os.path.join(runs, key, "summary.json")) for _, runs in RELABEL_RUNS]
+        if not any(sums):
+            continue
+        n = next(s["rounds"] for s in sums if s)
+        cells = ["not run" if s is None else f"{_pct(s['grasp_success_rate'], s['grasp_success_ci95'])}, {_auc(s)}"
+                 for s in sums]
+        rows.append(f"| {label} ({n}) | " + " | ".join(cells) + " |")
+    return "\n".join(rows) + "\n"
+
+
 BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
                                            "per-family": per_family, "engine": engine, "engine3": engine3,
-                                           "critic": critic, "line": line, "depth": depth}
+                                           "critic": critic, "line": line, "depth": depth,
+                                           "relabel": relabel}
 
 
 def render(text: str, root: str = ROOT) -> str:
