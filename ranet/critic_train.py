@@ -222,7 +222,8 @@ def train_critic(cfg: CriticTrainConfig, progress: Callable[[str], None] = print
     metrics = {"config": {k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in asdict(cfg).items()},
                "critic": asdict(ccfg), "train_grasps": len(tr), "train_held": int(tr.held.sum()),
                "val_grasps": len(va), "val_held": int(va.held.sum()), "best_epoch": best_epoch,
-               "best_val_auc": best, "init_val_auc": init_auc, "history": history, "seconds": time.time() - t0, "provenance": provenance()}
+               "best_val_auc": best, "init_val_auc": init_auc, "history": history, "seconds": time.time() - t0,
+               "provenance": provenance()}
     if cfg.test:
         metrics["test"] = score_datasets(cfg.out, cfg.test, cfg.depth)
     with open(os.path.join(cfg.out, "metrics.json"), "w") as f:

@@ -35,7 +35,7 @@ case $STEP in
         --scene-types pile,packed,clutter --objects-per-scene 1-8 --families seen,random --states 3 \
         --randomize lights,table,camera,intrinsics --workers "$W" --mine-top 16 --trial-physics fast \
         --trial-lift-s 0.75 --checkpoint $NET --critic "${MINER:-ranet/weights/critic.safetensors}" ;;
-  train4)  # fine-tune the shipped critic on the labels of the arm as it is now (12 mm, the arm's lift) and round 2's
+  train4)  # fine-tune the shipped critic on round 3's 12 mm labels and the $MORE datasets (round 7: critic rounds 1, 2)
     exec $PY -m pipelines.train_critic --dataset data/critic_r3 ${MORE:-} --init ranet/weights/critic.safetensors \
         --epochs "${EPOCHS:-3}" --lr "${LR:-1e-3}" --out "${OUTDIR:-runs/critic/c4}" --test data/fam/held_out ;;
   mine4)  # round 4: critic 4 picks, 5 states a scene (the last objects of a pile are where the loop misses most)

@@ -59,9 +59,10 @@ class TrialResult:
 
 ARM_LIFT_S = 0.75  # [s] the arm's straight 15 cm lift at the loop's speed (GraspExecutor, speed_fraction 0.6)
 """How long the arm's lift takes: :func:`robot.trajectory.plan_path_trajectory` times the straight 15 cm line at
-0.75-0.77 s across the workspace. A trial lifting in 0.25 s pulls about ten times the arm's acceleration, so
-it drops grasps the arm holds (``docs/labels/label_agreement.py``); ``TrialTiming(lift_s=ARM_LIFT_S)`` lifts
-like the arm (``make_dataset --trial-lift-s``)."""
+0.75-0.77 s across the workspace; ``TrialTiming(lift_s=ARM_LIFT_S)`` lifts like the arm (``make_dataset
+--trial-lift-s``). A trial lifting in 0.25 s pulls about ten times the arm's acceleration, yet at the 12 mm grasp depth
+both timings (and the arm's 0.3 s hold) agreed with the arm on the same 92.5 % of 200 attempts
+(``docs/labels/agreement_lift_timing.json``), so the labels' default stays 0.25 s."""
 
 
 @dataclass(frozen=True)

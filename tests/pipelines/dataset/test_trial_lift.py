@@ -7,8 +7,14 @@ from pipelines.dataset import DatasetConfig, DatasetError
 from pipelines.make_dataset import main
 from pipelines.picking.execute import LINE_STEP_M, GraspExecutor
 from pipelines.picking.protocol import LIFT_HEIGHT_M
-from pipelines.picking.trials import ARM_LIFT_S, GraspTrials, TrialTiming, build_trial_scene, render_observation, \
-    sample_candidates
+from pipelines.picking.trials import (
+    ARM_LIFT_S,
+    GraspTrials,
+    TrialTiming,
+    build_trial_scene,
+    render_observation,
+    sample_candidates,
+)
 
 
 def test_arm_lift_s_is_how_long_the_arms_straight_lift_takes():
