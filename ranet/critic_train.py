@@ -128,6 +128,14 @@ def with_colour_inputs(state: dict, model: GraspCritic) -> dict:
     return state
 
 
+def _validate(model, va: _Examples) -> tuple[float, float | None]:
+    """Validation BCE and AUC (held vs failed) of ``model``, scored with the mirror images as the planner scores."""
+    p = predict(model, va, mirrors=True)
+    eps = 1e-6
+    y = va.held.numpy()
+    return float(-np.mean(y * np.log(p + eps) + (1 - y) * np.log(1 - p + eps))), rank_auc(p, y > 0.5)
+
+
 def _plot(history: list[dict], path: str, init_auc: float | None = None) -> None:
     import matplotlib
 
@@ -174,7 +182,7 @@ def train_critic(cfg: CriticTrainConfig, progress: Callable[[str], None] = print
     if start is not None:
         model.load_state_dict(with_colour_inputs(start.state_dict(), model) if ccfg.rgb and not start.cfg.rgb
                               else start.state_dict())
-        init_auc = rank_auc(predict(model, va, mirrors=True), va.held.numpy() > 0.5)  # the bar to beat
+        init_auc = _validate(model, va)[1]  # the bar to beat
         progress(f"the init {cfg.init} scores validation AUC "
                  f"{'n/a' if init_auc is None else f'{init_auc:.4f}'} on this split")
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
@@ -202,11 +210,7 @@ def train_critic(cfg: CriticTrainConfig, progress: Callable[[str], None] = print
             n += len(rows)
             if (b + 1) % 200 == 0:
                 progress(f"epoch {epoch} batch {b + 1}/{len(batches)} loss {total / n:.4f}")
-        p = predict(model, va, mirrors=True)  # as the planner scores
-        eps = 1e-6
-        y = va.held.numpy()
-        val_loss = float(-np.mean(y * np.log(p + eps) + (1 - y) * np.log(1 - p + eps)))
-        auc = rank_auc(p, y > 0.5)
+        val_loss, auc = _validate(model, va)
         row = {"epoch": epoch, "train_loss": total / max(n, 1), "val_loss": val_loss, "val_auc": auc,
                "seconds": time.time() - te}
         history.append(row)
