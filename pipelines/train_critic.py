@@ -41,6 +41,10 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--rgb", action="store_true",
                    help="a critic that also reads the colour image around the grasp (the edges between objects); with "
                    "--init of a depth-only critic, that one gains the colour inputs (their weights zero at the start)")
+    p.add_argument("--context-px", type=float, default=0.0, metavar="PX",
+                   help="a critic that also reads the depth over a window this many image px wide around the grasp "
+                   "(the whole of a long object; 0, the default: none); with --init of a critic without it, that one "
+                   "gains the channel (its weights zero at the start)")
     return p
 
 
@@ -59,7 +63,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ensure_writable_dir(args.out)
     cfg = CriticTrainConfig(args.dataset, args.out, args.epochs, args.batch_size, args.lr,
                             val_fraction=args.val_fraction, patience=args.patience, seed=args.seed, depth=args.depth,
-                            threads=args.threads, init=args.init, test=args.test, rgb=args.rgb)
+                            threads=args.threads, init=args.init, test=args.test, rgb=args.rgb,
+                            context_px=args.context_px)
     metrics = train_critic(cfg, progress=lambda m: print(m, flush=True))
     print(f"best validation AUC {metrics['best_val_auc']:.3f} at epoch {metrics['best_epoch']}; run in {args.out}")
     if args.test:

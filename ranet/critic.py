@@ -44,14 +44,26 @@ class CriticConfig:
     channels: tuple[int, ...] = (16, 32, 64, 64)
     hidden: int = 128
     rgb: bool = False  # three more channels: the colour image in the same window, less its mean (object edges)
+    context_px: float = 0.0  # > 0: one more channel, the depth over a window this many image px wide (the same
+    # samples, turn and top): the whole of a long object, so where the grasp sits against its extent; 0: none
 
     @property
     def px_per_sample(self) -> float:
         return self.span_px / self.crop_px
 
     @property
+    def input_names(self) -> tuple[str, ...]:
+        """The input channels in order (what :func:`ranet.critic_train.with_new_inputs` maps by)."""
+        return (("depth", "fingers") + (("context",) if self.context_px > 0 else ())
+                + (("red", "green", "blue") if self.rgb else ()))
+
+    @property
     def in_channels(self) -> int:
-        return 2 + (RGB_CHANNELS if self.rgb else 0)
+        return len(self.input_names)
+
+    def context_window(self) -> CriticConfig:
+        """The geometry of the context channel: the depth channel's, over ``context_px``."""
+        return replace(self, span_px=self.context_px, context_px=0.0, rgb=False)
 
 
 RGB_CHANNELS = 3
@@ -79,8 +91,9 @@ def grasp_crops(depth: np.ndarray, grasps: np.ndarray, cfg: CriticConfig = Criti
     """The critic's input for each grasp ``(u, v, angle, width_px)`` (rows of ``grasps``) on ``depth``
     (H × W metres, holes filled): (N, C, S, S) float32. Channel 0: depth minus the grasp's top, over
     ``depth_scale_m``, clipped; the window's x axis is the closing direction (cos θ, -sin θ), its y axis the jaw.
-    Channel 1: 1 on the two finger footprints at ± width / 2 along x, 0 elsewhere. With ``cfg.rgb``, channels
-    2-4: ``rgb`` (H × W × 3 uint8, needed then) in the same window, as :func:`rgb_crops` makes them."""
+    Channel 1: 1 on the two finger footprints at ± width / 2 along x, 0 elsewhere. With ``cfg.context_px``, the
+    next channel: channel 0 over the wider window (:meth:`CriticConfig.context_window`). With ``cfg.rgb``, the last
+    three: ``rgb`` (H × W × 3 uint8, needed then) in the same window, as :func:`rgb_crops` makes them."""
     depth = np.asarray(depth, np.float32)
     g = np.asarray(grasps, np.float64).reshape(-1, 4)
     if depth.ndim != 2:
@@ -88,20 +101,22 @@ def grasp_crops(depth: np.ndarray, grasps: np.ndarray, cfg: CriticConfig = Criti
     H, W = depth.shape
     S = cfg.crop_px
     out = np.empty((len(g), cfg.in_channels, S, S), np.float32)
+    windows = [cfg] + ([cfg.context_window()] if cfg.context_px > 0 else [])
     r = TOP_WINDOW_PX // 2
     for i, (u, v, a) in enumerate(g[:, :3]):
         ui = int(np.clip(round(u), 0, W - 1))
         vi = int(np.clip(round(v), 0, H - 1))
         top = float(depth[max(vi - r, 0):vi + r + 1, max(ui - r, 0):ui + r + 1].min())
-        crop = _warp(depth, _window(u, v, a, cfg), S)
-        out[i, 0] = np.clip((crop - top) / cfg.depth_scale_m, -cfg.depth_clip, cfg.depth_clip)
+        for ch, wcfg in zip((0, 2), windows, strict=False):
+            crop = _warp(depth, _window(u, v, a, wcfg), S)
+            out[i, ch] = np.clip((crop - top) / cfg.depth_scale_m, -cfg.depth_clip, cfg.depth_clip)
     out[:, 1] = finger_channel(g[:, 3], cfg)
     if cfg.rgb:
         if rgb is None:
             raise RanetError("this critic reads colour (its config has rgb): score it with the RGB image too")
         if np.shape(rgb) != (H, W, 3):
             raise RanetError(f"rgb must be {H} x {W} x 3 like the depth, got shape {np.shape(rgb)}")
-        out[:, 2:] = rgb_channels(rgb_crops(rgb, g, cfg))
+        out[:, -RGB_CHANNELS:] = rgb_channels(rgb_crops(rgb, g, cfg))
     return out
 
 
@@ -136,8 +151,9 @@ def finger_channel(width_px: np.ndarray, cfg: CriticConfig = CriticConfig()) -> 
 
 
 class GraspCritic(nn.Module):
-    """A small CNN: crops (N, 2, S, S) → the logit of success. A 5 × 5 stride-2 stem to ``channels[0]``, then
-    per further entry a 3 × 3 conv + batch norm + ReLU + 2 × 2 max-pool, then two linear layers."""
+    """A small CNN: crops (N, C, S, S) (C: ``cfg.in_channels``) → the logit of success. A 5 × 5 stride-2 stem to
+    ``channels[0]``, then per further entry a 3 × 3 conv + batch norm + ReLU + 2 × 2 max-pool, then two linear
+    layers."""
 
     def __init__(self, cfg: CriticConfig = CriticConfig()):
         super().__init__()
@@ -319,8 +335,9 @@ class TrialSet:
                 self.held.append(ok)
 
     def depth_crops(self, cfg: CriticConfig, rows: np.ndarray | None = None) -> np.ndarray:
-        """Channel 0 of the crops of ``rows`` (default: all) as float16 (N, S, S), image by image."""
-        depth_only = replace(cfg, rgb=False)
+        """Channel 0 of the crops of ``rows`` (default: all) as float16 (N, S, S), image by image (the context
+        channel: ``depth_crops(cfg.context_window())``)."""
+        depth_only = replace(cfg, rgb=False, context_px=0.0)
         return self._by_image(lambda k, g: grasp_crops(self.depths[k], g, depth_only)[:, 0], rows,
                               (cfg.crop_px, cfg.crop_px), np.float16)
 

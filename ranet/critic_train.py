@@ -44,6 +44,8 @@ class CriticTrainConfig:
     test: Sequence[str] = ()  # datasets scored with the kept epoch (never used to choose it)
     rgb: bool = False  # the critic reads the colour image too (CriticConfig.rgb); with a depth-only init, that one
     # gains the colour channels, their weights zero at the start (so it starts as the init scores)
+    context_px: float = 0.0  # > 0: the wider depth channel (CriticConfig.context_px); an init without it gains it
+    # as it gains colour (zero weights)
 
 
 def load_trials(roots: Sequence[str], depth: str = "perfect_depth", entries_filter=None,
@@ -81,6 +83,7 @@ class _Examples:
         if not trials.held:
             raise RanetError("no labelled grasps: the dataset has no _grasps.txt / _negatives.txt rows")
         self.depth = torch.from_numpy(trials.depth_crops(cfg))
+        self.context = torch.from_numpy(trials.depth_crops(cfg.context_window())) if cfg.context_px > 0 else None
         self.rgb = torch.from_numpy(trials.rgb_crops(cfg)) if cfg.rgb else None
         self.width = np.asarray(trials.grasps, np.float64)[:, 3]
         self.held = torch.tensor(trials.held, dtype=torch.float32)
@@ -92,7 +95,8 @@ class _Examples:
     def batch(self, rows: np.ndarray, rng: np.random.Generator | None = None) -> torch.Tensor:
         d = self.depth[torch.from_numpy(rows)].float()
         f = torch.from_numpy(finger_channel(self.width[rows], self.cfg))
-        x = torch.stack([d, f], dim=1)
+        x = torch.stack([d, f] + ([] if self.context is None else [self.context[torch.from_numpy(rows)].float()]),
+                        dim=1)
         if self.rgb is not None:
             x = torch.cat([x, rgb_channels(self.rgb[torch.from_numpy(rows)])], dim=1)
         if rng is not None:  # mirror along the closing direction (x) and along the jaw (y), each half the time
@@ -114,16 +118,19 @@ def predict(model, ex: _Examples, batch_size: int = 1024, mirrors: bool = False)
     return np.concatenate(out) if out else np.zeros(0)
 
 
-def with_colour_inputs(state: dict, model: GraspCritic) -> dict:
-    """A depth-only critic's weights for ``model``, the same critic with colour inputs: the first layer's weights
-    of the colour channels are zero, everything else is copied, so the two score every grasp alike."""
+def with_new_inputs(state: dict, old: CriticConfig, model: GraspCritic) -> dict:
+    """The weights ``state`` of a critic of config ``old`` for ``model``, the same critic with more input channels
+    (colour, context): the first layer's weights of the new channels are zero, everything else is copied (channel
+    by name), so the two score every grasp alike."""
+    new_names, old_names = model.cfg.input_names, old.input_names
+    if set(old_names) >= set(new_names) or not set(old_names) <= set(new_names):
+        raise RanetError(f"cannot extend a critic with inputs {', '.join(old_names)} to {', '.join(new_names)}: "
+                         "the new one must read all of them and more")
     state = dict(state)
     key = "features.0.weight"
-    w = model.state_dict()[key].clone()
-    if w.shape[1] <= state[key].shape[1]:
-        raise RanetError(f"the critic to extend already has {state[key].shape[1]} input channels")
-    w.zero_()
-    w[:, :state[key].shape[1]] = state[key]
+    w = torch.zeros_like(model.state_dict()[key])
+    for k, name in enumerate(old_names):
+        w[:, new_names.index(name)] = state[key][:, k]
     state[key] = w
     return state
 
@@ -170,7 +177,15 @@ def train_critic(cfg: CriticTrainConfig, progress: Callable[[str], None] = print
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     start = load_critic(cfg.init) if cfg.init is not None else None  # a bad one fails before the data is read
-    ccfg = CriticConfig(rgb=cfg.rgb) if start is None else replace(start.cfg, rgb=start.cfg.rgb or cfg.rgb)
+    if cfg.context_px < 0:
+        raise RanetError(f"context px must be >= 0 (0: no context channel), got {cfg.context_px}")
+    if start is None:
+        ccfg = CriticConfig(rgb=cfg.rgb, context_px=cfg.context_px)
+    else:
+        if cfg.context_px and start.cfg.context_px and cfg.context_px != start.cfg.context_px:
+            raise RanetError(f"the init {cfg.init} has a context window of {start.cfg.context_px:g} px, not "
+                             f"{cfg.context_px:g}: leave the context out to keep the init's")
+        ccfg = replace(start.cfg, rgb=start.cfg.rgb or cfg.rgb, context_px=start.cfg.context_px or cfg.context_px)
     t0 = time.time()
     train_set, val_set = split_trials(cfg.datasets, cfg.val_fraction, cfg.seed, cfg.depth, progress, ccfg.rgb)
     tr, va = _Examples(train_set, ccfg), _Examples(val_set, ccfg)
@@ -180,7 +195,7 @@ def train_critic(cfg: CriticTrainConfig, progress: Callable[[str], None] = print
     model = GraspCritic(ccfg)
     init_auc = None
     if start is not None:
-        model.load_state_dict(with_colour_inputs(start.state_dict(), model) if ccfg.rgb and not start.cfg.rgb
+        model.load_state_dict(with_new_inputs(start.state_dict(), start.cfg, model) if ccfg != start.cfg
                               else start.state_dict())
         init_auc = _validate(model, va)[1]  # the bar to beat
         progress(f"the init {cfg.init} scores validation AUC "

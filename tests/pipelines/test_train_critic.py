@@ -135,13 +135,13 @@ def test_a_depth_critic_gains_colour_inputs_and_starts_by_scoring_as_it_did(tria
     from safetensors.torch import load_file
 
     from ranet.critic import Critic, CriticConfig, GraspCritic, load_critic
-    from ranet.critic_train import load_trials, with_colour_inputs
+    from ranet.critic_train import load_trials, with_new_inputs
 
     depth, colour = tmp_path / "depth", tmp_path / "colour"
     main(["--dataset", trials, "--out", str(depth), "--epochs", "1", "--batch-size", "16", "--val-fraction", "0.3"])
     a = load_critic(str(depth))
     wide = GraspCritic(CriticConfig(rgb=True)).eval()
-    wide.load_state_dict(with_colour_inputs(a.state_dict(), wide))
+    wide.load_state_dict(with_new_inputs(a.state_dict(), a.cfg, wide))
     t = load_trials([trials], rgb=True)
     k = t.image[0]
     g = [gr for gr, i in zip(t.grasps, t.image, strict=True) if i == k]
@@ -154,3 +154,44 @@ def test_a_depth_critic_gains_colour_inputs_and_starts_by_scoring_as_it_did(tria
     w0, w1 = load_file(str(depth / "critic.safetensors")), load_file(str(colour / "critic.safetensors"))
     first = w1["features.0.weight"]
     assert first.shape[1] == 5 and first[:, :2].equal(w0["features.0.weight"]) and not first[:, 2:].any()
+
+
+def test_a_critic_gains_the_context_channel_starting_as_it_scored_and_bad_contexts_are_refused(trials, tmp_path,
+                                                                                                capsys):
+    import numpy as np
+    from safetensors.torch import load_file
+
+    from pipelines._cli import run_cli
+    from ranet.critic import Critic, CriticConfig, GraspCritic, load_critic
+    from ranet.critic_train import load_trials, with_new_inputs
+
+    depth, ctx = tmp_path / "depth", tmp_path / "ctx"
+    main(["--dataset", trials, "--out", str(depth), "--epochs", "1", "--batch-size", "16", "--val-fraction", "0.3"])
+    assert main(["--dataset", trials, "--out", str(ctx), "--epochs", "1", "--batch-size", "16", "--lr", "0",
+                 "--val-fraction", "0.3", "--init", str(depth), "--context-px", "160"]) == 0
+    c = Critic(str(ctx))
+    assert c.cfg.context_px == 160 and c.model.features[0].in_channels == 3
+    w0, w1 = load_file(str(depth / "critic.safetensors")), load_file(str(ctx / "critic.safetensors"))
+    first = w1["features.0.weight"]  # with a zero learning rate the weights stay, the new channel's zero
+    assert first[:, :2].equal(w0["features.0.weight"]) and not first[:, 2].any()
+    a = load_critic(str(depth))
+    wide = GraspCritic(CriticConfig(context_px=160.0)).eval()
+    wide.load_state_dict(with_new_inputs(a.state_dict(), a.cfg, wide))
+    t = load_trials([trials])
+    k = t.image[0]
+    g = [gr for gr, i in zip(t.grasps, t.image, strict=True) if i == k]
+    np.testing.assert_allclose(Critic(wide).score(t.depths[k], g), Critic(a).score(t.depths[k], g), rtol=1e-5)
+    # trained, the new channel's weights move; a colour critic with context maps the channels by name
+    moved = tmp_path / "moved"
+    main(["--dataset", trials, "--out", str(moved), "--epochs", "1", "--batch-size", "16", "--val-fraction", "0.3",
+          "--init", str(depth), "--context-px", "160"])
+    assert load_file(str(moved / "critic.safetensors"))["features.0.weight"][:, 2].any()
+    both = GraspCritic(CriticConfig(context_px=160.0, rgb=True))
+    st = with_new_inputs(load_critic(str(ctx)).state_dict(), c.cfg, both)["features.0.weight"]
+    assert st[:, :3].equal(first) and not st[:, 3:].any()
+    capsys.readouterr()
+    for argv, needle in ((["--context-px", "-5"], "context px must be >= 0"),
+                         (["--init", str(ctx), "--context-px", "100"], "context window of 160 px")):
+        assert run_cli(main, ["--dataset", trials, "--out", str(tmp_path / "bad"), "--epochs", "1", *argv]) == 2
+        err = capsys.readouterr().err
+        assert needle in err and err.count("\n") == 1

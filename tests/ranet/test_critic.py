@@ -38,6 +38,26 @@ def test_the_crop_turns_with_the_grasp_so_the_closing_direction_runs_along_x():
         grasp_crops(d[None], [(64, 64, 0.0, 20.0)])
 
 
+def test_the_context_channel_sees_the_whole_of_a_bar_the_grasp_window_cuts():
+    d = _bar_scene()  # the bar: 60 px long along v, more than the 48-sample window's 72 px ... at 1.5 px a sample
+    cfg = CriticConfig(span_px=36.0, context_px=120.0)  # a 36 px window sees only a part; a 120 px one all of it
+    x = grasp_crops(d, [(64, 64, 0.0, 20.0)], cfg)[0]
+    assert x.shape == (3, cfg.crop_px, cfg.crop_px) and cfg.input_names == ("depth", "fingers", "context")
+    c = cfg.crop_px // 2
+    on = lambda ch: np.flatnonzero(x[ch][:, c] < 0.5)  # noqa: E731 - rows along the jaw on the bar's top
+    assert len(on(0)) == cfg.crop_px  # the narrow window is on the bar from edge to edge
+    rows = on(2)  # the wide one ends where the bar ends: 60 px of 120 px, half its rows
+    assert 0 < rows[0] and rows[-1] < cfg.crop_px - 1 and abs(len(rows) - cfg.crop_px * 60 / 120) <= 2
+    # it is the depth channel of a critic with the wider window, the same top
+    np.testing.assert_array_equal(x[2], grasp_crops(d, [(64, 64, 0.0, 20.0)], cfg.context_window())[0, 0])
+    # and it comes before the colour channels
+    both = CriticConfig(context_px=120.0, rgb=True)
+    assert both.input_names == ("depth", "fingers", "context", "red", "green", "blue") and both.in_channels == 6
+    rgb = np.zeros((128, 128, 3), np.uint8)
+    np.testing.assert_array_equal(grasp_crops(d, [(64, 64, 0.0, 20.0)], both, rgb)[0, 2],
+                                  grasp_crops(d, [(64, 64, 0.0, 20.0)], CriticConfig(context_px=120.0))[0, 2])
+
+
 def test_the_crop_is_relative_to_the_grasps_top_so_the_same_shape_higher_up_gives_the_same_crop():
     low, high = _bar_scene(), _bar_scene(z_table=0.6, z_top=0.55)
     a = grasp_crops(low, [(64, 64, 0.3, 24.0)])
