@@ -160,8 +160,8 @@ def _plot(history: list[dict], path: str, init_auc: float | None = None) -> None
     if init_auc is not None:  # a fine-tuning run: what its init scored on the same validation split
         ax2.axhline(init_auc, color="r", ls=":", label="init's val AUC")
     ax2.set_ylabel("validation AUC (held vs failed)", color="r")
-    fig.legend(loc="lower center", ncol=3, fontsize=8)
-    fig.tight_layout()
+    fig.legend(loc="lower center", ncol=4, fontsize=8)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))  # room for the legend below the epoch axis
     fig.savefig(path, dpi=100)
     plt.close(fig)
 

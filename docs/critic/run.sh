@@ -2,10 +2,10 @@
 # The grasp critic (issue 25): train it on round 3's trial outcomes, mine its own top choices, fine-tune, and
 # decide by the closed loop. Every step is resumable or short; datasets in data/ (never committed), runs in
 # runs/critic/, the committed figures in docs/critic/.
-# Usage: bash docs/critic/run.sh <step> [workers]     steps: train1 mine1 train2 mine2 train3 mine3 train4 mine4 train5 eval
+# Usage: bash docs/critic/run.sh <step> [workers]     steps: train1 mine1 train2 mine2 train3 mine3 train4 mine4 train5 train6 mine5 train7 eval
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-STEP=${1:?step: train1 mine1 train2 mine2 train3 mine3 train4 mine4 train5 eval}
+STEP=${1:?step: train1 mine1 train2 mine2 train3 mine3 train4 mine4 train5 train6 mine5 train7 eval}
 W=${2:-2}
 PY=${PY:-.venv/bin/python}
 NET=ranet/weights/ranet_rgbd.safetensors  # the shipped network: the critic orders its candidates
@@ -47,6 +47,20 @@ case $STEP in
     exec $PY -m pipelines.train_critic --dataset data/critic_r4 --dataset data/critic_r3 --dataset data/critic_r2 \
         --dataset data/critic_r1 --init ranet/weights/candidates/critic_c4.safetensors --epochs "${EPOCHS:-3}" \
         --lr "${LR:-1e-3}" --out runs/critic/c5 --test data/fam/held_out ;;
+  train6)  # round 8: critic 5 gains the context channel (the depth over 192 px, 30 cm: the whole of a long tool)
+    exec $PY -m pipelines.train_critic --dataset data/critic_r4 --dataset data/critic_r3 --dataset data/critic_r2 \
+        --dataset data/critic_r1 --init "${INIT:-ranet/weights/candidates/critic_c5.safetensors}" \
+        --context-px "${CONTEXT_PX:-192}" --epochs "${EPOCHS:-4}" --lr "${LR:-1e-3}" --out "${OUTDIR:-runs/critic/c6}" \
+        --test data/fam/held_out ;;
+  mine5)  # round 5: critic 6 (the context critic) picks, 5 states a scene
+    exec $PY -m pipelines.make_dataset --out data/critic_r5 --scenes "${SCENES:-300}" --seed 1200000 \
+        --scene-types pile,packed,clutter --objects-per-scene 1-8 --families seen,random --states 5 \
+        --randomize lights,table,camera,intrinsics --workers "$W" --mine-top 16 --trial-physics fast \
+        --trial-lift-s 0.75 --checkpoint $NET --critic "${MINER:-ranet/weights/candidates/critic_c6.safetensors}" ;;
+  train7)  # fine-tune critic 6 on round 5's picks and rounds 1-4
+    exec $PY -m pipelines.train_critic --dataset data/critic_r5 --dataset data/critic_r4 --dataset data/critic_r3 \
+        --dataset data/critic_r2 --dataset data/critic_r1 --init ranet/weights/candidates/critic_c6.safetensors \
+        --epochs "${EPOCHS:-3}" --lr "${LR:-1e-3}" --out "${OUTDIR:-runs/critic/c7}" --test data/fam/held_out ;;
   eval)  # CRITIC=none: the network's own order. The shipped network's cells on this machine are
         # docs/engine/runs3_shipped (same seeds, same rule)
     CRITIC=${CRITIC:-ranet/weights/critic.safetensors}
@@ -61,5 +75,5 @@ case $STEP in
     ev pile_primitive --scene pile --seed 1000000 --rounds 100 --seed-blocks 2
     ev packed_primitive --scene packed --seed 1000000 --rounds 100 --seed-blocks 2
     ev single --scene single --seed 100000 --rounds "${SINGLE_ROUNDS:-1000}" ;;
-  *) echo "unknown step $STEP; choose one of train1 mine1 train2 mine2 train3 mine3 train4 mine4 train5 eval" >&2; exit 2 ;;
+  *) echo "unknown step $STEP; choose one of train1 mine1 train2 mine2 train3 mine3 train4 mine4 train5 train6 mine5 train7 eval" >&2; exit 2 ;;
 esac

@@ -265,13 +265,13 @@ RELABEL_RUNS = (("shipped critic", DEPTH_RUNS), ("critic 4", "docs/relabel/runs"
 grasp depth (``RUNS=... CRITIC=... docs/critic/run.sh eval``), same seeds, rule and machine."""
 
 
-def relabel(root: str) -> str:
-    """Grasp success [95 % CI] and the executed attempts' quality AUC of every critic of :data:`RELABEL_RUNS`, cell
-    by cell; a critic whose cell was not run shows "not run"."""
-    rows = ["| cell (rounds) | " + " | ".join(f"{name}: GSR % [95 % CI], AUC" for name, _ in RELABEL_RUNS) + " |",
-            "|---|" + "---|" * len(RELABEL_RUNS)]
+def _critics_table(root: str, runs: tuple[tuple[str, str], ...]) -> str:
+    """Grasp success [95 % CI] and the executed attempts' quality AUC of every (name, runs folder) of ``runs``,
+    cell by cell; a critic whose cell was not run shows "not run"."""
+    rows = ["| cell (rounds) | " + " | ".join(f"{name}: GSR % [95 % CI], AUC" for name, _ in runs) + " |",
+            "|---|" + "---|" * len(runs)]
     for key, label in HONEST_CELLS:
-        sums = [_run_summary(root, os.path.join(runs, key, "summary.json")) for _, runs in RELABEL_RUNS]
+        sums = [_run_summary(root, os.path.join(folder, key, "summary.json")) for _, folder in runs]
         if not any(sums):
             continue
         n = next(s["rounds"] for s in sums if s)
@@ -281,10 +281,26 @@ def relabel(root: str) -> str:
     return "\n".join(rows) + "\n"
 
 
+def relabel(root: str) -> str:
+    """The critics of :data:`RELABEL_RUNS`, cell by cell (:func:`_critics_table`)."""
+    return _critics_table(root, RELABEL_RUNS)
+
+
+CONTEXT_RUNS = (("shipped critic", DEPTH_RUNS), ("critic 5", "docs/relabel/runs_c5"),
+                ("critic 6 (context)", "docs/context/runs"))
+"""Round 8: critic 5 and the same critic with the context channel (``docs/critic/run.sh train6``), same seeds, rule
+and machine as :data:`RELABEL_RUNS`."""
+
+
+def context(root: str) -> str:
+    """The critics of :data:`CONTEXT_RUNS`, cell by cell (:func:`_critics_table`)."""
+    return _critics_table(root, CONTEXT_RUNS)
+
+
 BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
                                            "per-family": per_family, "engine": engine, "engine3": engine3,
                                            "critic": critic, "line": line, "depth": depth,
-                                           "relabel": relabel}
+                                           "relabel": relabel, "context": context}
 
 
 def render(text: str, root: str = ROOT) -> str:
