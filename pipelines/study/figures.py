@@ -287,9 +287,9 @@ def relabel(root: str) -> str:
 
 
 CONTEXT_RUNS = (("shipped critic", DEPTH_RUNS), ("critic 5", "docs/relabel/runs_c5"),
-                ("critic 6 (context)", "docs/context/runs"))
-"""Round 8: critic 5 and the same critic with the context channel (``docs/critic/run.sh train6``), same seeds, rule
-and machine as :data:`RELABEL_RUNS`."""
+                ("critic 6 (context)", "docs/context/runs"), ("critic 7 (context, round 5)", "docs/context/runs_c7"))
+"""Round 8: critic 5, the same critic with the context channel (``docs/critic/run.sh train6``) and that one
+fine-tuned on its own choices (``mine5``, ``train7``), same seeds, rule and machine as :data:`RELABEL_RUNS`."""
 
 
 def context(root: str) -> str:
