@@ -67,8 +67,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             f", quality AUC {result['quality_auc']:.3f} ({result['positives']} held / {result['negatives']} failed)")
         if result.get("critic_auc") is not None:
             auc += f", critic AUC {result['critic_auc']:.3f}"
+        wrong = result["images"] - result["correct"]
+        why = f"; of the {wrong} wrong, {result['wrong_on_failed_trial']} on a failed trial and " \
+              f"{result['wrong_unlabelled']} where no grasp was trialled" if wrong else ""
         print(f"{result['format']} {result['split']}: accuracy {result['accuracy']:.3f} "
-              f"({result['correct']}/{result['images']} images){auc}")
+              f"({result['correct']}/{result['images']} images){auc}{why}")
     else:
         print(f"wrote {result}")
     return 0

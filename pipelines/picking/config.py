@@ -20,7 +20,8 @@ from scenes.scene import SCENES, check_scene_name, scene_names
 
 DEFAULT_PLANNER = "ranet"
 PLACES = ("park", "bin")
-NETWORK_RUNTIME_PLANNERS = ("ranet", "ranet-raw", "ranet-lookahead", "sim-oracle")  # planners that run RANET
+# planners that run RANET
+NETWORK_RUNTIME_PLANNERS = ("ranet", "ranet-raw", "ranet-dense", "ranet-lookahead", "sim-oracle")
 
 
 @dataclass
@@ -43,7 +44,7 @@ class RoundConfig:
         "grasp critic (folder or critic.safetensors, python -m pipelines.train_critic): the ranet planners try "
         "their candidates in the order of its P(success) instead of the network's quality; several joined by "
         "commas: an ensemble, its logits averaged; default: the shipped one (ranet/weights/critic.safetensors) for "
-        "ranet and ranet-raw; none: the network's own order"))
+        "ranet, ranet-raw and ranet-dense; none: the network's own order"))
     depth_noise: str = field(default="none", metadata=flag(
         "sensor noise on the depth the planner sees (gaussian: sigma 2 mm; stereo: the dataset's stereo-like depth)",
         choices=lambda: DEPTH_NOISE))

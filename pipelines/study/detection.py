@@ -62,6 +62,7 @@ def score(cfg: DetectConfig) -> dict:
     ds = open_dataset(cfg.dataset, cfg.format, cfg.depth)
     _, test = split_entries(ds.entries, cfg.split, cfg.seed, cfg.test_fraction, cfg.holdout_families)
     correct, t0, per_image = 0, time.perf_counter(), []
+    labels = dict.fromkeys(TOP_LABELS, 0)  # what each image's best grasp matches (top_label)
     scores, held = [], []  # the network's quality at each trialled grasp's centre, and whether it held
     critic_scores = []  # the critic's P(success) of each trialled grasp
     for e in test:
@@ -74,7 +75,12 @@ def score(cfg: DetectConfig) -> dict:
                            rgb=s.rgb)
         ok = bool(found) and grasp_match(found[0], s.grasps)
         correct += ok
-        per_image.append({"name": s.name, "correct": bool(ok), "families": list(e.families)})
+        label = top_label(found[0] if found else None, s.grasps, s.negatives)
+        labels[label] += 1
+        per_image.append({"name": s.name, "correct": bool(ok), "families": list(e.families), "top_label": label,
+                          "top": None if not found else [round(float(v), 3) for v in (*found[0].center, found[0].angle,
+                                                                                     found[0].width_px,
+                                                                                     found[0].quality)]})
         for label, grasps in ((True, s.grasps), (False, s.negatives)):
             for g in grasps:
                 scores.append(_quality_at(maps, g.center))
@@ -86,6 +92,8 @@ def score(cfg: DetectConfig) -> dict:
     extra = {} if critic is None else {"critic": relative_path(cfg.critic), "critic_sha256": critic_sha256(cfg.critic),
                                        "critic_auc": rank_auc(critic_scores, held), "critic_peaks": cfg.critic_peaks}
     result = {"images": len(test), "correct": correct, "accuracy": correct / len(test) if test else float("nan"),
+              # the wrong ones: on a trial that failed, or where no trial was made (a metric of sparse labels)
+              "wrong_on_failed_trial": labels["failed trial"], "wrong_unlabelled": labels["no trial"],
               # does the quality rank the trials? (datasets with _negatives.txt; None without both outcomes)
               "quality_auc": rank_auc(scores, held), "positives": n_pos, "negatives": len(held) - n_pos, **extra,
               "split": cfg.split, **({"holdout_families": list(cfg.holdout_families)} if cfg.split == "family"
@@ -99,6 +107,21 @@ def score(cfg: DetectConfig) -> dict:
         ensure_writable_dir(os.path.dirname(os.path.abspath(cfg.json)))
         write_json_atomic(cfg.json, result)
     return result
+
+
+TOP_LABELS = ("held", "failed trial", "no trial", "no grasp")
+"""What an image's best grasp matches (:func:`top_label`)."""
+
+
+def top_label(top, positives, negatives) -> str:
+    """``held``: ``top`` matches a grasp whose trial held (the rectangle metric's correct); ``failed trial``: no such
+    grasp but one whose trial failed; ``no trial``: neither, so the labels cannot say whether it would hold;
+    ``no grasp``: ``top`` is None."""
+    if top is None:
+        return "no grasp"
+    if grasp_match(top, positives):
+        return "held"
+    return "failed trial" if negatives and grasp_match(top, negatives) else "no trial"
 
 
 def _quality_at(maps, center) -> float:

@@ -297,10 +297,103 @@ def context(root: str) -> str:
     return _critics_table(root, CONTEXT_RUNS)
 
 
+RECT_CRITICS = (("shipped critic", "docs/relabel/rect_{}_shipped.json", "docs/rect/{}_shipped.json"),
+                ("critic 6", "docs/context/rect_{}_c6.json", "docs/rect/{}_c6.json"),
+                ("critic 7", "docs/context/rect_{}_c7.json", "docs/rect/{}_c7.json"))
+"""Round 9: (name, scores on the sparse test labels of rounds 6-8, scores on the dense ones of ``docs/rect/run.sh``);
+``{}`` is ``family_wise`` or ``image_wise``."""
+
+
+def _rect_cell(root: str, rel: str | None, split: str, why: bool) -> str:
+    s = _run_summary(root, rel.format(split)) if rel else None
+    if s is None:
+        return "not run"
+    cell = f"{100 * s['accuracy']:.1f} ({s['correct']}/{s['images']})"
+    if why and "wrong_on_failed_trial" in s:
+        cell += f"; wrong: {s['wrong_on_failed_trial']} failed trial, {s['wrong_unlabelled']} no trial"
+    return cell
+
+
+def rect(root: str) -> str:
+    """The rectangle metric of each critic of :data:`RECT_CRITICS` on the sparse and the dense test labels, with
+    what the wrong top grasps matched (dense only: the sparse scores predate ``top_label``), and the critic's AUC
+    on the dense trials."""
+    rows = ["| critic | family-wise, 4 × 4 labels / object | family-wise, 12 × 8 | image-wise, 4 × 4 "
+            "| image-wise, 12 × 8 | critic AUC on the 12 × 8 trials, held-out / seen |", "|---|---|---|---|---|---|"]
+    for name, sparse, dense in RECT_CRITICS:
+        cells = [_rect_cell(root, rel, split, rel is dense) for split in ("family_wise", "image_wise")
+                 for rel in (sparse, dense)]
+        aucs = [(_run_summary(root, dense.format(split)) or {}).get("critic_auc") for split in ("family_wise",
+                                                                                               "image_wise")]
+        auc = " / ".join("–" if a is None else f"{a:.3f}" for a in aucs)
+        rows.append(f"| {name} | " + " | ".join(cells) + f" | {auc} |")
+    return "\n".join(rows) + "\n"
+
+
+POOLED_RUNS = (("shipped critic", (DEPTH_RUNS, "docs/relabel/runs_shipped_more")),
+               ("critic 6", ("docs/context/runs", "docs/context/runs_more")),
+               ("critic 7", ("docs/context/runs_c7", "docs/context/runs_c7_more")),
+               ("critics 6 + 7 (ensemble)", ("docs/ensemble/runs",)))
+"""Round 9: each critic's held-out cells on every seed set run (seeds 2000000 and, in the second folder, 2000300
+for the ``pile`` and 2000200 for the ``packed``), pooled."""
+
+
+def pooled(root: str) -> str:
+    """Grasp success [Wilson 95 % CI] and executed-attempt quality AUC of each critic of :data:`POOLED_RUNS`, its
+    held-out ``pile`` and ``packed`` rounds pooled over the seed sets run (the rounds in brackets)."""
+    import numpy as np
+
+    from pipelines.batch.calibration import auc, executed, read_episodes
+    from pipelines.batch.stats import wilson_interval
+
+    rows = ["| critic | held-out `pile`: GSR % [95 % CI] (rounds), AUC | held-out `packed`: GSR % [95 % CI] (rounds), "
+            "AUC | both: AUC |", "|---|---|---|---|"]
+    for name, folders in POOLED_RUNS:
+        cells, both = [], []
+        for key in ("pile_heldout", "packed_heldout"):
+            eps = [e for f in folders if os.path.isfile(os.path.join(root, f, key, "episodes.jsonl"))
+                   for e in read_episodes(os.path.join(root, f, key, "episodes.jsonl"))]
+            att = [a for e in eps for a in e["attempts"]]
+            if not att:
+                cells.append("not run")
+                continue
+            k = sum(bool(a["success"]) for a in att)
+            ex = executed(eps)
+            both += ex
+            a = auc(np.array([r[0] for r in ex]), np.array([r[1] for r in ex], bool))
+            cells.append(f"{_pct(k / len(att), wilson_interval(k, len(att)))} ({len(eps)}), {a:.3f}")
+        a = auc(np.array([r[0] for r in both]), np.array([r[1] for r in both], bool)) if both else None
+        rows.append(f"| {name} | " + " | ".join(cells) + f" | {'–' if a is None else f'{a:.3f}'} |")
+    return "\n".join(rows) + "\n"
+
+
+DENSE_RUNS = (("ranet, shipped critic", DEPTH_RUNS), ("ranet, critic 6", "docs/context/runs"),
+              ("ranet-dense, shipped critic", "docs/dense/runs"), ("ranet-dense, critic 6", "docs/dense/runs_c6"))
+"""Round 9: ``--planner ranet-dense`` (a grid of grasps where few candidates convince the critic) against ``ranet``,
+each with the shipped critic and critic 6, same seeds, rule and machine."""
+
+
+def dense(root: str) -> str:
+    """The planners and critics of :data:`DENSE_RUNS`, cell by cell: grasp success [95 % CI], declutter and the
+    executed attempts' quality AUC; only the cells every planner ran (the runs shared the CPU unevenly, so their
+    timings are not compared here)."""
+    rows = ["| cell (rounds) | " + " | ".join(f"{name}: GSR % [95 % CI], DR %, AUC" for name, _ in DENSE_RUNS)
+            + " |", "|---|" + "---|" * len(DENSE_RUNS)]
+    for key, label in HONEST_CELLS:
+        sums = [_run_summary(root, os.path.join(folder, key, "summary.json")) for _, folder in DENSE_RUNS]
+        if not all(sums):
+            continue
+        cells = [f"{_pct(s['grasp_success_rate'], s['grasp_success_ci95'])}, {_pct(s['declutter_rate'])}, {_auc(s)}"
+                 for s in sums]
+        rows.append(f"| {label} ({sums[0]['rounds']}) | " + " | ".join(cells) + " |")
+    return "\n".join(rows) + "\n"
+
+
 BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
                                            "per-family": per_family, "engine": engine, "engine3": engine3,
                                            "critic": critic, "line": line, "depth": depth,
-                                           "relabel": relabel, "context": context}
+                                           "relabel": relabel, "context": context, "rect": rect,
+                                           "pooled": pooled, "dense": dense}
 
 
 def render(text: str, root: str = ROOT) -> str:

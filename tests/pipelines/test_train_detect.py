@@ -45,11 +45,43 @@ def test_train_main_resume_and_detect(tiny_jacquard, tmp_path, capsys):
     assert with_neg["negatives"] == 12 and with_neg["positives"] == scores["positives"]
     assert 0.0 <= with_neg["quality_auc"] <= 1.0 and with_neg["accuracy"] == scores["accuracy"]
     assert "quality AUC" in capsys.readouterr().out
+    _wrong_top_grasps_say_why(run, scores, tiny_jacquard, tmp_path, capsys)
     fig = str(tmp_path / "fig.png")
     stem = os.path.join(tiny_jacquard, "syn00000_0")
     assert run_cli(detect_cli.main, ["--rgb", stem + "_RGB.png", "--depth", stem + "_perfect_depth.tiff",
                                      "--checkpoint", os.path.join(run, "model.safetensors"), "--out", fig]) == 0
     assert cv2.imread(fig) is not None
+
+
+def _wrong_top_grasps_say_why(run, scores, data, tmp_path, capsys):
+    """Each image's best grasp is in the scores; where it is wrong they say whether a trial failed there or none was
+    made: with the labels moved to a corner, a failed trial written at the best grasp, and then none."""
+    import shutil
+
+    from ranet.data import NEGATIVES_SUFFIX, image_angle_to_jacquard, open_dataset
+
+    tops = {p["name"]: p["top"] for p in scores["per_image"]}
+    assert all(p["top_label"] == ("held" if p["correct"] else "no trial") for p in scores["per_image"])
+    moved = tmp_path / "moved"
+    shutil.copytree(data, moved)
+    for e in open_dataset(str(moved), "jacquard").entries:
+        u, v, angle, width_px, _ = tops[e.name]
+        with open(e.grasp_path, "w") as f:  # the only grasp that held: far from the best one
+            f.write(f"{3 if u > 32 else 60}.00;{3 if v > 32 else 60}.00;0.00;4.00;2.00\n")
+        with open(e.grasp_path[: -len("_grasps.txt")] + NEGATIVES_SUFFIX, "w") as f:
+            f.write(f"{u};{v};{image_angle_to_jacquard(angle)};{width_px};{width_px / 2}\n")
+    out = str(tmp_path / "moved.json")
+    argv = ["--dataset", str(moved), "--split", "all", "--checkpoint", run, "--json", out, "--precision", "fp32"]
+    assert run_cli(detect_cli.main, argv) == 0
+    moved_scores = json.loads(open(out).read())
+    assert moved_scores["correct"] == 0 and moved_scores["wrong_on_failed_trial"] == 12
+    assert {p["top_label"] for p in moved_scores["per_image"]} == {"failed trial"}
+    assert "12 on a failed trial and 0 where no grasp was trialled" in capsys.readouterr().out
+    for e in open_dataset(str(moved), "jacquard").entries:
+        os.remove(e.grasp_path[: -len("_grasps.txt")] + NEGATIVES_SUFFIX)
+    assert run_cli(detect_cli.main, argv) == 0
+    none_tried = json.loads(open(out).read())
+    assert none_tried["wrong_unlabelled"] == 12 and none_tried["wrong_on_failed_trial"] == 0
 
 
 @pytest.mark.parametrize("module,argv,needle", [

@@ -1,5 +1,6 @@
 """Grasp planners that share one harness, one module each: ``oracle`` (true object poses: a ceiling), ``naive``
-(highest point, random angle: the floor), ``ranet`` / ``ranet-raw`` (the network) and the look-ahead ceilings
+(highest point, random angle: the floor), ``ranet`` / ``ranet-raw`` / ``ranet-dense`` (the network; the last looks
+harder where the critic is unsure, :mod:`~pipelines.picking.planners.dense`) and the look-ahead ceilings
 ``sim-oracle`` / ``ranet-lookahead`` (:mod:`~pipelines.picking.planners.sim_oracle`); what they share is in
 :mod:`~pipelines.picking.planners.base`, the registry (:func:`make_planner`) here.
 
@@ -24,21 +25,24 @@ import os
 from pipelines.picking.errors import PickingError
 from pipelines.picking.information import collision_rule
 from pipelines.picking.planners.base import GraspPose, Planner, PlanResult, fill_depth_or_raise
+from pipelines.picking.planners.dense import DenseRanetPlanner
 from pipelines.picking.planners.naive import NaivePlanner, workspace_mask
 from pipelines.picking.planners.oracle import OraclePlanner
 from pipelines.picking.planners.ranet import RanetPlanner, refine_grasp
 from pipelines.picking.planners.sim_oracle import RanetLookaheadPlanner, SimOraclePlanner
 
-__all__ = ["CEILINGS", "CRITIC_PLANNERS", "PLANNERS", "GraspPose", "NaivePlanner", "OraclePlanner", "PlanResult",
-           "Planner", "RanetLookaheadPlanner", "RanetPlanner", "SimOraclePlanner", "check_planner_name",
-           "fill_depth_or_raise", "make_planner", "refine_grasp", "resolve_critic", "workspace_mask"]
+__all__ = ["CEILINGS", "CRITIC_PLANNERS", "PLANNERS", "DenseRanetPlanner", "GraspPose", "NaivePlanner",
+           "OraclePlanner", "PlanResult", "Planner", "RanetLookaheadPlanner", "RanetPlanner", "SimOraclePlanner",
+           "check_planner_name", "fill_depth_or_raise", "make_planner", "refine_grasp", "resolve_critic",
+           "workspace_mask"]
 
-# ranet-raw: the network's grasps as they are, unrefined; sim-oracle: the oracle's and the network's candidates
-# looked ahead in a copy of the world; ranet-lookahead: the network's own candidates looked ahead (ceilings)
-PLANNERS = ("ranet", "ranet-raw", "oracle", "sim-oracle", "ranet-lookahead", "naive")
+# ranet-raw: the network's grasps as they are, unrefined; ranet-dense: ranet plus a grid of grasps over every object
+# pixel where few candidates convince the critic; sim-oracle: the oracle's and the network's candidates looked ahead
+# in a copy of the world; ranet-lookahead: the network's own candidates looked ahead (ceilings)
+PLANNERS = ("ranet", "ranet-raw", "ranet-dense", "oracle", "sim-oracle", "ranet-lookahead", "naive")
 # The privileged planners (they read the simulator): every table labels their figures as ceilings
 CEILINGS = ("oracle", "sim-oracle", "ranet-lookahead")
-CRITIC_PLANNERS = ("ranet", "ranet-raw")  # planners whose candidates a grasp critic orders (ranet.critic)
+CRITIC_PLANNERS = ("ranet", "ranet-raw", "ranet-dense")  # planners whose candidates a grasp critic orders
 
 
 def resolve_critic(planner: str, critic: str | None) -> str | None:
@@ -74,6 +78,8 @@ def make_planner(name: str, checkpoint=None, round_cfg=None, runtime: str | None
         return RanetPlanner(checkpoint, runtime=runtime, critic=critic)
     if name == "ranet-raw":
         return RanetPlanner(checkpoint, refine=False, runtime=runtime, critic=critic)
+    if name == "ranet-dense":
+        return DenseRanetPlanner(checkpoint, runtime=runtime, critic=critic)
     if name == "sim-oracle":
         return SimOraclePlanner(checkpoint, runtime=runtime)
     if name == "ranet-lookahead":

@@ -134,3 +134,41 @@ def test_a_critic_reorders_the_same_candidates_by_its_probability_and_keeps_the_
     assert RoundConfig(scene="clutter", critic="none").resolved_critic() is None
     assert RoundConfig(scene="clutter", planner="oracle").resolved_critic() is None
     assert RoundConfig(scene="clutter", planner="oracle", critic="none").resolved_critic() is None
+
+
+def test_ranet_dense_adds_grasps_across_every_object_where_few_candidates_convince_the_critic():
+    from pipelines.picking import RoundConfig, make_planner
+    from scenes.objects import generate_object
+
+    scene = build_scene("single", 0, objects=[generate_object(np.random.default_rng(5), shape="box")])
+    cam = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
+    frame = cam.render(scene.data, segmentation=True)
+    cam.close()
+    on_box = frame.segmentation == scene.objects[0].body_id
+    dense = make_planner("ranet-dense")
+    assert dense.name == "ranet-dense" and dense.critic is not None  # the shipped critic, as for ranet
+    grid = dense.grid(frame, frame.depth)
+    assert len(grid) > 20
+    fingers_on_box = 0
+    for u, v, a, width_px, _ in grid:  # centred on the box, the open fingers beside it
+        assert on_box[int(round(v)), int(round(u))]
+        for sgn in (1, -1):
+            x, y = u + sgn * width_px / 2 * np.cos(a), v - sgn * width_px / 2 * np.sin(a)
+            fingers_on_box += bool(on_box[int(round(y)), int(round(x))])
+    assert fingers_on_box <= 0.01 * 2 * len(grid)  # a walk may leave the mask at a 1 px notch of a corner
+
+    def key(g):
+        return round(g.image["u"], 3), round(g.image["v"], 3), round(g.image["angle"], 4), round(g.image["width_px"], 3)
+
+    rng = np.random.default_rng(0)
+    ranet = [key(g) for g in make_planner("ranet").plan(frame, scene, rng).grasps]
+    dense.dense_below = 0.0  # every candidate convinces: ranet's plan
+    assert [key(g) for g in dense.plan(frame, scene, rng).grasps] == ranet
+    dense.dense_below = 1.01  # none does: the grid too, all best first by the critic
+    both = dense.plan(frame, scene, rng).grasps
+    q = [g.quality for g in both]
+    assert q == sorted(q, reverse=True) and len(both) > len(ranet)
+    assert set(ranet) < {key(g) for g in both}
+    plain = make_planner("ranet-dense", round_cfg=RoundConfig(scene="single", critic="none"))
+    assert plain.critic is None and len(plain.plan(frame, scene, rng).grasps) == len(
+        make_planner("ranet", round_cfg=RoundConfig(scene="single", critic="none")).plan(frame, scene, rng).grasps)
