@@ -375,15 +375,16 @@ each with the shipped critic and critic 6, same seeds, rule and machine."""
 
 def dense(root: str) -> str:
     """The planners and critics of :data:`DENSE_RUNS`, cell by cell: grasp success [95 % CI], declutter and the
-    executed attempts' quality AUC; only the cells every planner ran (the runs shared the CPU unevenly, so their
-    timings are not compared here)."""
+    executed attempts' quality AUC; the cells both planners ran with the shipped critic (the runs shared the CPU
+    unevenly, so their timings are not compared here)."""
     rows = ["| cell (rounds) | " + " | ".join(f"{name}: GSR % [95 % CI], DR %, AUC" for name, _ in DENSE_RUNS)
             + " |", "|---|" + "---|" * len(DENSE_RUNS)]
     for key, label in HONEST_CELLS:
         sums = [_run_summary(root, os.path.join(folder, key, "summary.json")) for _, folder in DENSE_RUNS]
-        if not all(sums):
+        if sums[0] is None or sums[2] is None:  # ranet against ranet-dense, both with the shipped critic
             continue
-        cells = [f"{_pct(s['grasp_success_rate'], s['grasp_success_ci95'])}, {_pct(s['declutter_rate'])}, {_auc(s)}"
+        cells = ["not run" if s is None else
+                 f"{_pct(s['grasp_success_rate'], s['grasp_success_ci95'])}, {_pct(s['declutter_rate'])}, {_auc(s)}"
                  for s in sums]
         rows.append(f"| {label} ({sums[0]['rounds']}) | " + " | ".join(cells) + " |")
     return "\n".join(rows) + "\n"
