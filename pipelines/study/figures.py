@@ -385,7 +385,7 @@ def dense(root: str) -> str:
             continue
         cells = ["not run" if s is None else
                  f"{_pct(s['grasp_success_rate'], s['grasp_success_ci95'])}, {_pct(s['declutter_rate'])}, {_auc(s)}"
-                 for s in sums]
+                 + ("" if s["rounds"] == sums[0]["rounds"] else f" ({s['rounds']} rounds)") for s in sums]
         rows.append(f"| {label} ({sums[0]['rounds']}) | " + " | ".join(cells) + " |")
     return "\n".join(rows) + "\n"
 
