@@ -48,7 +48,7 @@ def files(tmp_path_factory):
 @pytest.mark.parametrize("module, args, needle", [
     ("pipelines.pick", ["--scene", "moon"], r"unknown scene 'moon'.*clutter, packed, pile, single"),
     ("pipelines.pick", ["--planner", "psychic"],
-     r"unknown planner 'psychic'.*ranet, ranet-raw, oracle, sim-oracle, ranet-lookahead, naive"),
+     r"unknown planner 'psychic'.*ranet, ranet-raw, ranet-dense, oracle, sim-oracle, ranet-lookahead, naive"),
     ("pipelines.pick", ["--objects", "0"], r"positive"),
     ("pipelines.pick", ["--depth-noise", "fog"], r"unknown depth noise 'fog'.*none, gaussian, stereo"),
     ("pipelines.evaluate", ["--seed-blocks", "0", "--out", "{tmp}/sb"], r"seed-blocks"),

@@ -136,8 +136,8 @@ def test_custom_planner_by_import_path_and_a_bad_one_names_the_choices():
     cfg = RoundConfig(scene="single", planner="tests.pipelines.batch.faulty_planner:make", seed=3)
     planner = make_planner(cfg.planner, None, cfg)
     assert isinstance(planner, OraclePlanner) and planner.seed == 3
-    with pytest.raises(PickingError, match="valid planners: ranet, ranet-raw, oracle, sim-oracle, ranet-lookahead, "
-                                           "naive"):
+    with pytest.raises(PickingError, match="valid planners: ranet, ranet-raw, ranet-dense, oracle, sim-oracle, "
+                                           "ranet-lookahead, naive"):
         RoundConfig(planner="magic")
     with pytest.raises(PickingError, match="cannot load planner"):
         make_planner("tests.no_such_module:make")

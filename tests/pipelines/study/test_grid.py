@@ -81,8 +81,8 @@ def test_gap_to_the_sim_oracle_of_the_same_scene_and_noise():
 @pytest.mark.parametrize("kw, needle", [
     ({"scenes": ("single", "kitchen")}, "unknown scene 'kitchen' in --scenes; valid scenes: clutter, packed, pile, "
                                         "single"),
-    ({"planners": ("magic",)}, "unknown planner 'magic' in --planners; valid planners: ranet, ranet-raw, oracle, "
-                               "sim-oracle, ranet-lookahead, naive"),
+    ({"planners": ("magic",)}, "unknown planner 'magic' in --planners; valid planners: ranet, ranet-raw, "
+                               "ranet-dense, oracle, sim-oracle, ranet-lookahead, naive"),
     ({"depth_noise": ("fog",)}, "unknown depth noise 'fog' in --depth-noise; valid depth noise: none, gaussian, "
                                 "stereo"),
     ({"scenes": ()}, "--scenes is empty; valid scenes:"),
