@@ -62,7 +62,7 @@ def score(cfg: DetectConfig) -> dict:
     ds = open_dataset(cfg.dataset, cfg.format, cfg.depth)
     _, test = split_entries(ds.entries, cfg.split, cfg.seed, cfg.test_fraction, cfg.holdout_families)
     correct, t0, per_image = 0, time.perf_counter(), []
-    labels = dict.fromkeys(TOP_LABELS, 0)  # what each image's best grasp matches (top_label)
+    kinds = dict.fromkeys(TOP_LABELS, 0)  # what each image's best grasp matches (top_label)
     scores, held = [], []  # the network's quality at each trialled grasp's centre, and whether it held
     critic_scores = []  # the critic's P(success) of each trialled grasp
     for e in test:
@@ -73,11 +73,11 @@ def score(cfg: DetectConfig) -> dict:
         else:
             found = rerank(critic, s.depth, detector.grasps_in_image(maps, max_grasps=cfg.critic_peaks),
                            rgb=s.rgb)
-        ok = bool(found) and grasp_match(found[0], s.grasps)
+        kind = top_label(found[0] if found else None, s.grasps, s.negatives)
+        ok = kind == "held"
         correct += ok
-        label = top_label(found[0] if found else None, s.grasps, s.negatives)
-        labels[label] += 1
-        per_image.append({"name": s.name, "correct": bool(ok), "families": list(e.families), "top_label": label,
+        kinds[kind] += 1
+        per_image.append({"name": s.name, "correct": ok, "families": list(e.families), "top_label": kind,
                           "top": None if not found else [round(float(v), 3) for v in (*found[0].center, found[0].angle,
                                                                                      found[0].width_px,
                                                                                      found[0].quality)]})
@@ -93,7 +93,7 @@ def score(cfg: DetectConfig) -> dict:
                                        "critic_auc": rank_auc(critic_scores, held), "critic_peaks": cfg.critic_peaks}
     result = {"images": len(test), "correct": correct, "accuracy": correct / len(test) if test else float("nan"),
               # the wrong ones: on a trial that failed, or where no trial was made (a metric of sparse labels)
-              "wrong_on_failed_trial": labels["failed trial"], "wrong_unlabelled": labels["no trial"],
+              "wrong_on_failed_trial": kinds["failed trial"], "wrong_unlabelled": kinds["no trial"],
               # does the quality rank the trials? (datasets with _negatives.txt; None without both outcomes)
               "quality_auc": rank_auc(scores, held), "positives": n_pos, "negatives": len(held) - n_pos, **extra,
               "split": cfg.split, **({"holdout_families": list(cfg.holdout_families)} if cfg.split == "family"
