@@ -18,7 +18,7 @@ from scenes.noise import DEPTH_NOISE
 from scenes.objects import families_problem
 from scenes.scene import SCENES, check_scene_name, scene_names
 
-DEFAULT_PLANNER = "ranet"
+DEFAULT_PLANNER = "ranet-dense"  # since issue 25, round 10 (README); --planner ranet: the figures before it
 PLACES = ("park", "bin")
 # planners that run RANET
 NETWORK_RUNTIME_PLANNERS = ("ranet", "ranet-raw", "ranet-dense", "ranet-lookahead", "sim-oracle")

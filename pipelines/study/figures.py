@@ -390,11 +390,59 @@ def dense(root: str) -> str:
     return "\n".join(rows) + "\n"
 
 
+DEFAULT_CELLS = (("`pile`, primitives", f"{DEPTH_RUNS}/pile_primitive", "docs/default/runs/pile_primitive"),
+                 ("`packed`, primitives", f"{DEPTH_RUNS}/packed_primitive", "docs/default/runs/packed_primitive"),
+                 ("`single`, primitives", f"{DEPTH_RUNS}/single", "docs/default/runs/single"),
+                 ("`pile`, held-out household families", f"{DEPTH_RUNS}/pile_heldout", "docs/dense/runs/pile_heldout"),
+                 ("`packed`, held-out household families", f"{DEPTH_RUNS}/packed_heldout",
+                  "docs/dense/runs/packed_heldout"),
+                 ("`clutter`, seeds 200000…", "docs/default/runs_ranet/clutter", "docs/default/runs/clutter"),
+                 ("`clutter`, `make demo`'s scene (seeds 0–99)", "docs/default/runs_ranet/demo_scene",
+                  "docs/default/runs/demo_scene"),
+                 ("`pile`, primitives, gaussian depth noise", None, "docs/default/runs/pile_primitive_gaussian"),
+                 ("`packed`, primitives, gaussian depth noise", None, "docs/default/runs/packed_primitive_gaussian"))
+"""Round 10: ``ranet-dense``, the default planner since, against ``ranet`` (both with the shipped weights and
+critic, the observed collision check; ``docs/default/measure.sh``): (label, ``ranet`` folder or None, ``ranet-dense``
+folder)."""
+
+
+def default_planner(root: str) -> str:
+    """Every cell of :data:`DEFAULT_CELLS`: grasp success [95 % CI] (rounds) and declutter of both planners, the
+    mean +- std over seed blocks and the tables cleared of ``ranet-dense``, the executed attempts' quality AUC, and
+    whether the grasp-success intervals overlap."""
+    rows = ["| cell | `ranet`: GSR % [95 % CI] (rounds), DR % | `ranet-dense`: GSR % [95 % CI] (rounds) | "
+            "`ranet-dense`: DR % [95 % CI] | `ranet-dense`: mean ± std over blocks (GSR / DR %) | "
+            "`ranet-dense`: tables cleared | quality AUC `ranet` / `ranet-dense` | GSR intervals |",
+            "|---|---|---|---|---|---|---|---|"]
+    for label, old_rel, new_rel in DEFAULT_CELLS:
+        old = None if old_rel is None else _run_summary(root, os.path.join(old_rel, "summary.json"))
+        new = _run_summary(root, os.path.join(new_rel, "summary.json"))
+        if new is None:
+            rows.append(f"| {label} | | not measured | | | | | |")
+            continue
+        was = "–" if old is None else (f"{_pct(old['grasp_success_rate'], old['grasp_success_ci95'])} "
+                                       f"({old['rounds']}), {_pct(old['declutter_rate'])}")
+        blocks = new.get("seed_blocks", 1)
+        spread = "–" if blocks < 2 else "{:.1f} ± {:.1f} / {:.1f} ± {:.1f}".format(
+            *(100 * x for key in ("grasp_success_rate", "declutter_rate") for x in new["block_mean_std"][key]))
+        if old is None:
+            verdict = "–"
+        else:
+            (lo_o, hi_o), (lo_n, hi_n) = old["grasp_success_ci95"], new["grasp_success_ci95"]
+            verdict = ("clear, higher" if lo_n > hi_o else "clear, lower" if hi_n < lo_o else "overlap")
+        rows.append(f"| {label} | {was} | {_pct(new['grasp_success_rate'], new['grasp_success_ci95'])} "
+                    f"({new['rounds']}) | {_pct(new['declutter_rate'], new['declutter_ci95'])} | {spread} | "
+                    f"{new['rounds_cleared']}/{new['rounds']} | {'–' if old is None else _auc(old)} / {_auc(new)} "
+                    f"| {verdict} |")
+    return "\n".join(rows) + "\n"
+
+
 BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
                                            "per-family": per_family, "engine": engine, "engine3": engine3,
                                            "critic": critic, "line": line, "depth": depth,
                                            "relabel": relabel, "context": context, "rect": rect,
-                                           "pooled": pooled, "dense": dense}
+                                           "pooled": pooled, "dense": dense,
+                                           "default-planner": default_planner}
 
 
 def render(text: str, root: str = ROOT) -> str:

@@ -23,7 +23,7 @@ from dataclasses import asdict, dataclass, field
 from pipelines.batch import EPISODES_FILE, SUMMARY_FILE, EvaluateConfig, evaluate, read_episodes, select_episodes
 from pipelines.common.files import ensure_writable_dir, read_json, relative_path, write_json_atomic
 from pipelines.common.flags import flag
-from pipelines.picking import PLANNERS, PickingError, RoundConfig, check_planner_name, make_planner
+from pipelines.picking import DEFAULT_PLANNER, PLANNERS, PickingError, RoundConfig, check_planner_name, make_planner
 from pipelines.study.errors import StudyError
 from ranet.provenance import provenance
 from scenes.noise import DEPTH_NOISE
@@ -57,7 +57,7 @@ class GridConfig:
                                    metavar="OUT"))
     scenes: tuple[str, ...] = field(default=("pile", "packed"), metadata=flag(
         "comma-separated scenes", type=comma_list, choices=scene_names, metavar="A,B"))
-    planners: tuple[str, ...] = field(default=("ranet", CEILING), metadata=flag(
+    planners: tuple[str, ...] = field(default=(DEFAULT_PLANNER, CEILING), metadata=flag(
         "comma-separated planners (or module:factory)", type=comma_list, choices=lambda: PLANNERS, metavar="A,B"))
     depth_noise: tuple[str, ...] = field(default=("none", "gaussian"), metadata=flag(
         "comma-separated depth noise models", type=comma_list, choices=lambda: DEPTH_NOISE, metavar="A,B"))

@@ -110,6 +110,6 @@ def test_protocol_grid_cli_with_a_bad_scene_exits_2_with_one_line(tmp_path, caps
     assert rc == 2 and len(err) == 1 and "valid scenes: clutter, packed, pile, single" in err[0]
     assert not (tmp_path / "out").exists()
     args = protocol_grid.build_parser().parse_args(["--out", "x"])
-    assert (args.scenes, args.planners, args.depth_noise) == (("pile", "packed"), ("ranet", "sim-oracle"),
+    assert (args.scenes, args.planners, args.depth_noise) == (("pile", "packed"), ("ranet-dense", "sim-oracle"),
                                                               ("none", "gaussian"))
     assert (args.rounds, args.seed_blocks, args.seed, args.objects) == (100, 5, g.DEFAULT_SEED, 5)
