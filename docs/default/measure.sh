@@ -31,7 +31,12 @@ ev docs/default/runs/clutter --scene clutter --seed 200000 --rounds 200 --planne
 ev docs/default/runs_ranet/clutter --scene clutter --seed 200000 --rounds 200 --planner ranet
 ev docs/default/runs/demo_scene --scene clutter --seed 0 --rounds 100 --planner ranet-dense
 ev docs/default/runs_ranet/demo_scene --scene clutter --seed 0 --rounds 100 --planner ranet
-ev docs/default/runs/pile_primitive_gaussian --scene pile --seed 1000000 --rounds 100 --seed-blocks 5 \
+# gaussian depth noise: 2 blocks (200 rounds), as the honest cells (docs/honest/measure.sh), for time
+ev docs/default/runs/pile_primitive_gaussian --scene pile --seed 1000000 --rounds 100 --seed-blocks 2 \
   --planner ranet-dense --depth-noise gaussian
-ev docs/default/runs/packed_primitive_gaussian --scene packed --seed 1000000 --rounds 100 --seed-blocks 5 \
+ev docs/default/runs/packed_primitive_gaussian --scene packed --seed 1000000 --rounds 100 --seed-blocks 2 \
   --planner ranet-dense --depth-noise gaussian
+# a second seed set of the held-out `pile` (ranet ran it in round 8: docs/relabel/runs_shipped_more), run beside
+# the cells above with one worker
+ev docs/default/runs_more/pile_heldout --scene pile --families held-out --seed 2000300 --rounds 300 \
+  --planner ranet-dense

@@ -25,6 +25,7 @@ processes)::
     # the same 65 rounds, shipped critic and critics 6 and 7, each also robust (moved 3 px / turned 10 deg)
     python docs/judge/replay.py summary docs/judge/judges_robust_pile_heldout.json docs/judge/replay_robust.json
     python docs/judge/replay.py perturb docs/dense/runs/pile_heldout docs/judge/perturb_pile_heldout.json 6
+    python docs/judge/replay.py perturb-summary docs/judge/perturb_pile_heldout.json OUT.json  # figures again
 """
 
 import json
@@ -146,14 +147,35 @@ def perturb(run: str, out: str, k: str) -> None:
         finally:
             rnd.close()
         print(seed, [(r["success"], r["moved_held"], r["moved_tried"]) for r in rows if r["seed"] == seed], flush=True)
+    write_json_atomic(out, {**perturb_figures(run, len(seeds), int(k), rows), "provenance": provenance()})
+    perturb_summary(out, out)
+
+
+def perturb_figures(run: str, rounds: int, copies: int, rows: list[dict]) -> dict:
+    """What ``perturb``'s rows say: how often the moved copies held after a success and after a failure, and the
+    AUC for success vs failure of the fraction of copies that held (a score only the simulator can give) against
+    that of the grasp's quality, on the same attempts."""
+    import numpy as np
+
+    from ranet.ranking import rank_auc
+
     ok = np.array([r["success"] for r in rows])
     frac = np.array([r["moved_held"] / max(r["moved_tried"], 1) for r in rows])
-    result = {"run": run, "rounds": len(seeds), "copies": int(k), "attempts": len(rows),
-              "shadow_same": sum(r["shadow_same"] for r in rows),
-              "moved_held_after_success": float(frac[ok].mean()), "moved_held_after_failure": float(frac[~ok].mean()),
-              "failures_whose_copies_mostly_hold": int((frac[~ok] >= 0.5).sum()), "failures": int((~ok).sum()),
-              "rows": rows}
-    write_json_atomic(out, {**result, "provenance": provenance()})
+    return {"run": run, "rounds": rounds, "copies": copies, "attempts": len(rows),
+            "shadow_same": sum(r["shadow_same"] for r in rows),
+            "moved_held_after_success": float(frac[ok].mean()), "moved_held_after_failure": float(frac[~ok].mean()),
+            "failures_whose_copies_mostly_hold": int((frac[~ok] >= 0.5).sum()), "failures": int((~ok).sum()),
+            "auc_moved_held_fraction": rank_auc(frac, ok),
+            "auc_quality": rank_auc(np.array([r["quality"] for r in rows]), ok), "rows": rows}
+
+
+def perturb_summary(path: str, out: str) -> None:
+    """``perturb``'s figures again from its rows (``path``), into ``out``."""
+    from pipelines.common.files import write_json_atomic
+
+    d = json.load(open(path))
+    result = perturb_figures(d["run"], d["rounds"], d["copies"], d["rows"])
+    write_json_atomic(out, {**result, "provenance": d["provenance"]})
     print(json.dumps({k: v for k, v in result.items() if k != "rows"}, indent=1))
 
 
@@ -188,4 +210,4 @@ def summary(out: str, *parts: str) -> None:
 
 
 if __name__ == "__main__":
-    {"run": run, "summary": summary, "perturb": perturb}[sys.argv[1]](*sys.argv[2:])
+    {"run": run, "summary": summary, "perturb": perturb, "perturb-summary": perturb_summary}[sys.argv[1]](*sys.argv[2:])

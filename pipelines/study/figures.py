@@ -394,6 +394,11 @@ DEFAULT_CELLS = (("`pile`, primitives", f"{DEPTH_RUNS}/pile_primitive", "docs/de
                  ("`packed`, primitives", f"{DEPTH_RUNS}/packed_primitive", "docs/default/runs/packed_primitive"),
                  ("`single`, primitives", f"{DEPTH_RUNS}/single", "docs/default/runs/single"),
                  ("`pile`, held-out household families", f"{DEPTH_RUNS}/pile_heldout", "docs/dense/runs/pile_heldout"),
+                 ("`pile`, held-out household families, seeds 2000300…",
+                  "docs/relabel/runs_shipped_more/pile_heldout", "docs/default/runs_more/pile_heldout"),
+                 ("`pile`, held-out household families, both seed sets",
+                  (f"{DEPTH_RUNS}/pile_heldout", "docs/relabel/runs_shipped_more/pile_heldout"),
+                  ("docs/dense/runs/pile_heldout", "docs/default/runs_more/pile_heldout")),
                  ("`packed`, held-out household families", f"{DEPTH_RUNS}/packed_heldout",
                   "docs/dense/runs/packed_heldout"),
                  ("`clutter`, seeds 200000…", "docs/default/runs_ranet/clutter", "docs/default/runs/clutter"),
@@ -402,8 +407,35 @@ DEFAULT_CELLS = (("`pile`, primitives", f"{DEPTH_RUNS}/pile_primitive", "docs/de
                  ("`pile`, primitives, gaussian depth noise", None, "docs/default/runs/pile_primitive_gaussian"),
                  ("`packed`, primitives, gaussian depth noise", None, "docs/default/runs/packed_primitive_gaussian"))
 """Round 10: ``ranet-dense``, the default planner since, against ``ranet`` (both with the shipped weights and
-critic, the observed collision check; ``docs/default/measure.sh``): (label, ``ranet`` folder or None, ``ranet-dense``
-folder)."""
+critic, the observed collision check; ``docs/default/measure.sh``): (label, ``ranet`` run, ``ranet-dense`` run),
+a run being an ``evaluate`` folder, a tuple of them (their rounds pooled) or None (not run)."""
+
+
+def _pooled_run(root: str, rel) -> dict | None:
+    """The summary of an ``evaluate`` folder, or for a tuple of them the pooled figures :func:`default_planner`
+    shows (None if any is missing): rates with Wilson intervals over every attempt / object, the AUC over every
+    executed attempt."""
+    if rel is None:
+        return None
+    if isinstance(rel, str):
+        return _run_summary(root, os.path.join(rel, "summary.json"))
+    import numpy as np
+
+    from pipelines.batch.calibration import auc, executed, read_episodes
+    from pipelines.batch.stats import wilson_interval
+
+    sums = [_run_summary(root, os.path.join(r, "summary.json")) for r in rel]
+    if any(x is None for x in sums):
+        return None
+    k, n = sum(x["successes"] for x in sums), sum(x["attempts"] for x in sums)
+    removed = sum(round(x["declutter_rate"] * x["objects"]) for x in sums)
+    objects = sum(x["objects"] for x in sums)
+    ex = [r for d in rel for r in executed(read_episodes(os.path.join(root, d, "episodes.jsonl")))]
+    a = auc(np.array([r[0] for r in ex]), np.array([r[1] for r in ex], bool))
+    return {"rounds": sum(x["rounds"] for x in sums), "grasp_success_rate": k / n,
+            "grasp_success_ci95": wilson_interval(k, n), "declutter_rate": removed / objects,
+            "declutter_ci95": wilson_interval(removed, objects), "seed_blocks": 1,
+            "rounds_cleared": sum(x["rounds_cleared"] for x in sums), "quality_calibration": {"all": {"auc": a}}}
 
 
 def default_planner(root: str) -> str:
@@ -415,15 +447,13 @@ def default_planner(root: str) -> str:
             "`ranet-dense`: tables cleared | quality AUC `ranet` / `ranet-dense` | GSR intervals |",
             "|---|---|---|---|---|---|---|---|"]
     for label, old_rel, new_rel in DEFAULT_CELLS:
-        old = None if old_rel is None else _run_summary(root, os.path.join(old_rel, "summary.json"))
-        new = _run_summary(root, os.path.join(new_rel, "summary.json"))
+        old, new = _pooled_run(root, old_rel), _pooled_run(root, new_rel)
         if new is None:
             rows.append(f"| {label} | | not measured | | | | | |")
             continue
         was = "–" if old is None else (f"{_pct(old['grasp_success_rate'], old['grasp_success_ci95'])} "
                                        f"({old['rounds']}), {_pct(old['declutter_rate'])}")
-        blocks = new.get("seed_blocks", 1)
-        spread = "–" if blocks < 2 else "{:.1f} ± {:.1f} / {:.1f} ± {:.1f}".format(
+        spread = "–" if new.get("seed_blocks", 1) < 2 else "{:.1f} ± {:.1f} / {:.1f} ± {:.1f}".format(
             *(100 * x for key in ("grasp_success_rate", "declutter_rate") for x in new["block_mean_std"][key]))
         if old is None:
             verdict = "–"

@@ -148,7 +148,8 @@ def test_ranet_dense_adds_grasps_across_every_object_where_few_candidates_convin
     dense = make_planner("ranet-dense")
     assert dense.name == "ranet-dense" and dense.critic is not None  # the shipped critic, as for ranet
     default = RoundConfig(scene="single")  # the default planner since issue 25, round 10
-    assert type(make_planner(default.planner, round_cfg=default)) is type(dense)
+    planner = make_planner(default.planner, round_cfg=default)
+    assert type(planner) is type(dense) and planner.critic is not None
     grid = dense.grid(frame, frame.depth)
     assert len(grid) > 20
     fingers_on_box = 0
