@@ -47,22 +47,36 @@ def moved(u: float, v: float, a: float, w: float, px: float = 3.0, deg: float = 
     return [(u + dc * c - dj * s, v + dc * s + dj * c, a + math.radians(da), w) for dc, dj, da in offs]
 
 
-def replay_round(cfg: dict, seed: int, judges: dict) -> list[dict]:
-    import numpy as np
-
+def _run_traced(cfg: dict, seed: int, traced, planned=None) -> None:
+    """The round of an ``evaluate`` folder's ``cfg`` at ``seed``, with ``traced(rnd, execute, chosen, t)`` in place of
+    its executor's ``execute`` and ``planned(plan, frame, view, rng)`` of its planner's ``plan``."""
     from pipelines.picking.config import RoundConfig
-    from pipelines.picking.planners.base import fill_depth_or_raise
     from pipelines.picking.round import Round
 
     rnd = Round(RoundConfig(scene=cfg["scene"], planner=cfg["planner"], seed=seed, families=cfg["families"],
                             checkpoint=cfg["checkpoint"], critic=cfg["critic"], collision_check=cfg["collision_check"]))
-    plan, execute, seen, rows = rnd.planner.plan, rnd.executor.execute, {}, []
+    plan, execute = rnd.planner.plan, rnd.executor.execute
+    rnd.executor.execute = lambda chosen, t=None: traced(rnd, execute, chosen, t)
+    if planned is not None:
+        rnd.planner.plan = lambda frame, view, rng: planned(plan, frame, view, rng)
+    try:
+        rnd.run()
+    finally:
+        rnd.close()
 
-    def planned(frame, view, rng):
+
+def replay_round(cfg: dict, seed: int, judges: dict) -> list[dict]:
+    import numpy as np
+
+    from pipelines.picking.planners.base import fill_depth_or_raise
+
+    seen, rows = {}, []
+
+    def planned(plan, frame, view, rng):
         seen["depth"], seen["rgb"] = fill_depth_or_raise(frame.depth), frame.rgb
         return plan(frame, view, rng)
 
-    def traced(chosen, t):
+    def traced(rnd, execute, chosen, t):
         g = chosen.grasp
         key = [(g.image["u"], g.image["v"], g.image["angle"], g.image["width_px"])]
         row = {"seed": seed, "quality": float(g.quality), "grid": g.image.get("network_quality", 1.0) == 0.0}
@@ -75,11 +89,7 @@ def replay_round(cfg: dict, seed: int, judges: dict) -> list[dict]:
         rows.append({**row, "success": not res.reason, "diagnosis": res.diagnosis})
         return res
 
-    rnd.planner.plan, rnd.executor.execute = planned, traced
-    try:
-        rnd.run()
-    finally:
-        rnd.close()
+    _run_traced(cfg, seed, traced, planned)
     return rows
 
 
@@ -112,20 +122,13 @@ def perturb(run: str, out: str, k: str) -> None:
     import numpy as np
 
     from pipelines.common.files import write_json_atomic
-    from pipelines.picking.config import RoundConfig
-    from pipelines.picking.round import Round
 
     cfg = json.load(open(os.path.join(run, "summary.json")))["config"]
     episodes = [json.loads(line) for line in open(os.path.join(run, "episodes.jsonl"))]
     seeds = [e["seed"] for e in episodes if not all(a["success"] for a in e["attempts"])]
     rng, rows = np.random.default_rng(0), []
     for seed in seeds:
-        rnd = Round(RoundConfig(scene=cfg["scene"], planner=cfg["planner"], seed=seed, families=cfg["families"],
-                                checkpoint=cfg["checkpoint"], critic=cfg["critic"],
-                                collision_check=cfg["collision_check"]))
-        execute = rnd.executor.execute
-
-        def traced(chosen, t, rnd=rnd, execute=execute, seed=seed):
+        def traced(rnd, execute, chosen, t, seed=seed):
             g, held = chosen.grasp, []
             for j in range(int(k) + 1):  # j = 0: the grasp itself, which must do what the real attempt does
                 dx, dy, dyaw = (0.0, 0.0, 0.0) if j == 0 else (*rng.uniform(-0.002, 0.002, 2),
@@ -141,11 +144,7 @@ def perturb(run: str, out: str, k: str) -> None:
                                                                                           for h in held[1:])})
             return res
 
-        rnd.executor.execute = traced
-        try:
-            rnd.run()
-        finally:
-            rnd.close()
+        _run_traced(cfg, seed, traced)
         print(seed, [(r["success"], r["moved_held"], r["moved_tried"]) for r in rows if r["seed"] == seed], flush=True)
     write_json_atomic(out, {**perturb_figures(run, len(seeds), int(k), rows), "provenance": provenance()})
     perturb_summary(out, out)
