@@ -10,6 +10,7 @@ import sys
 
 import pytest
 
+from pipelines.picking import RoundConfig, log_file_name
 from pipelines.recording import read_log
 from ranet.checkpoint import load_checkpoint
 
@@ -34,7 +35,7 @@ def _one_line(r: subprocess.CompletedProcess, needle: str) -> None:
 def test_pick_log_cut_by_a_full_disk_replays(tmp_path):
     r = _limited(2_000_000, "pipelines.pick", "--scene", "clutter", "--seed", "1", "--log-dir", str(tmp_path))
     _one_line(r, "cannot write log")
-    log = read_log(tmp_path / "clutter_ranet_seed1.mcap")
+    log = read_log(tmp_path / log_file_name(RoundConfig(scene="clutter", seed=1)))  # the default planner's name
     assert log.truncated and len(log.steps) > 100  # the chunks written before the limit are all there
 
 
