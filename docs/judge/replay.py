@@ -12,6 +12,8 @@ copies of it moved by up to ± 2 mm in x and y and turned by up to ± 3° in cop
 (``GraspExecutor.shadow``, as ``sim-oracle`` looks ahead): how many of the copies hold says whether an outcome
 rests on a knife edge, which no critic reading a depth image could rank.
 
+``grid`` reads an ``evaluate`` folder's episodes only: the grid's grasps against the network's candidates.
+
 ``summary`` pools such files: per critic (and for the mean logit of some), the AUC of its P for success vs failure
 over the executed attempts, overall and for the grid's and the network's candidates apart.
 
@@ -26,6 +28,7 @@ processes)::
     python docs/judge/replay.py summary docs/judge/judges_robust_pile_heldout.json docs/judge/replay_robust.json
     python docs/judge/replay.py perturb docs/dense/runs/pile_heldout docs/judge/perturb_pile_heldout.json 6
     python docs/judge/replay.py perturb-summary docs/judge/perturb_pile_heldout.json OUT.json  # figures again
+    python docs/judge/replay.py grid docs/dense/runs/pile_heldout docs/judge/grid_pile_heldout.json
 """
 
 import json
@@ -178,6 +181,27 @@ def perturb_summary(path: str, out: str) -> None:
     print(json.dumps({k: v for k, v in result.items() if k != "rows"}, indent=1))
 
 
+def grid(run: str, out: str) -> None:
+    """From an ``evaluate`` folder's episodes alone: how often ``ranet-dense``'s grid grasps (network quality 0) and
+    the network's candidates held, their median P, and the AUC with the grid's logit lowered by a fixed offset."""
+    import numpy as np
+
+    from pipelines.common.files import write_json_atomic
+    from ranet.ranking import rank_auc
+
+    att = [a for line in open(os.path.join(run, "episodes.jsonl")) for a in json.loads(line)["attempts"]]
+    ok = np.array([a["success"] for a in att])
+    p = np.clip(np.array([a["grasp"]["quality"] for a in att]), 1e-6, 1 - 1e-6)
+    g = np.array([a["grasp"].get("network_quality", 1.0) == 0.0 for a in att])
+    z = np.log(p / (1 - p))
+    result = {"run": run, "attempts": len(att), "grid_attempts": int(g.sum()),
+              "grid_success": float(ok[g].mean()), "network_success": float(ok[~g].mean()),
+              "grid_median_p": float(np.median(p[g])), "network_median_p": float(np.median(p[~g])),
+              "auc_with_grid_offset": {str(d): rank_auc(z - d * g, ok) for d in (0.0, 0.5, 1.0, 2.0, 4.0)}}
+    write_json_atomic(out, {**result, "provenance": provenance()})
+    print(json.dumps(result, indent=1))
+
+
 def summary(out: str, *parts: str) -> None:
     import numpy as np
 
@@ -209,4 +233,5 @@ def summary(out: str, *parts: str) -> None:
 
 
 if __name__ == "__main__":
-    {"run": run, "summary": summary, "perturb": perturb, "perturb-summary": perturb_summary}[sys.argv[1]](*sys.argv[2:])
+    {"run": run, "summary": summary, "perturb": perturb, "perturb-summary": perturb_summary,
+     "grid": grid}[sys.argv[1]](*sys.argv[2:])
