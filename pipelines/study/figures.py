@@ -341,28 +341,21 @@ for the ``pile`` and 2000200 for the ``packed``), pooled."""
 def pooled(root: str) -> str:
     """Grasp success [Wilson 95 % CI] and executed-attempt quality AUC of each critic of :data:`POOLED_RUNS`, its
     held-out ``pile`` and ``packed`` rounds pooled over the seed sets run (the rounds in brackets)."""
-    import numpy as np
-
-    from pipelines.batch.calibration import auc, executed, read_episodes
-    from pipelines.batch.stats import wilson_interval
-
     rows = ["| critic | held-out `pile`: GSR % [95 % CI] (rounds), AUC | held-out `packed`: GSR % [95 % CI] (rounds), "
             "AUC | both: AUC |", "|---|---|---|---|"]
     for name, folders in POOLED_RUNS:
-        cells, both = [], []
+        cells, both = [], ()
         for key in ("pile_heldout", "packed_heldout"):
-            eps = [e for f in folders if os.path.isfile(os.path.join(root, f, key, "episodes.jsonl"))
-                   for e in read_episodes(os.path.join(root, f, key, "episodes.jsonl"))]
-            att = [a for e in eps for a in e["attempts"]]
-            if not att:
+            rel = tuple(os.path.join(f, key) for f in folders if os.path.isfile(os.path.join(root, f, key,
+                                                                                            "summary.json")))
+            s = _pooled_run(root, rel) if rel else None
+            if s is None:
                 cells.append("not run")
                 continue
-            k = sum(bool(a["success"]) for a in att)
-            ex = executed(eps)
-            both += ex
-            a = auc(np.array([r[0] for r in ex]), np.array([r[1] for r in ex], bool))
-            cells.append(f"{_pct(k / len(att), wilson_interval(k, len(att)))} ({len(eps)}), {a:.3f}")
-        a = auc(np.array([r[0] for r in both]), np.array([r[1] for r in both], bool)) if both else None
+            both += rel
+            cells.append(f"{_pct(s['grasp_success_rate'], s['grasp_success_ci95'])} ({s['rounds']}), "
+                         f"{s['quality_calibration']['all']['auc']:.3f}")
+        a = _pooled_run(root, both)["quality_calibration"]["all"]["auc"] if both else None
         rows.append(f"| {name} | " + " | ".join(cells) + f" | {'–' if a is None else f'{a:.3f}'} |")
     return "\n".join(rows) + "\n"
 
