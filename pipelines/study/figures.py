@@ -338,6 +338,33 @@ POOLED_RUNS = (("shipped critic", (DEPTH_RUNS, "docs/relabel/runs_shipped_more")
 for the ``pile`` and 2000200 for the ``packed``), pooled."""
 
 
+def _pooled_run(root: str, rel) -> dict | None:
+    """The summary of an ``evaluate`` folder, or for a tuple of them the pooled figures :func:`pooled` and
+    :func:`default_planner` show (None if any is missing): rates with Wilson intervals over every attempt / object,
+    the AUC over every executed attempt."""
+    if rel is None:
+        return None
+    if isinstance(rel, str):
+        return _run_summary(root, os.path.join(rel, "summary.json"))
+    import numpy as np
+
+    from pipelines.batch.calibration import auc, executed, read_episodes
+    from pipelines.batch.stats import wilson_interval
+
+    sums = [_run_summary(root, os.path.join(r, "summary.json")) for r in rel]
+    if any(x is None for x in sums):
+        return None
+    k, n = sum(x["successes"] for x in sums), sum(x["attempts"] for x in sums)
+    removed = sum(round(x["declutter_rate"] * x["objects"]) for x in sums)
+    objects = sum(x["objects"] for x in sums)
+    ex = [r for d in rel for r in executed(read_episodes(os.path.join(root, d, "episodes.jsonl")))]
+    a = auc(np.array([r[0] for r in ex]), np.array([r[1] for r in ex], bool))
+    return {"rounds": sum(x["rounds"] for x in sums), "grasp_success_rate": k / n,
+            "grasp_success_ci95": wilson_interval(k, n), "declutter_rate": removed / objects,
+            "declutter_ci95": wilson_interval(removed, objects), "seed_blocks": 1,
+            "rounds_cleared": sum(x["rounds_cleared"] for x in sums), "quality_calibration": {"all": {"auc": a}}}
+
+
 def pooled(root: str) -> str:
     """Grasp success [Wilson 95 % CI] and executed-attempt quality AUC of each critic of :data:`POOLED_RUNS`, its
     held-out ``pile`` and ``packed`` rounds pooled over the seed sets run (the rounds in brackets)."""
@@ -402,33 +429,6 @@ DEFAULT_CELLS = (("`pile`, primitives", f"{DEPTH_RUNS}/pile_primitive", "docs/de
 """Round 10: ``ranet-dense``, the default planner since, against ``ranet`` (both with the shipped weights and
 critic, the observed collision check; ``docs/default/measure.sh``): (label, ``ranet`` run, ``ranet-dense`` run),
 a run being an ``evaluate`` folder, a tuple of them (their rounds pooled) or None (not run)."""
-
-
-def _pooled_run(root: str, rel) -> dict | None:
-    """The summary of an ``evaluate`` folder, or for a tuple of them the pooled figures :func:`default_planner`
-    shows (None if any is missing): rates with Wilson intervals over every attempt / object, the AUC over every
-    executed attempt."""
-    if rel is None:
-        return None
-    if isinstance(rel, str):
-        return _run_summary(root, os.path.join(rel, "summary.json"))
-    import numpy as np
-
-    from pipelines.batch.calibration import auc, executed, read_episodes
-    from pipelines.batch.stats import wilson_interval
-
-    sums = [_run_summary(root, os.path.join(r, "summary.json")) for r in rel]
-    if any(x is None for x in sums):
-        return None
-    k, n = sum(x["successes"] for x in sums), sum(x["attempts"] for x in sums)
-    removed = sum(round(x["declutter_rate"] * x["objects"]) for x in sums)
-    objects = sum(x["objects"] for x in sums)
-    ex = [r for d in rel for r in executed(read_episodes(os.path.join(root, d, "episodes.jsonl")))]
-    a = auc(np.array([r[0] for r in ex]), np.array([r[1] for r in ex], bool))
-    return {"rounds": sum(x["rounds"] for x in sums), "grasp_success_rate": k / n,
-            "grasp_success_ci95": wilson_interval(k, n), "declutter_rate": removed / objects,
-            "declutter_ci95": wilson_interval(removed, objects), "seed_blocks": 1,
-            "rounds_cleared": sum(x["rounds_cleared"] for x in sums), "quality_calibration": {"all": {"auc": a}}}
 
 
 def default_planner(root: str) -> str:
