@@ -5,8 +5,8 @@ pick pipeline's camera, resolution and intrinsics, under domain randomisation (l
 small camera pose jitter, object colours; stereo-like depth noise with holes). Candidate grasps on each
 object's mask are tested with a free-floating copy of the arm's gripper; the ones that hold are written as
 Jacquard grasps. Per scene ``DIR/<scene>_0_{RGB.png, perfect_depth.tiff, stereo_depth.tiff, mask.png,
-grasps.txt}``; ``DIR/index.json`` maps scenes to object ids (object-wise splits) and ``DIR/report.json`` has the
-throughput and the repeatability of the labels.
+grasps.txt, negatives.txt}`` (and ``held_fraction.txt`` with ``--repeats``); ``DIR/index.json`` maps scenes to
+object ids (object-wise splits) and ``DIR/report.json`` has the throughput and the repeatability of the labels.
 
 Examples::
 
@@ -18,6 +18,9 @@ Examples::
         --objects-per-scene 1-8 --families seen --checkpoint ranet/weights/ranet_rgbd.safetensors --states 4 --workers 2
     python -m pipelines.make_dataset --out data/piles --scenes 2000 --objects-per-scene 1-8 \
         --scene-types clutter,pile,packed --families seen --workers 2
+    # how robust the default planner's own choices are: each re-tried 5 times moved up to 2 mm / 3 deg
+    python -m pipelines.make_dataset --out data/robust --scenes 300 --checkpoint ranet/weights/ranet_rgbd.safetensors \
+        --critic ranet/weights/critic.safetensors --mine-planner ranet-dense --mine-top 16 --repeats 5 --states 4
     # the trials as they were before sleeping islands and early verdicts (python -m pipelines.bench_trials)
     python -m pipelines.make_dataset --out data/exact --scenes 100 --trial-physics exact --workers 2
 
@@ -34,7 +37,7 @@ from collections.abc import Sequence
 
 from pipelines._cli import ArgumentParser, Progress, run_cli
 from pipelines.dataset import DatasetConfig, make_dataset, stereo_like_depth
-from pipelines.dataset.generate import DEFAULT_RANDOMIZE, RANDOMIZE_PARTS, parse_count_range
+from pipelines.dataset.generate import DEFAULT_RANDOMIZE, MINE_PLANNERS, RANDOMIZE_PARTS, parse_count_range
 from pipelines.picking.trials import TRIAL_PHYSICS
 
 __all__ = ["DatasetConfig", "build_parser", "main", "make_dataset", "stereo_like_depth"]
@@ -75,6 +78,12 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--critic", default=None,
                    help="with --checkpoint: the network's candidates in the order of this grasp critic "
                    "(python -m pipelines.train_critic), so its own top choices are trialled (hard negatives)")
+    p.add_argument("--repeats", type=int, default=0, metavar="N",
+                   help="with --checkpoint: try each network candidate N more times with its pose moved up to 2 mm "
+                   "and 3 deg, written to _held_fraction.txt (the critic learns how robust a grasp is; default 0)")
+    p.add_argument("--mine-planner", default="ranet", choices=MINE_PLANNERS,
+                   help="with --checkpoint: whose candidates are mined, ranet's (the default) or ranet-dense's "
+                   "(the loop's default planner: with the grid where the critic is unsure)")
     p.add_argument("--trial-physics", default="fast", choices=TRIAL_PHYSICS,
                    help="fast (default): sleeping islands and early verdicts; exact: every body every step, every "
                    "trial to its end (python -m pipelines.bench_trials compares them)")
@@ -97,7 +106,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         randomize=not a.no_randomize, centres=a.centres, angles=a.angles, states=a.states,
                         checkpoint=a.checkpoint, mine_top=a.mine_top, randomize_parts=a.randomize_parts,
                         trial_physics=a.trial_physics, critic=a.critic,
-                        trial_lift_s=a.trial_lift_s)
+                        trial_lift_s=a.trial_lift_s, repeats=a.repeats, mine_planner=a.mine_planner)
     with Progress("scenes", unit="scene") as bar:
         r = make_dataset(cfg, on_scene=lambda info, done: bar.advance(done, grasps=info["grasps"]),
                          on_start=bar.on_start)

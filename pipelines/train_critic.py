@@ -17,7 +17,7 @@ import os
 from collections.abc import Sequence
 
 from pipelines._cli import ArgumentParser, PipelineError, ensure_writable_dir, run_cli
-from ranet.critic_train import CriticTrainConfig, score_datasets, train_critic
+from ranet.critic_train import SELECT_BY, CriticTrainConfig, score_datasets, train_critic
 from ranet.data import DEPTH_FILES
 
 
@@ -45,6 +45,10 @@ def build_parser() -> ArgumentParser:
                    help="a critic that also reads the depth over a window this many image px wide around the grasp "
                    "(the whole of a long object; 0, the default: none); with --init of a critic without it, that one "
                    "gains the channel (its weights zero at the start)")
+    p.add_argument("--select", default="val_auc", choices=SELECT_BY,
+                   help="the validation AUC that chooses the epoch: val_auc (held vs failed, the default) or "
+                   "val_auc_retried (the grasps with moved re-tries, make_dataset --repeats, by whether every trial "
+                   "held)")
     return p
 
 
@@ -64,7 +68,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     cfg = CriticTrainConfig(args.dataset, args.out, args.epochs, args.batch_size, args.lr,
                             val_fraction=args.val_fraction, patience=args.patience, seed=args.seed, depth=args.depth,
                             threads=args.threads, init=args.init, test=args.test, rgb=args.rgb,
-                            context_px=args.context_px)
+                            context_px=args.context_px, select=args.select)
     metrics = train_critic(cfg, progress=lambda m: print(m, flush=True))
     print(f"best validation AUC {metrics['best_val_auc']:.3f} at epoch {metrics['best_epoch']}; run in {args.out}")
     if args.test:

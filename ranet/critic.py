@@ -6,8 +6,9 @@ in angle or opening, and on the loop's own peaks a failed trial and a held one o
 :data:`CROP_PX` × :data:`CROP_PX` window of the depth image around the grasp centre, turned so that the closing
 direction runs along the window's rows, its depth taken relative to the grasp's top (the nearest surface in a
 7 × 7 window, the height the loop descends from), plus the two finger footprints as a second channel. It is
-trained on every trial's outcome (the dataset's ``_grasps.txt`` held, ``_negatives.txt`` failed) and re-orders
-the network's candidates in the planner (``--critic``).
+trained on every trial's outcome (the dataset's ``_grasps.txt`` held, ``_negatives.txt`` failed; where
+``_held_fraction.txt`` counts moved re-tries, the share of the trials that held) and re-orders the network's
+candidates in the planner (``--critic``).
 
 No MuJoCo here: image arrays in, probabilities out. Weights: safetensors plus a JSON config.
 """
@@ -322,17 +323,29 @@ class TrialSet:
     grasps: list[tuple[float, float, float, float]] = field(default_factory=list)
     held: list[bool] = field(default_factory=list)
     rgbs: list[np.ndarray | None] = field(default_factory=list)
+    target: list[float] = field(default_factory=list)  # what the critic learns: see :meth:`add`
+    retried: list[bool] = field(default_factory=list)  # the target counts moved re-tries
 
-    def add(self, name: str, depth: np.ndarray, positives, negatives, rgb: np.ndarray | None = None) -> None:
+    def add(self, name: str, depth: np.ndarray, positives, negatives, rgb: np.ndarray | None = None,
+            held_fraction=None) -> None:
+        """One image's labels. The target of a grasp is 1 (held) or 0 (failed); with ``held_fraction`` (a
+        (held, tried) or None per row of positives then negatives, :attr:`ranet.data.Sample.held_fraction`), a
+        re-tried grasp's target is the share of its trials that held, the label counting as one:
+        (label + held) / (1 + tried)."""
         k = len(self.depths)
         self.depths.append(np.asarray(depth, np.float32))
         self.rgbs.append(None if rgb is None else np.asarray(rgb, np.uint8))
         self.names.append(name)
-        for gs, ok in ((positives, True), (negatives, False)):
-            for g in gs:
-                self.image.append(k)
-                self.grasps.append((float(g.center[0]), float(g.center[1]), float(g.angle), float(g.width_px)))
-                self.held.append(ok)
+        rows = [(g, True) for g in positives] + [(g, False) for g in negatives]
+        if held_fraction is not None and len(held_fraction) != len(rows):
+            raise RanetError(f"{name}: {len(held_fraction)} re-try counts for {len(rows)} labels")
+        for i, (g, ok) in enumerate(rows):
+            self.image.append(k)
+            self.grasps.append((float(g.center[0]), float(g.center[1]), float(g.angle), float(g.width_px)))
+            self.held.append(ok)
+            r = None if held_fraction is None else held_fraction[i]
+            self.target.append(float(ok) if r is None else (float(ok) + r[0]) / (1.0 + r[1]))
+            self.retried.append(r is not None)
 
     def depth_crops(self, cfg: CriticConfig, rows: np.ndarray | None = None) -> np.ndarray:
         """Channel 0 of the crops of ``rows`` (default: all) as float16 (N, S, S), image by image (the context

@@ -1,10 +1,12 @@
 """Training the grasp critic (:mod:`ranet.critic`) on a dataset's trial outcomes.
 
 Every labelled grasp of a Jacquard-layout dataset with ``_negatives.txt`` is one example: ``_grasps.txt`` rows
-held, ``_negatives.txt`` rows failed. The validation side is object-wise (no object on both sides,
-:func:`ranet.data.split_entries`); the epoch kept is the one of the best validation AUC, and training stops once
-it has not improved for ``patience`` epochs. Augmentation: the crop mirrored along the closing direction and
-along the jaw (a parallel-jaw grasp and its mirror image hold alike).
+held, ``_negatives.txt`` rows failed; where ``_held_fraction.txt`` counts moved re-tries of a grasp, its target is
+the share of its trials that held (:meth:`ranet.critic.TrialSet.add`). The validation side is object-wise (no
+object on both sides, :func:`ranet.data.split_entries`); the epoch kept is the one of the best validation AUC
+(``select``: held vs failed, or, ``val_auc_retried``, the re-tried grasps by whether every trial held), and
+training stops once it has not improved for ``patience`` epochs. Augmentation: the crop mirrored along the closing
+direction and along the jaw (a parallel-jaw grasp and its mirror image hold alike).
 """
 
 from __future__ import annotations
@@ -46,6 +48,10 @@ class CriticTrainConfig:
     # gains the colour channels, their weights zero at the start (so it starts as the init scores)
     context_px: float = 0.0  # > 0: the wider depth channel (CriticConfig.context_px); an init without it gains it
     # as it gains colour (zero weights)
+    select: str = "val_auc"  # the epoch kept: SELECT_BY
+
+
+SELECT_BY = ("val_auc", "val_auc_retried")  # the validation AUC that chooses the epoch (see the module docstring)
 
 
 def load_trials(roots: Sequence[str], depth: str = "perfect_depth", entries_filter=None,
@@ -58,7 +64,8 @@ def load_trials(roots: Sequence[str], depth: str = "perfect_depth", entries_filt
         entries = entries_filter(ds.entries) if entries_filter else ds.entries
         for k, e in enumerate(entries):
             s = ds.load(e)
-            trials.add(os.path.join(root, e.name), s.depth, s.grasps, s.negatives, s.rgb if rgb else None)
+            trials.add(os.path.join(root, e.name), s.depth, s.grasps, s.negatives, s.rgb if rgb else None,
+                       s.held_fraction)
             if progress and (k + 1) % 500 == 0:
                 progress(f"read {k + 1}/{len(entries)} images of {root}")
     return trials
@@ -87,6 +94,8 @@ class _Examples:
         self.rgb = torch.from_numpy(trials.rgb_crops(cfg)) if cfg.rgb else None
         self.width = np.asarray(trials.grasps, np.float64)[:, 3]
         self.held = torch.tensor(trials.held, dtype=torch.float32)
+        self.target = torch.tensor(trials.target, dtype=torch.float32)  # = held where nothing was re-tried
+        self.retried = np.asarray(trials.retried, bool)  # the grasps with moved re-tries
         self.cfg = cfg
 
     def __len__(self) -> int:
@@ -135,12 +144,17 @@ def with_new_inputs(state: dict, old: CriticConfig, model: GraspCritic) -> dict:
     return state
 
 
-def _validate(model, va: _Examples) -> tuple[float, float | None]:
-    """Validation BCE and AUC (held vs failed) of ``model``, scored with the mirror images as the planner scores."""
+def _validate(model, va: _Examples) -> tuple[float, float | None, float | None]:
+    """Validation BCE (against the targets), AUC (held vs failed) and re-tried AUC of ``model``, scored with the
+    mirror images as the planner scores. The re-tried AUC ranks the grasps that were re-tried
+    (``_held_fraction.txt``) by whether every trial of them held: how robust, not only whether it held once
+    (None without such grasps)."""
     p = predict(model, va, mirrors=True)
     eps = 1e-6
-    y = va.held.numpy()
-    return float(-np.mean(y * np.log(p + eps) + (1 - y) * np.log(1 - p + eps))), rank_auc(p, y > 0.5)
+    t = va.target.numpy()
+    retried = va.retried
+    return (float(-np.mean(t * np.log(p + eps) + (1 - t) * np.log(1 - p + eps))), rank_auc(p, va.held.numpy() > 0.5),
+            rank_auc(p[retried], t[retried] > 1 - 1e-6) if retried.any() else None)
 
 
 def _plot(history: list[dict], path: str, init_auc: float | None = None) -> None:
@@ -157,6 +171,8 @@ def _plot(history: list[dict], path: str, init_auc: float | None = None) -> None
     ax1.set_ylabel("BCE loss")
     ax2 = ax1.twinx()
     ax2.plot(ep, [h["val_auc"] for h in history], "r-s", label="val AUC")
+    if any("val_auc_retried" in h for h in history):
+        ax2.plot(ep, [h.get("val_auc_retried") for h in history], "m-^", label="val AUC, re-tried")
     if init_auc is not None:  # a fine-tuning run: what its init scored on the same validation split
         ax2.axhline(init_auc, color="r", ls=":", label="init's val AUC")
     ax2.set_ylabel("validation AUC (held vs failed)", color="r")
@@ -172,6 +188,8 @@ def train_critic(cfg: CriticTrainConfig, progress: Callable[[str], None] = print
     if cfg.epochs < 1 or cfg.batch_size < 2 or not 0 < cfg.val_fraction < 1 or cfg.patience < 1:
         raise RanetError("epochs >= 1, batch size >= 2, 0 < val fraction < 1 and patience >= 1 are needed, got "
                          f"{cfg.epochs}, {cfg.batch_size}, {cfg.val_fraction}, {cfg.patience}")
+    if cfg.select not in SELECT_BY:
+        raise RanetError(f"unknown epoch selection {cfg.select!r}; valid: {', '.join(SELECT_BY)}")
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
@@ -190,14 +208,18 @@ def train_critic(cfg: CriticTrainConfig, progress: Callable[[str], None] = print
     train_set, val_set = split_trials(cfg.datasets, cfg.val_fraction, cfg.seed, cfg.depth, progress, ccfg.rgb)
     tr, va = _Examples(train_set, ccfg), _Examples(val_set, ccfg)
     del train_set, val_set  # the crops are all training needs: let the depth images go
-    progress(f"{len(tr)} training grasps ({int(tr.held.sum())} held), {len(va)} validation grasps "
-             f"({int(va.held.sum())} held); crops in {time.time() - t0:.0f} s")
+    progress(f"{len(tr)} training grasps ({int(tr.held.sum())} held, {int(tr.retried.sum())} re-tried), {len(va)} "
+             f"validation grasps ({int(va.held.sum())} held, {int(va.retried.sum())} re-tried); crops in "
+             f"{time.time() - t0:.0f} s")
+    if cfg.select == "val_auc_retried" and not va.retried.any():
+        raise RanetError("--select val_auc_retried needs re-tried grasps on the validation side "
+                         "(a dataset made with make_dataset --repeats)")
     model = GraspCritic(ccfg)
     init_auc = None
     if start is not None:
         model.load_state_dict(with_new_inputs(start.state_dict(), start.cfg, model) if ccfg != start.cfg
                               else start.state_dict())
-        init_auc = _validate(model, va)[1]  # the bar to beat
+        init_auc = _validate(model, va)[SELECT_BY.index(cfg.select) + 1]  # the bar to beat
         progress(f"the init {cfg.init} scores validation AUC "
                  f"{'n/a' if init_auc is None else f'{init_auc:.4f}'} on this split")
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
@@ -216,7 +238,7 @@ def train_critic(cfg: CriticTrainConfig, progress: Callable[[str], None] = print
         for b, rows in enumerate(batches):
             if len(rows) < 2:
                 continue
-            loss = lossf(model(tr.batch(rows, rng)), tr.held[torch.from_numpy(rows)])
+            loss = lossf(model(tr.batch(rows, rng)), tr.target[torch.from_numpy(rows)])
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -225,14 +247,16 @@ def train_critic(cfg: CriticTrainConfig, progress: Callable[[str], None] = print
             n += len(rows)
             if (b + 1) % 200 == 0:
                 progress(f"epoch {epoch} batch {b + 1}/{len(batches)} loss {total / n:.4f}")
-        val_loss, auc = _validate(model, va)
-        row = {"epoch": epoch, "train_loss": total / max(n, 1), "val_loss": val_loss, "val_auc": auc,
-               "seconds": time.time() - te}
+        val_loss, auc_all, auc_retried = _validate(model, va)
+        auc = auc_retried if cfg.select == "val_auc_retried" else auc_all
+        row = {"epoch": epoch, "train_loss": total / max(n, 1), "val_loss": val_loss, "val_auc": auc_all,
+               **({} if auc_retried is None else {"val_auc_retried": auc_retried}), "seconds": time.time() - te}
         history.append(row)
         progress(json.dumps(row))
         if best_epoch == 0 or (auc is not None and auc > best):  # the first epoch is kept even without an AUC
             best, best_epoch = (auc if auc is not None else -1.0), epoch
-            save_critic(cfg.out, model, {"epoch": epoch, "val_auc": auc, "datasets": list(cfg.datasets),
+            save_critic(cfg.out, model, {"epoch": epoch, "val_auc": auc, "select": cfg.select,
+                                         "datasets": list(cfg.datasets),
                                          "init": cfg.init, "provenance": provenance()})
         _plot(history, os.path.join(cfg.out, "training_curve.png"), init_auc)
         if epoch - best_epoch >= cfg.patience:
@@ -240,6 +264,7 @@ def train_critic(cfg: CriticTrainConfig, progress: Callable[[str], None] = print
             break
     metrics = {"config": {k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in asdict(cfg).items()},
                "critic": asdict(ccfg), "train_grasps": len(tr), "train_held": int(tr.held.sum()),
+               "train_retried": int(tr.retried.sum()), "val_retried": int(va.retried.sum()),
                "val_grasps": len(va), "val_held": int(va.held.sum()), "best_epoch": best_epoch,
                "best_val_auc": best, "init_val_auc": init_auc, "history": history, "seconds": time.time() - t0,
                "provenance": provenance()}

@@ -12,7 +12,10 @@ Layouts read (the public ones):
   screen because y points down). The object id of a scene is its name unless the folder root has an
   ``index.json`` ``{"scenes": {"<scene>": {"object_ids": [...]}}}``. Our extra file: ``_negatives.txt``, in the
   format of ``_grasps.txt``, holds the grasps whose trials failed (:attr:`Sample.negatives`); a dataset
-  without it reads as before (no negatives), and the rectangle metric scores positives only.
+  without it reads as before (no negatives), and the rectangle metric scores positives only. Our second extra
+  file, ``_held_fraction.txt`` (``make_dataset --repeats``), has one line per row of ``_grasps.txt`` and then of
+  ``_negatives.txt``: ``held/tried``, how many of that grasp's re-tries with its pose moved by a millimetre or
+  two held, or ``-`` where it was not re-tried (:attr:`Sample.held_fraction`; nothing but the critic reads it).
 
 Image angle convention: see :mod:`ranet.grasp` (counter-clockwise on screen, (-π/2, π/2]); Jacquard's θ is
 converted by :func:`jacquard_angle_to_image`.
@@ -49,6 +52,7 @@ FORMATS = ("jacquard", "cornell")
 SPLITS = ("image", "object", "family", "all")
 INPUTS = {"d": 1, "rgb": 3, "rgbd": 4}
 NEGATIVES_SUFFIX = "_negatives.txt"  # Jacquard layout: the failed trials of an image (our extra file)
+HELD_FRACTION_SUFFIX = "_held_fraction.txt"  # Jacquard layout: moved re-tries of the labels (our second extra file)
 DEPTH_FILES = ("perfect_depth", "stereo_depth")
 MIN_SIZE, MAX_SIZE = 8, 4096  # network input side [px]: the encoder halves it three times
 
@@ -106,6 +110,33 @@ class Sample:
     grasps: list[Grasp2D]
     object_ids: tuple[str, ...] = ()
     negatives: list[Grasp2D] = field(default_factory=list)  # grasps whose trials failed (explicit negatives)
+    # (held, tried) of the moved re-tries of each of grasps + negatives (None: not re-tried); None: no such file
+    held_fraction: list[tuple[int, int] | None] | None = None
+
+
+def format_held_fraction(r: tuple[int, int] | None) -> str:
+    """A line of ``_held_fraction.txt``: ``held/tried`` or ``-``."""
+    return "-" if r is None else f"{int(r[0])}/{int(r[1])}"
+
+
+def read_held_fraction(path: str, rows: int) -> list[tuple[int, int] | None]:
+    """``_held_fraction.txt`` of an image with ``rows`` labels (grasps then negatives); RanetError if it does not
+    match them."""
+    with open(path) as f:
+        lines = [ln.strip() for ln in f if ln.strip()]
+    if len(lines) != rows:
+        raise RanetError(f"{path}: {len(lines)} lines for {rows} labels (_grasps.txt then _negatives.txt rows)")
+    out: list[tuple[int, int] | None] = []
+    for k, ln in enumerate(lines, 1):
+        m = re.fullmatch(r"(\d+)/(\d+)", ln)
+        if ln == "-":
+            out.append(None)
+        elif m and 0 <= int(m[1]) <= int(m[2]) and int(m[2]) > 0:
+            out.append((int(m[1]), int(m[2])))
+        else:
+            raise RanetError(f"{path}:{k}: expected 'held/tried' (0 <= held <= tried, tried > 0) or '-', "
+                             f"got {ln[:80]!r}")
+    return out
 
 
 @dataclass(frozen=True)
@@ -262,11 +293,19 @@ class GraspDataset:
         """The file of a label file's explicit negatives (it may not exist)."""
         raise NotImplementedError
 
+    def held_fraction_path(self, grasp_path: str) -> str | None:
+        """The file of a label file's re-tries (it may not exist; None: the layout has none)."""
+        return None
+
     def load(self, entry: Entry) -> Sample:
         neg = self.negatives_path(entry.grasp_path)
-        return Sample(entry.name, read_rgb(entry.rgb_path), read_depth(entry.depth_path),
-                      self.read_grasps(entry.grasp_path), entry.object_ids,
-                      self.read_grasps(neg) if os.path.isfile(neg) else [])
+        s = Sample(entry.name, read_rgb(entry.rgb_path), read_depth(entry.depth_path),
+                   self.read_grasps(entry.grasp_path), entry.object_ids,
+                   self.read_grasps(neg) if os.path.isfile(neg) else [])
+        hf = self.held_fraction_path(entry.grasp_path)
+        if hf is not None and os.path.isfile(hf):
+            s.held_fraction = read_held_fraction(hf, len(s.grasps) + len(s.negatives))
+        return s
 
 
 class CornellDataset(GraspDataset):
@@ -334,6 +373,9 @@ class JacquardDataset(GraspDataset):
 
     def negatives_path(self, grasp_path: str) -> str:
         return grasp_path[: -len("_grasps.txt")] + NEGATIVES_SUFFIX
+
+    def held_fraction_path(self, grasp_path: str) -> str:
+        return grasp_path[: -len("_grasps.txt")] + HELD_FRACTION_SUFFIX
 
 
 def open_dataset(root: str | os.PathLike, format: str, depth: str = "perfect_depth") -> GraspDataset:

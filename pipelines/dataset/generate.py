@@ -33,6 +33,9 @@ RANDOMIZE_PARTS = ("lights", "table", "camera", "intrinsics")
 intensities, headlight), ``table`` (colour and texture), ``camera`` (pose: ±4 mm, up to 1.5°), ``intrinsics``
 (vertical field of view ±``FOVY_JITTER_DEG``; the frame's K follows). Object colours are drawn per object always."""
 DEFAULT_RANDOMIZE = "lights,table,camera"
+MINE_PLANNERS = ("ranet", "ranet-dense")  # --mine-planner: the network's candidates as ranet or ranet-dense ranks them
+REPEAT_JITTER_M = 0.002  # [m] a repeat's TCP moved up to this along x and y ...
+REPEAT_JITTER_RAD = math.radians(3.0)  # ... and its yaw up to this (docs/judge/replay.py perturb's copies)
 FOVY_JITTER_DEG = 2.0  # [deg] field-of-view jitter of the ``intrinsics`` part
 
 
@@ -59,6 +62,9 @@ class DatasetConfig:
     critic: str | None = None  # with checkpoint: the network's candidates in the order of this grasp critic
     trial_physics: str = "fast"  # pipelines.picking.trials.TRIAL_PHYSICS: fast (sleeping islands, early ends), exact
     trial_lift_s: float = 0.25  # [s] a trial's 15 cm lift; pipelines.picking.trials.ARM_LIFT_S lifts like the arm
+    repeats: int = 0  # with checkpoint: each network candidate also tried this many times moved (REPEAT_JITTER_*),
+    # the held count written to _held_fraction.txt (how robust the grasp is, not only whether it held once)
+    mine_planner: str = "ranet"  # with checkpoint: whose candidates are mined (MINE_PLANNERS)
 
     def __post_init__(self):
         if self.scenes < 1:
@@ -93,6 +99,12 @@ class DatasetConfig:
             raise DatasetError(f"unknown --trial-physics {self.trial_physics!r}; valid: {', '.join(TRIAL_PHYSICS)}")
         if not (isinstance(self.trial_lift_s, int | float) and 0.05 <= self.trial_lift_s <= 5.0):
             raise DatasetError(f"--trial-lift-s must be in [0.05, 5] seconds, got {self.trial_lift_s!r}")
+        if not isinstance(self.repeats, int) or self.repeats < 0:
+            raise DatasetError(f"--repeats must be an integer >= 0, got {self.repeats!r}")
+        if self.repeats and self.checkpoint is None:
+            raise DatasetError("--repeats re-tries the network's candidates: it needs --checkpoint")
+        if self.mine_planner not in MINE_PLANNERS:
+            raise DatasetError(f"unknown --mine-planner {self.mine_planner!r}; valid: {', '.join(MINE_PLANNERS)}")
         if self.states < 1 or self.mine_top < 1:
             raise DatasetError(f"--states and --mine-top must be >= 1, got {self.states}, {self.mine_top}")
         if self.checkpoint is not None:
@@ -232,7 +244,7 @@ def label_scene(cfg: DatasetConfig, index: int) -> dict:
     name = scene_name(index)
     body_to_obj = {o.body_id: f"{name}_{o.body_name}" if cfg.objects_dir is None else o.spec.name
                    for o in scene.objects}
-    planner = _mining_planner(cfg.checkpoint, cfg.critic) if cfg.checkpoint else None
+    planner = _mining_planner(cfg.checkpoint, cfg.critic, cfg.mine_planner) if cfg.checkpoint else None
     camera = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)  # one renderer for every state
     try:
         states = _label_states(cfg, scene, index, rng, camera, planner, body_to_obj)
@@ -244,6 +256,9 @@ def label_scene(cfg: DatasetConfig, index: int) -> dict:
     for key in ("candidates", "network_candidates", "trials", "grasps", "negatives", "retests", "retest_successes",
                 "steps"):
         entry[key] = sum(st[key] for st in states)
+    if cfg.repeats:
+        entry["repeats"] = sum(st["repeats"] for st in states)
+        entry["repeats_held"] = sum(st["repeats_held"] for st in states)
     if cfg.states > 1 or cfg.checkpoint:
         entry["states"] = states
     entry["cpu_s"] = time.process_time() - t0
@@ -262,7 +277,8 @@ def _label_states(cfg: DatasetConfig, scene, index: int, rng: np.random.Generato
     for k in range(cfg.states):
         trials = GraspTrials(scene, timing, physics=cfg.trial_physics)
         st = _label_state(cfg, scene, trials, rng, np.random.default_rng([cfg.seed, index, 1] + ([k] if k else [])),
-                          os.path.join(cfg.out, f"{name}_{k}"), planner, camera)
+                          os.path.join(cfg.out, f"{name}_{k}"), planner, camera,
+                          np.random.default_rng([cfg.seed, index, 2, k]))
         st["grasp_objects"] = [body_to_obj[b] for b in st.pop("kept_bodies")]
         lift = st.pop("lift")
         states.append(st)
@@ -286,13 +302,16 @@ def _step(scene) -> None:
     mujoco.mj_step(scene.model, scene.data)
 
 
-def _mining_planner(checkpoint: str, critic: str | None = None):
-    """The network planner whose candidates are trialled (one per process, loaded once)."""
+def _mining_planner(checkpoint: str, critic: str | None = None, name: str = "ranet"):
+    """The network planner (``name``, of :data:`MINE_PLANNERS`) whose candidates are trialled (one per process,
+    loaded once)."""
     global _PLANNER
-    if _PLANNER is None or _PLANNER[0] != (checkpoint, critic):
+    if _PLANNER is None or _PLANNER[0] != (checkpoint, critic, name):
         from pipelines.picking.planners import RanetPlanner
+        from pipelines.picking.planners.dense import DenseRanetPlanner
 
-        _PLANNER = ((checkpoint, critic), RanetPlanner(checkpoint, critic=critic))
+        cls = DenseRanetPlanner if name == "ranet-dense" else RanetPlanner
+        _PLANNER = ((checkpoint, critic, name), cls(checkpoint, critic=critic))
     return _PLANNER[1]
 
 
@@ -300,13 +319,14 @@ _PLANNER = None
 
 
 def _label_state(cfg: DatasetConfig, scene, trials, rng: np.random.Generator, rrng: np.random.Generator, stem: str,
-                 planner, camera=None) -> dict:
+                 planner, camera=None, repeat_rng: np.random.Generator | None = None) -> dict:
     """Render, trial and write one state of a scene; returns its counts, the bodies of its positives and the
-    body the loop would lift next (None: nothing held)."""
+    body the loop would lift next (None: nothing held). With ``cfg.repeats``, each network candidate is also
+    tried that many times moved (``repeat_rng``), written to ``_held_fraction.txt``."""
     import cv2
 
     from pipelines.picking.trials import jitter, render_observation, sample_candidates
-    from ranet.data import NEGATIVES_SUFFIX, image_angle_to_jacquard
+    from ranet.data import HELD_FRACTION_SUFFIX, NEGATIVES_SUFFIX, format_held_fraction, image_angle_to_jacquard
 
     frame = render_observation(scene, camera)
     net = network_candidates(planner, frame, scene, cfg.mine_top) if planner is not None else []
@@ -314,6 +334,7 @@ def _label_state(cfg: DatasetConfig, scene, trials, rng: np.random.Generator, rr
     held = [trials.robust_trial(c, rng) for c in cands]
     kept = [c for c, ok in zip(cands, held, strict=True) if ok]
     failed = [c for c, ok in zip(cands, held, strict=True) if not ok]  # explicit negatives
+    repeats = _repeat_trials(trials, net, cfg.repeats, repeat_rng) if cfg.repeats else None
     # Repeatability: re-test a few kept grasps with a new pose jitter (up to 1.5 mm, 3 deg) from another seed.
     retest_ok = 0
     sample = rrng.choice(len(kept), size=min(cfg.retests, len(kept)), replace=False) if kept else []
@@ -332,12 +353,37 @@ def _label_state(cfg: DatasetConfig, scene, trials, rng: np.random.Generator, rr
         with open(stem + suffix + ".tmp", "w") as f:
             f.write("\n".join(lines) + ("\n" if lines else ""))
         os.replace(stem + suffix + ".tmp", stem + suffix)
+    if repeats is not None:  # one line per row of _grasps.txt then _negatives.txt: held/tried, or - (not re-tried)
+        of = [repeats[i] if i < len(net) else None for i in range(len(cands))]
+        rows = [r for r, ok in zip(of, held, strict=True) if ok] + [r for r, ok in zip(of, held, strict=True)
+                                                                     if not ok]
+        with open(stem + HELD_FRACTION_SUFFIX + ".tmp", "w") as f:
+            f.write("".join(format_held_fraction(r) + "\n" for r in rows))
+        os.replace(stem + HELD_FRACTION_SUFFIX + ".tmp", stem + HELD_FRACTION_SUFFIX)
     net_ok = [ok for ok in held[:len(net)]]
     return {"candidates": len(cands), "network_candidates": len(net), "network_held": int(sum(net_ok)),
-            "trials": trials.trials - len(sample), "grasps": len(kept), "negatives": len(failed),
+            "trials": trials.trials - len(sample) - sum(n for _, n in repeats or ()), "grasps": len(kept),
+            "negatives": len(failed),
             "retests": len(sample), "retest_successes": int(retest_ok), "steps": trials.steps,
+            **({} if repeats is None else {"repeats": sum(n for _, n in repeats),
+                                           "repeats_held": sum(h for h, _ in repeats)}),
             "kept_bodies": [c.body for c in kept],
             "lift": kept[0].body if kept else None}
+
+
+def _repeat_trials(trials, cands: list, n: int, rng: np.random.Generator) -> list[tuple[int, int]]:
+    """(held, tried) of ``n`` trials of each candidate moved uniformly up to :data:`REPEAT_JITTER_M` and
+    :data:`REPEAT_JITTER_RAD`."""
+    from pipelines.picking.trials import jitter
+
+    out = []
+    for c in cands:
+        held = 0
+        for _ in range(n):
+            pos, yaw = jitter(c, rng, REPEAT_JITTER_M, REPEAT_JITTER_RAD)
+            held += trials.trial(pos, yaw, c.opening_m, c.body).success
+        out.append((held, n))
+    return out
 
 
 def network_candidates(planner, frame, scene, top: int) -> list:
@@ -403,7 +449,8 @@ def _make_dataset(cfg: DatasetConfig, out: str, on_scene, on_start) -> dict:
         # (each scene records its own).
         defaults = {"min_objects": None, "scene_types": "clutter", "families": None,  # indexes older than them
                     "states": 1, "checkpoint": None, "mine_top": 8, "randomize_parts": DEFAULT_RANDOMIZE,
-                    "trial_physics": "exact", "critic": None, "trial_lift_s": 0.25}
+                    "trial_physics": "exact", "critic": None, "trial_lift_s": 0.25, "repeats": 0,
+                    "mine_planner": "ranet"}
         for key in ("seed", "objects_per_scene", "objects_dir", "object_scale", "randomize", *defaults):
             if key not in old and key not in defaults:
                 continue
@@ -461,6 +508,7 @@ def summarize(scenes: dict, wall_s: float | None, workers: int, new: int) -> dic
     cpu = sum(i["cpu_s"] for i in infos)
     retests = sum(i["retests"] for i in infos)
     net = sum(st.get("network_candidates", 0) for i in infos for st in i.get("states", []))
+    reps = sum(i.get("repeats", 0) for i in infos)
     return {
         "scenes": n,
         "grasps_per_scene": sum(i["grasps"] for i in infos) / max(1, n),
@@ -486,4 +534,7 @@ def summarize(scenes: dict, wall_s: float | None, workers: int, new: int) -> dic
         "trial_steps_per_label": _steps_per_label(infos),
         "network_held_rate": sum(st.get("network_held", 0) for i in infos for st in i.get("states", [])) / net
         if net else None,
+        # --repeats: the moved re-tries of the network's candidates, and the share of them that held
+        "repeats": reps,
+        "repeats_held_rate": sum(i.get("repeats_held", 0) for i in infos) / reps if reps else None,
     }

@@ -195,3 +195,72 @@ def test_a_critic_gains_the_context_channel_starting_as_it_scored_and_bad_contex
         assert run_cli(main, ["--dataset", trials, "--out", str(tmp_path / "bad"), "--epochs", "1", *argv]) == 2
         err = capsys.readouterr().err
         assert needle in err and err.count("\n") == 1
+
+
+def test_repeats_count_moved_re_tries_of_the_mined_candidates_and_leave_the_labels_as_they_were(tmp_path):
+    """make_dataset --repeats: each network candidate (here ranet-dense's) is re-tried moved, one held/tried line
+    per label; the labels themselves are those of the same run without re-tries (the re-tries draw from their own
+    generator)."""
+    from pipelines.dataset.errors import DatasetError
+    from ranet.checkpoint import DEFAULT_CHECKPOINT
+    from ranet.critic import DEFAULT_CRITIC
+    from ranet.data import open_dataset
+
+    def mine(name, repeats):
+        cfg = DatasetConfig(out=str(tmp_path / name), scenes=2, seed=5, objects_per_scene=2, centres=1, angles=1,
+                            retests=0, scene_types="pile", checkpoint=DEFAULT_CHECKPOINT, mine_top=3,
+                            critic=DEFAULT_CRITIC, mine_planner="ranet-dense", repeats=repeats)
+        return make_dataset(cfg), open_dataset(tmp_path / name, "jacquard")
+
+    report, ds = mine("retried", 2)
+    _, plain = mine("plain", 0)
+    assert [e.name for e in ds.entries] == [e.name for e in plain.entries]
+    n_retried = 0
+    for e, p in zip(ds.entries, plain.entries, strict=True):
+        s, q = ds.load(e), plain.load(p)
+        assert s.grasps == q.grasps and s.negatives == q.negatives and q.held_fraction is None
+        assert len(s.held_fraction) == len(s.grasps) + len(s.negatives)
+        counts = [r for r in s.held_fraction if r is not None]
+        assert len(counts) == 3 and all(n == 2 and 0 <= h <= 2 for h, n in counts)  # the network's 3, twice each
+        n_retried += len(counts)
+    assert report["repeats"] == 2 * n_retried and 0 <= report["repeats_held_rate"] <= 1
+    with pytest.raises(DatasetError, match="needs --checkpoint"):
+        DatasetConfig(out=str(tmp_path / "x"), repeats=2)
+    with pytest.raises(DatasetError, match="unknown --mine-planner 'grid'; valid: ranet, ranet-dense"):
+        DatasetConfig(out=str(tmp_path / "x"), checkpoint=DEFAULT_CHECKPOINT, mine_planner="grid")
+
+
+def test_the_critic_learns_the_share_of_trials_that_held_and_can_keep_the_epoch_ranking_re_tried_grasps_best(
+        trials, tmp_path, capsys):
+    import shutil
+
+    from pipelines._cli import run_cli
+    from ranet.critic_train import load_trials
+    from ranet.data import HELD_FRACTION_SUFFIX, format_held_fraction, open_dataset
+
+    copy = tmp_path / "retried"
+    shutil.copytree(trials, copy)
+    ds = open_dataset(copy, "jacquard")
+    counts = []
+    for e in ds.entries:  # re-try counts for the trial images: some held every time, some not, some not re-tried
+        s = ds.load(e)
+        rows = [(2, 2) if i % 3 else (1, 2) for i in range(len(s.grasps))] + [
+            (0, 2) if i % 2 else None for i in range(len(s.negatives))]
+        with open(e.grasp_path[: -len("_grasps.txt")] + HELD_FRACTION_SUFFIX, "w") as f:
+            f.write("".join(format_held_fraction(r) + "\n" for r in rows))
+        counts += rows
+    t = load_trials([str(copy)])
+    assert t.target == pytest.approx([float(h) if r is None else (float(h) + r[0]) / (1 + r[1])
+                                      for h, r in zip(t.held, counts, strict=True)])
+    out = tmp_path / "robust"
+    assert main(["--dataset", str(copy), "--out", str(out), "--epochs", "2", "--batch-size", "16",
+                 "--val-fraction", "0.3", "--threads", "1", "--select", "val_auc_retried"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["train_retried"] + m["val_retried"] == sum(r is not None for r in counts) and m["val_retried"] > 0
+    best = max(m["history"], key=lambda h: h["val_auc_retried"])
+    assert m["best_epoch"] == best["epoch"] and m["best_val_auc"] == best["val_auc_retried"]
+    assert json.loads((out / "critic.json").read_text())["select"] == "val_auc_retried"
+    capsys.readouterr()
+    assert run_cli(main, ["--dataset", trials, "--out", str(tmp_path / "x"), "--select", "val_auc_retried"]) == 2
+    err = capsys.readouterr().err
+    assert "needs re-tried grasps" in err and err.count("\n") == 1

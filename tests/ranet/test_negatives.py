@@ -133,3 +133,38 @@ def test_val_fraction_sets_the_validation_share_and_bad_ones_are_refused(tiny_ja
     for bad in (0.0, 1.0, -0.2):
         with pytest.raises(RanetError, match="--val-fraction"):
             TrainConfig(out=str(tmp_path / "c"), test_fraction=bad, **base)
+
+
+def test_held_fractions_read_per_label_and_become_the_critics_targets(tiny_jacquard, tmp_path):
+    """_held_fraction.txt: one held/tried (or -) per row of _grasps.txt then _negatives.txt; a re-tried grasp's
+    target is the share of its trials that held, the label counting as one."""
+    import shutil
+
+    from ranet.critic import TrialSet
+    from ranet.data import HELD_FRACTION_SUFFIX
+    from ranet.errors import RanetError
+
+    copy = tmp_path / "retried"
+    shutil.copytree(tiny_jacquard, copy)
+    ds = open_dataset(copy, "jacquard")
+    entry = ds.entries[0]
+    assert ds.load(entry).held_fraction is None  # no file: nothing re-tried
+    stem = entry.grasp_path[: -len("_grasps.txt")]
+    n_pos = len(ds.load(entry).grasps)
+    with open(stem + NEGATIVES_SUFFIX, "w") as f:
+        f.write("30.00;30.00;45.00;20.00;6.00\n")
+    lines = ["3/5"] + ["-"] * (n_pos - 1) + ["1/5"]
+    with open(stem + HELD_FRACTION_SUFFIX, "w") as f:
+        f.write("\n".join(lines) + "\n")
+    s = ds.load(entry)
+    assert s.held_fraction == [(3, 5)] + [None] * (n_pos - 1) + [(1, 5)]
+    t = TrialSet()
+    t.add(s.name, s.depth, s.grasps, s.negatives, held_fraction=s.held_fraction)
+    assert t.target == pytest.approx([4 / 6] + [1.0] * (n_pos - 1) + [1 / 6])
+    assert t.held == [True] * n_pos + [False] and t.retried == [True] + [False] * (n_pos - 1) + [True]
+    for bad, needle in ((lines[:-1], "lines for"), (["6/5"] + lines[1:], "expected 'held/tried'"),
+                        (["x"] + lines[1:], "expected 'held/tried'")):
+        with open(stem + HELD_FRACTION_SUFFIX, "w") as f:
+            f.write("\n".join(bad) + "\n")
+        with pytest.raises(RanetError, match=needle):
+            ds.load(entry)

@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# The robust critic (issue 25, round 11): the critic learns how many of a grasp's moved re-tries hold, not only
+# whether it held once. Mine the default planner's (ranet-dense's) own top candidates with 5 moved re-tries each,
+# fine-tune the shipped critic on them, and measure the executed AUC by the closed loop. Datasets in data/ (never
+# committed), runs in runs/robust/, committed figures in docs/robust/.
+# Usage: bash docs/robust/run.sh <step> [workers]     steps: mine train eval
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+STEP=${1:?step: mine train eval}
+W=${2:-2}
+PY=${PY:-.venv/bin/python}
+NET=ranet/weights/ranet_rgbd.safetensors
+case $STEP in
+  mine)  # ranet-dense's top 16 per state, each re-tried 5 times moved up to 2 mm / 3 deg; a lighter sampler
+    exec $PY -m pipelines.make_dataset --out data/critic_r6 --scenes "${SCENES:-300}" --seed 1300000 \
+        --scene-types pile,packed,clutter --objects-per-scene 3-8 --families seen,random --states 4 \
+        --randomize lights,table,camera,intrinsics --workers "$W" --mine-top 16 --trial-physics fast \
+        --trial-lift-s 0.75 --centres 2 --angles 2 --repeats 5 --mine-planner ranet-dense \
+        --checkpoint $NET --critic ranet/weights/critic.safetensors ;;
+  train)  # fine-tune the shipped critic on the re-tried round and the last two critic rounds (binary targets)
+    exec $PY -m pipelines.train_critic --dataset data/critic_r6 ${MORE:---dataset data/critic_r5 --dataset data/critic_r4} \
+        --init ranet/weights/critic.safetensors --epochs "${EPOCHS:-4}" --lr "${LR:-1e-3}" \
+        --select "${SELECT:-val_auc_retried}" --out "${OUTDIR:-runs/robust/r1}" --test data/fam/held_out ;;
+  eval)  # the held-out pile on both seed sets of round 10, the default planner with critic $CRITIC
+    CRITIC=${CRITIC:-runs/robust/r1}
+    RUNS=${RUNS:-docs/robust/runs}
+    for s in 2000000 2000300; do
+      mkdir -p "$RUNS/pile_heldout_$s"
+      $PY -m pipelines.evaluate --scene pile --families held-out --seed $s --rounds "${ROUNDS:-300}" \
+          --planner ranet-dense --checkpoint $NET --critic "$CRITIC" --collision-check observed --workers "$W" \
+          --resume --out "$RUNS/pile_heldout_$s"
+    done ;;
+  *) echo "unknown step $STEP; choose one of mine train eval" >&2; exit 2 ;;
+esac
