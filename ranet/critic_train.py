@@ -157,7 +157,7 @@ def _validate(model, va: _Examples) -> tuple[float, float | None, float | None]:
             rank_auc(p[retried], t[retried] > 1 - 1e-6) if retried.any() else None)
 
 
-def _plot(history: list[dict], path: str, init_auc: float | None = None) -> None:
+def _plot(history: list[dict], path: str, init_auc: float | None = None, select: str = "val_auc") -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -174,7 +174,8 @@ def _plot(history: list[dict], path: str, init_auc: float | None = None) -> None
     if any("val_auc_retried" in h for h in history):
         ax2.plot(ep, [h.get("val_auc_retried") for h in history], "m-^", label="val AUC, re-tried")
     if init_auc is not None:  # a fine-tuning run: what its init scored on the same validation split
-        ax2.axhline(init_auc, color="r", ls=":", label="init's val AUC")
+        ax2.axhline(init_auc, color="r" if select == "val_auc" else "m", ls=":",
+                    label="init's val AUC" + ("" if select == "val_auc" else ", re-tried"))
     ax2.set_ylabel("validation AUC (held vs failed)", color="r")
     fig.legend(loc="lower center", ncol=4, fontsize=8)
     fig.tight_layout(rect=(0, 0.07, 1, 1))  # room for the legend below the epoch axis
@@ -258,7 +259,7 @@ def train_critic(cfg: CriticTrainConfig, progress: Callable[[str], None] = print
             save_critic(cfg.out, model, {"epoch": epoch, "val_auc": auc, "select": cfg.select,
                                          "datasets": list(cfg.datasets),
                                          "init": cfg.init, "provenance": provenance()})
-        _plot(history, os.path.join(cfg.out, "training_curve.png"), init_auc)
+        _plot(history, os.path.join(cfg.out, "training_curve.png"), init_auc, cfg.select)
         if epoch - best_epoch >= cfg.patience:
             progress(f"no better validation AUC for {cfg.patience} epochs: stopping")
             break

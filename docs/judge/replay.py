@@ -218,7 +218,8 @@ def summary(out: str, *parts: str) -> None:
 
     judges = ["quality", *(k for k in rows[0] if k not in ("seed", "quality", "grid", "success", "diagnosis"))]
     scores = {k: logit(k) for k in judges}
-    for combo in (("quality", "c7"), ("quality", "c6"), ("c6", "c7"), ("quality", "c5", "c6", "c7")):
+    for combo in (("quality", "c7"), ("quality", "c6"), ("c6", "c7"), ("quality", "c5", "c6", "c7"),
+                  ("shipped", "robust")):
         if all(k in scores for k in combo):
             scores[" + ".join(combo)] = sum(logit(k) for k in combo) / len(combo)
     auc = {k: {"all": rank_auc(z, ok), "grid": rank_auc(z[grid], ok[grid]), "network": rank_auc(z[~grid], ok[~grid])}

@@ -3,10 +3,12 @@
 # whether it held once. Mine the default planner's (ranet-dense's) own top candidates with 5 moved re-tries each,
 # fine-tune the shipped critic on them, and measure the executed AUC by the closed loop. Datasets in data/ (never
 # committed), runs in runs/robust/, committed figures in docs/robust/.
-# Usage: bash docs/robust/run.sh <step> [workers]     steps: mine train eval
+# Usage: bash docs/robust/run.sh <step> [workers]     steps: mine train eval judge
+#   judge: docs/judge/replay.py re-runs round 10's 300 rounds (seeds 2000000...) and scores each executed grasp with
+#   the shipped and the robust critic as well (the loop chose with the shipped one)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-STEP=${1:?step: mine train eval}
+STEP=${1:?step: mine train eval judge}
 W=${2:-2}
 PY=${PY:-.venv/bin/python}
 NET=ranet/weights/ranet_rgbd.safetensors
@@ -21,8 +23,9 @@ case $STEP in
     exec $PY -m pipelines.train_critic --dataset data/critic_r6 ${MORE:---dataset data/critic_r5 --dataset data/critic_r4} \
         --init ranet/weights/critic.safetensors --epochs "${EPOCHS:-4}" --lr "${LR:-1e-3}" \
         --select "${SELECT:-val_auc_retried}" --out "${OUTDIR:-runs/robust/r1}" --test data/fam/held_out ;;
-  eval)  # the held-out pile on both seed sets of round 10, the default planner with critic $CRITIC
-    CRITIC=${CRITIC:-runs/robust/r1}
+  eval)  # the held-out pile on both seed sets of round 10, the default planner with critic $CRITIC (the committed
+        # runs were made with runs/robust/r1, which train writes: the same bytes as the candidate)
+    CRITIC=${CRITIC:-ranet/weights/candidates/critic_robust.safetensors}
     RUNS=${RUNS:-docs/robust/runs}
     for s in 2000000 2000300; do
       mkdir -p "$RUNS/pile_heldout_$s"
@@ -30,5 +33,13 @@ case $STEP in
           --planner ranet-dense --checkpoint $NET --critic "$CRITIC" --collision-check observed --workers "$W" \
           --resume --out "$RUNS/pile_heldout_$s"
     done ;;
-  *) echo "unknown step $STEP; choose one of mine train eval" >&2; exit 2 ;;
+  judge)
+    for span in 0:150 150:300; do
+      $PY docs/judge/replay.py run docs/dense/runs/pile_heldout "runs/robust/judge_${span/:/_}.json" $span \
+          shipped=ranet/weights/critic.safetensors robust=ranet/weights/candidates/critic_robust.safetensors &
+    done
+    wait
+    $PY docs/judge/replay.py summary docs/robust/judges_all_pile_heldout.json runs/robust/judge_0_150.json \
+        runs/robust/judge_150_300.json ;;
+  *) echo "unknown step $STEP; choose one of mine train eval judge" >&2; exit 2 ;;
 esac

@@ -431,6 +431,12 @@ critic, the observed collision check; ``docs/default/measure.sh``): (label, ``ra
 a run being an ``evaluate`` folder, a tuple of them (their rounds pooled) or None (not run)."""
 
 
+def _interval_verdict(old: dict, new: dict) -> str:
+    """Whether ``new``'s grasp-success interval is clear of ``old``'s (higher or lower) or overlaps it."""
+    (lo_o, hi_o), (lo_n, hi_n) = old["grasp_success_ci95"], new["grasp_success_ci95"]
+    return "clear, higher" if lo_n > hi_o else "clear, lower" if hi_n < lo_o else "overlap"
+
+
 def default_planner(root: str) -> str:
     """Every cell of :data:`DEFAULT_CELLS`: grasp success [95 % CI] (rounds) and declutter of both planners, the
     mean +- std over seed blocks and the tables cleared of ``ranet-dense``, the executed attempts' quality AUC, and
@@ -448,15 +454,33 @@ def default_planner(root: str) -> str:
                                        f"({old['rounds']}), {_pct(old['declutter_rate'])}")
         spread = "–" if new.get("seed_blocks", 1) < 2 else "{:.1f} ± {:.1f} / {:.1f} ± {:.1f}".format(
             *(100 * x for key in ("grasp_success_rate", "declutter_rate") for x in new["block_mean_std"][key]))
-        if old is None:
-            verdict = "–"
-        else:
-            (lo_o, hi_o), (lo_n, hi_n) = old["grasp_success_ci95"], new["grasp_success_ci95"]
-            verdict = ("clear, higher" if lo_n > hi_o else "clear, lower" if hi_n < lo_o else "overlap")
+        verdict = "–" if old is None else _interval_verdict(old, new)
         rows.append(f"| {label} | {was} | {_pct(new['grasp_success_rate'], new['grasp_success_ci95'])} "
                     f"({new['rounds']}) | {_pct(new['declutter_rate'], new['declutter_ci95'])} | {spread} | "
                     f"{new['rounds_cleared']}/{new['rounds']} | {'–' if old is None else _auc(old)} / {_auc(new)} "
                     f"| {verdict} |")
+    return "\n".join(rows) + "\n"
+
+
+ROBUST_CELLS = (("seeds 2000000…", "docs/dense/runs/pile_heldout", "docs/robust/runs/pile_heldout_2000000"),
+                ("seeds 2000300…", "docs/default/runs_more/pile_heldout", "docs/robust/runs/pile_heldout_2000300"),
+                ("both seed sets", ("docs/dense/runs/pile_heldout", "docs/default/runs_more/pile_heldout"),
+                 ("docs/robust/runs/pile_heldout_2000000", "docs/robust/runs/pile_heldout_2000300")))
+"""Round 11: the held-out ``pile`` with ``ranet-dense`` and the shipped critic against the robust critic (trained on
+the share of moved re-tries that held; ``docs/robust/run.sh``): (label, shipped-critic run, robust-critic run)."""
+
+
+def robust_critic(root: str) -> str:
+    """Every cell of :data:`ROBUST_CELLS`: grasp success [95 % CI] (rounds), declutter and the executed attempts'
+    quality AUC with each critic, and whether the grasp-success intervals overlap."""
+    rows = ["| held-out `pile` | shipped critic: GSR % [95 % CI] (rounds), DR %, AUC | robust critic: GSR % [95 % CI] "
+            "(rounds), DR %, AUC | GSR intervals |", "|---|---|---|---|"]
+    for label, old_rel, new_rel in ROBUST_CELLS:
+        runs = [_pooled_run(root, rel) for rel in (old_rel, new_rel)]
+        cells = ["not run" if r is None else f"{_pct(r['grasp_success_rate'], r['grasp_success_ci95'])} "
+                 f"({r['rounds']}), {_pct(r['declutter_rate'])}, {_auc(r)}" for r in runs]
+        verdict = "–" if None in runs else _interval_verdict(*runs)
+        rows.append(f"| {label} | {cells[0]} | {cells[1]} | {verdict} |")
     return "\n".join(rows) + "\n"
 
 
@@ -465,7 +489,7 @@ BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite"
                                            "critic": critic, "line": line, "depth": depth,
                                            "relabel": relabel, "context": context, "rect": rect,
                                            "pooled": pooled, "dense": dense,
-                                           "default-planner": default_planner}
+                                           "default-planner": default_planner, "robust-critic": robust_critic}
 
 
 def render(text: str, root: str = ROOT) -> str:
