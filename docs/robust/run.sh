@@ -23,8 +23,9 @@ case $STEP in
     exec $PY -m pipelines.train_critic --dataset data/critic_r6 ${MORE:---dataset data/critic_r5 --dataset data/critic_r4} \
         --init ranet/weights/critic.safetensors --epochs "${EPOCHS:-4}" --lr "${LR:-1e-3}" \
         --select "${SELECT:-val_auc_retried}" --out "${OUTDIR:-runs/robust/r1}" --test data/fam/held_out ;;
-  eval)  # the held-out pile on both seed sets of round 10, the default planner with critic $CRITIC (the committed
-        # runs were made with runs/robust/r1, which train writes: the same bytes as the candidate)
+  eval)  # the held-out pile on both seed sets of round 10 and the held-out packed, the default planner with critic
+        # $CRITIC (the committed pile runs were made with runs/robust/r1, which train writes: the same bytes as the
+        # candidate)
     CRITIC=${CRITIC:-ranet/weights/candidates/critic_robust.safetensors}
     RUNS=${RUNS:-docs/robust/runs}
     for s in 2000000 2000300; do
@@ -32,7 +33,11 @@ case $STEP in
       $PY -m pipelines.evaluate --scene pile --families held-out --seed $s --rounds "${ROUNDS:-300}" \
           --planner ranet-dense --checkpoint $NET --critic "$CRITIC" --collision-check observed --workers "$W" \
           --resume --out "$RUNS/pile_heldout_$s"
-    done ;;
+    done
+    mkdir -p "$RUNS/packed_heldout_2000000"
+    $PY -m pipelines.evaluate --scene packed --families held-out --seed 2000000 --rounds "${PACKED_ROUNDS:-200}" \
+        --planner ranet-dense --checkpoint $NET --critic "$CRITIC" --collision-check observed --workers "$W" \
+        --resume --out "$RUNS/packed_heldout_2000000" ;;
   judge)
     for span in 0:150 150:300; do
       $PY docs/judge/replay.py run docs/dense/runs/pile_heldout "runs/robust/judge_${span/:/_}.json" $span \

@@ -462,19 +462,22 @@ def default_planner(root: str) -> str:
     return "\n".join(rows) + "\n"
 
 
-ROBUST_CELLS = (("seeds 2000000…", "docs/dense/runs/pile_heldout", "docs/robust/runs/pile_heldout_2000000"),
-                ("seeds 2000300…", "docs/default/runs_more/pile_heldout", "docs/robust/runs/pile_heldout_2000300"),
-                ("both seed sets", ("docs/dense/runs/pile_heldout", "docs/default/runs_more/pile_heldout"),
-                 ("docs/robust/runs/pile_heldout_2000000", "docs/robust/runs/pile_heldout_2000300")))
-"""Round 11: the held-out ``pile`` with ``ranet-dense`` and the shipped critic against the robust critic (trained on
+ROBUST_CELLS = (("`pile`, seeds 2000000…", "docs/dense/runs/pile_heldout", "docs/robust/runs/pile_heldout_2000000"),
+                ("`pile`, seeds 2000300…", "docs/default/runs_more/pile_heldout",
+                 "docs/robust/runs/pile_heldout_2000300"),
+                ("`pile`, both seed sets", ("docs/dense/runs/pile_heldout", "docs/default/runs_more/pile_heldout"),
+                 ("docs/robust/runs/pile_heldout_2000000", "docs/robust/runs/pile_heldout_2000300")),
+                ("`packed`, seeds 2000000…", "docs/dense/runs/packed_heldout",
+                 "docs/robust/runs/packed_heldout_2000000"))
+"""Round 11: the held-out families with ``ranet-dense`` and the shipped critic against the robust critic (trained on
 the share of moved re-tries that held; ``docs/robust/run.sh``): (label, shipped-critic run, robust-critic run)."""
 
 
 def robust_critic(root: str) -> str:
     """Every cell of :data:`ROBUST_CELLS`: grasp success [95 % CI] (rounds), declutter and the executed attempts'
     quality AUC with each critic, and whether the grasp-success intervals overlap."""
-    rows = ["| held-out `pile` | shipped critic: GSR % [95 % CI] (rounds), DR %, AUC | robust critic: GSR % [95 % CI] "
-            "(rounds), DR %, AUC | GSR intervals |", "|---|---|---|---|"]
+    rows = ["| held-out families | shipped critic: GSR % [95 % CI] (rounds), DR %, AUC | robust critic: GSR % "
+            "[95 % CI] (rounds), DR %, AUC | GSR intervals |", "|---|---|---|---|"]
     for label, old_rel, new_rel in ROBUST_CELLS:
         runs = [_pooled_run(root, rel) for rel in (old_rel, new_rel)]
         cells = ["not run" if r is None else f"{_pct(r['grasp_success_rate'], r['grasp_success_ci95'])} "
