@@ -40,3 +40,8 @@ ev docs/default/runs/packed_primitive_gaussian --scene packed --seed 1000000 --r
 # the cells above with one worker
 ev docs/default/runs_more/pile_heldout --scene pile --families held-out --seed 2000300 --rounds 300 \
   --planner ranet-dense
+# round 11: `ranet` with the same noise on the same seeds (is the grid more noise-sensitive than ranet's candidates?)
+ev docs/default/runs_ranet/pile_primitive_gaussian --scene pile --seed 1000000 --rounds 100 --seed-blocks 2 \
+  --planner ranet --depth-noise gaussian
+ev docs/default/runs_ranet/packed_primitive_gaussian --scene packed --seed 1000000 --rounds 100 --seed-blocks 2 \
+  --planner ranet --depth-noise gaussian

@@ -424,10 +424,13 @@ DEFAULT_CELLS = (("`pile`, primitives", f"{DEPTH_RUNS}/pile_primitive", "docs/de
                  ("`clutter`, seeds 200000…", "docs/default/runs_ranet/clutter", "docs/default/runs/clutter"),
                  ("`clutter`, `make demo`'s scene (seeds 0–99)", "docs/default/runs_ranet/demo_scene",
                   "docs/default/runs/demo_scene"),
-                 ("`pile`, primitives, gaussian depth noise", None, "docs/default/runs/pile_primitive_gaussian"),
-                 ("`packed`, primitives, gaussian depth noise", None, "docs/default/runs/packed_primitive_gaussian"))
+                 ("`pile`, primitives, gaussian depth noise", "docs/default/runs_ranet/pile_primitive_gaussian",
+                  "docs/default/runs/pile_primitive_gaussian"),
+                 ("`packed`, primitives, gaussian depth noise", "docs/default/runs_ranet/packed_primitive_gaussian",
+                  "docs/default/runs/packed_primitive_gaussian"))
 """Round 10: ``ranet-dense``, the default planner since, against ``ranet`` (both with the shipped weights and
-critic, the observed collision check; ``docs/default/measure.sh``): (label, ``ranet`` run, ``ranet-dense`` run),
+critic, the observed collision check; ``docs/default/measure.sh``; ``ranet`` with depth noise in round 11): (label,
+``ranet`` run, ``ranet-dense`` run),
 a run being an ``evaluate`` folder, a tuple of them (their rounds pooled) or None (not run)."""
 
 
