@@ -122,12 +122,11 @@ def format_held_fraction(r: tuple[int, int] | None) -> str:
 def read_held_fraction(path: str, rows: int) -> list[tuple[int, int] | None]:
     """``_held_fraction.txt`` of an image with ``rows`` labels (grasps then negatives); RanetError if it does not
     match them."""
-    with open(path) as f:
-        lines = [ln.strip() for ln in f if ln.strip()]
+    lines = [(k, ln.strip()) for k, ln in enumerate(_text_lines(path), 1) if ln.strip()]
     if len(lines) != rows:
         raise RanetError(f"{path}: {len(lines)} lines for {rows} labels (_grasps.txt then _negatives.txt rows)")
     out: list[tuple[int, int] | None] = []
-    for k, ln in enumerate(lines, 1):
+    for k, ln in lines:
         m = re.fullmatch(r"(\d+)/(\d+)", ln)
         if ln == "-":
             out.append(None)

@@ -354,7 +354,7 @@ def _label_state(cfg: DatasetConfig, scene, trials, rng: np.random.Generator, rr
             f.write("\n".join(lines) + ("\n" if lines else ""))
         os.replace(stem + suffix + ".tmp", stem + suffix)
     if repeats is not None:  # one line per row of _grasps.txt then _negatives.txt: held/tried, or - (not re-tried)
-        of = [repeats[i] if i < len(net) else None for i in range(len(cands))]
+        of = repeats + [None] * (len(cands) - len(net))  # the sampler's candidates are not re-tried
         rows = [r for r, ok in zip(of, held, strict=True) if ok] + [r for r, ok in zip(of, held, strict=True)
                                                                      if not ok]
         with open(stem + HELD_FRACTION_SUFFIX + ".tmp", "w") as f:

@@ -168,3 +168,7 @@ def test_held_fractions_read_per_label_and_become_the_critics_targets(tiny_jacqu
             f.write("\n".join(bad) + "\n")
         with pytest.raises(RanetError, match=needle):
             ds.load(entry)
+    with open(stem + HELD_FRACTION_SUFFIX, "wb") as f:  # not text: one RanetError naming the file, no traceback
+        f.write(b"\xff\xfe3/5\n")
+    with pytest.raises(RanetError, match="not a text file"):
+        ds.load(entry)
