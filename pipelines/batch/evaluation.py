@@ -121,6 +121,11 @@ def _evaluate(cfg: EvaluateConfig, out: str, on_round, warn, on_start) -> dict:
         from ranet.critic import critic_sha256
 
         summary["critic_sha256"] = critic_sha256(critic)
+    cal = cfg.round.resolved_calibrator()
+    if cal is not None:  # and the calibrator's that gave the recorded quality
+        from pipelines.recording.writer import file_sha256
+
+        summary["calibrator_sha256"] = file_sha256(cal)
     write_json_atomic(os.path.join(out, SUMMARY_FILE), summary)
     plot_success(summary, os.path.join(out, PLOT_FILE))
     return summary

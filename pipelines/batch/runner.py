@@ -57,8 +57,9 @@ def planner_for(cfg: RoundConfig):
     from ranet.critic import critic_members
 
     critic = cfg.resolved_critic()
+    cal = cfg.resolved_calibrator()
     key = (cfg.planner, cfg.checkpoint, _checkpoint_stamp(cfg.checkpoint), cfg.runtime, critic,
-           critic and tuple(_checkpoint_stamp(p) for p in critic_members(critic)))
+           critic and tuple(_checkpoint_stamp(p) for p in critic_members(critic)), cal, _checkpoint_stamp(cal))
     if key not in _PLANNERS:
         _PLANNERS.clear()  # one network at a time in memory
         _PLANNERS[key] = make_planner(cfg.planner, cfg.checkpoint, cfg)

@@ -241,7 +241,7 @@ _ROUND_FLAGS = (_F("--scene", "choice", "single", "pile", "packed", "clutter"),
                 _F("--checkpoint", "in_file"), _F("--depth-noise", "choice", "none", "gaussian", "stereo"),
                 _F("--runtime", "choice", *_RUNTIMES), _F("--families", "text", "primitive", "held-out"),
                 _F("--place", "choice", "park", "bin"), _F("--collision-check", "choice", "observed", "simulator"),
-                _F("--stop-below", "float"), _F("--critic", "in_file"))
+                _F("--stop-below", "float"), _F("--critic", "in_file"), _F("--calibrator", "in_file"))
 
 COMMANDS: dict[str, Command] = {
     "pick": Command("pipelines.pick", lambda s, d: ["--scene", "single", "--planner", "naive", "--no-log"],

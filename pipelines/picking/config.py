@@ -10,7 +10,14 @@ from dataclasses import dataclass, field
 from pipelines.common.flags import flag
 from pipelines.picking.errors import PickingError
 from pipelines.picking.information import COLLISION_CHECKS, OBSERVED, SIMULATOR
-from pipelines.picking.planners import CEILINGS, CRITIC_PLANNERS, PLANNERS, check_planner_name, resolve_critic
+from pipelines.picking.planners import (
+    CEILINGS,
+    CRITIC_PLANNERS,
+    PLANNERS,
+    check_planner_name,
+    resolve_calibrator,
+    resolve_critic,
+)
 from ranet.critic import NO_CRITIC
 from ranet.errors import RanetError
 from ranet.runtimes import RUNTIMES, RuntimeChoice, check_runtime, choose_runtime
@@ -45,6 +52,10 @@ class RoundConfig:
         "their candidates in the order of its P(success) instead of the network's quality; several joined by "
         "commas: an ensemble, its logits averaged; default: the shipped one (ranet/weights/critic.safetensors) for "
         "ranet, ranet-raw and ranet-dense; none: the network's own order"))
+    calibrator: str | None = field(default=None, metadata=flag(
+        "grasp calibrator (JSON, docs/calib/run.sh): the quality recorded for each candidate of the ranet planners "
+        "with a critic becomes its calibrated P(success), fitted on executed attempts of the seen families (the "
+        "order stays the critic's); default: the shipped one (ranet/weights/calibrator.json); none: the critic's P"))
     depth_noise: str = field(default="none", metadata=flag(
         "sensor noise on the depth the planner sees (gaussian: sigma 2 mm; stereo: the dataset's stereo-like depth)",
         choices=lambda: DEPTH_NOISE))
@@ -93,6 +104,16 @@ class RoundConfig:
                 check_critic(self.critic)
             except RanetError as exc:
                 raise PickingError(str(exc)) from None
+        if self.calibrator is not None and self.calibrator != "none":
+            if self.planner not in CRITIC_PLANNERS or self.critic == NO_CRITIC:
+                raise PickingError(f"--calibrator re-scores the critic's candidates: it needs --planner "
+                                   f"{' or '.join(CRITIC_PLANNERS)} with a critic")
+            from ranet.calibrator import Calibrator
+
+            try:
+                Calibrator.load(self.calibrator)
+            except RanetError as exc:
+                raise PickingError(str(exc)) from None
         if self.depth_noise not in DEPTH_NOISE:
             raise PickingError(f"unknown depth noise {self.depth_noise!r}; valid: {', '.join(DEPTH_NOISE)}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral) or self.seed < 0:
@@ -123,6 +144,10 @@ class RoundConfig:
         """The critic this config's planner uses: the given one, the shipped one by default for the planners it
         orders (:data:`CRITIC_PLANNERS`), None for ``none`` and for every other planner."""
         return resolve_critic(self.planner, self.critic)
+
+    def resolved_calibrator(self) -> str | None:
+        """The calibrator of this config's planner's recorded quality (see :func:`resolve_calibrator`)."""
+        return resolve_calibrator(self.planner, self.critic, self.calibrator)
 
     def inference_choice(self) -> RuntimeChoice | None:
         """The network's runtime, precision and why, for planners that run RANET (None for the others)."""

@@ -73,6 +73,10 @@ def round_metadata(cfg) -> dict:
 
         d["critic_used"] = critic
         d["critic_sha256"] = critic_sha256(critic)
+    cal = cfg.resolved_calibrator() if hasattr(cfg, "resolved_calibrator") else None
+    if cal is not None:  # the calibrator whose P is the recorded quality
+        d["calibrator_used"] = cal
+        d["calibrator_sha256"] = file_sha256(cal)
     return d
 
 

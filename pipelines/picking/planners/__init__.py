@@ -33,7 +33,8 @@ from pipelines.picking.planners.sim_oracle import RanetLookaheadPlanner, SimOrac
 
 __all__ = ["CEILINGS", "CRITIC_PLANNERS", "PLANNERS", "DenseRanetPlanner", "GraspPose", "NaivePlanner",
            "OraclePlanner", "PlanResult", "Planner", "RanetLookaheadPlanner", "RanetPlanner", "SimOraclePlanner",
-           "check_planner_name", "fill_depth_or_raise", "make_planner", "refine_grasp", "resolve_critic",
+           "check_planner_name", "fill_depth_or_raise", "make_planner", "refine_grasp", "resolve_calibrator",
+           "resolve_critic",
            "workspace_mask"]
 
 # ranet-raw: the network's grasps as they are, unrefined; ranet-dense: ranet plus a grid of grasps over every object
@@ -57,6 +58,19 @@ def resolve_critic(planner: str, critic: str | None) -> str | None:
     return critic
 
 
+def resolve_calibrator(planner: str, critic: str | None, calibrator: str | None) -> str | None:
+    """The calibrator a planner's recorded quality goes through: ``calibrator`` if given, the shipped one
+    (``ranet.calibrator.DEFAULT_CALIBRATOR``) by default where a critic orders the candidates, None for ``none``,
+    without a critic and for every other planner."""
+    from ranet.calibrator import DEFAULT_CALIBRATOR, NO_CALIBRATOR
+
+    if resolve_critic(planner, critic) is None or calibrator == NO_CALIBRATOR:
+        return None
+    if calibrator is None:
+        return DEFAULT_CALIBRATOR if os.path.isfile(DEFAULT_CALIBRATOR) else None
+    return calibrator
+
+
 def check_planner_name(name: str) -> str:
     """``name`` if it is a registered planner or a ``module:factory`` path, else a :class:`PickingError`."""
     if name in PLANNERS or (isinstance(name, str) and name.count(":") == 1 and all(name.split(":"))):
@@ -74,12 +88,13 @@ def make_planner(name: str, checkpoint=None, round_cfg=None, runtime: str | None
     if name == "naive":
         return NaivePlanner()
     critic = resolve_critic(name, getattr(round_cfg, "critic", None))
+    cal = resolve_calibrator(name, getattr(round_cfg, "critic", None), getattr(round_cfg, "calibrator", None))
     if name == "ranet":
-        return RanetPlanner(checkpoint, runtime=runtime, critic=critic)
+        return RanetPlanner(checkpoint, runtime=runtime, critic=critic, calibrator=cal)
     if name == "ranet-raw":
-        return RanetPlanner(checkpoint, refine=False, runtime=runtime, critic=critic)
+        return RanetPlanner(checkpoint, refine=False, runtime=runtime, critic=critic, calibrator=cal)
     if name == "ranet-dense":
-        return DenseRanetPlanner(checkpoint, runtime=runtime, critic=critic)
+        return DenseRanetPlanner(checkpoint, runtime=runtime, critic=critic, calibrator=cal)
     if name == "sim-oracle":
         return SimOraclePlanner(checkpoint, runtime=runtime)
     if name == "ranet-lookahead":

@@ -34,13 +34,13 @@ class DenseRanetPlanner(RanetPlanner):
 
     def __init__(self, checkpoint=None, precision: str = "auto", runtime: str | None = None, critic=None,
                  dense_below: float = DENSE_BELOW, enough: int = ENOUGH, stride_px: int = STRIDE_PX,
-                 angles: int = ANGLES):
-        super().__init__(checkpoint, precision=precision, runtime=runtime, critic=critic)
+                 angles: int = ANGLES, calibrator: str | None = None):
+        super().__init__(checkpoint, precision=precision, runtime=runtime, critic=critic, calibrator=calibrator)
         self.name = "ranet-dense"
         self.dense_below, self.enough, self.stride_px, self.angles = dense_below, enough, stride_px, angles
 
-    def plan(self, frame, view, rng: np.random.Generator) -> PlanResult:
-        res = super().plan(frame, view, rng)
+    def _plan(self, frame, view, rng: np.random.Generator) -> PlanResult:
+        res = super()._plan(frame, view, rng)
         if self.critic is None or sum(g.quality >= self.dense_below for g in res.grasps) >= self.enough:
             return res
         depth = fill_depth_or_raise(frame.depth)

@@ -46,7 +46,7 @@ class RanetPlanner:
     privileged = False
 
     def __init__(self, checkpoint=None, precision: str = "auto", max_grasps: int = 8, refine: bool = True,
-                 runtime: str | None = None, critic=None):
+                 runtime: str | None = None, critic=None, calibrator: str | None = None):
         from ranet.detector import GraspDetector
 
         self.detector = GraspDetector(checkpoint, precision=precision, runtime=runtime)
@@ -58,8 +58,41 @@ class RanetPlanner:
             from ranet.critic import Critic
 
             self.critic = critic if isinstance(critic, Critic) else Critic(critic)
+        self.calibrator, self.judge = None, None
+        if calibrator is not None and self.critic is not None:  # the quality recorded: the calibrated P
+            from ranet.calibrator import Calibrator
+            from ranet.critic import Critic
+
+            self.calibrator = Calibrator.load(calibrator)
+            judge = self.calibrator.judge_path(calibrator)  # members apart: they need not share one geometry
+            self.judge = [Critic(m) for m in judge.split(",")] if judge else None
 
     def plan(self, frame: RgbdFrame, view, rng: np.random.Generator) -> PlanResult:
+        res = self._plan(frame, view, rng)
+        if self.calibrator is None:
+            return res
+        return replace(res, grasps=self.calibrated(fill_depth_or_raise(frame.depth), res.grasps, frame.rgb))
+
+    def calibrated(self, depth: np.ndarray, grasps: list[GraspPose], rgb: np.ndarray | None = None) -> list[GraspPose]:
+        """``grasps`` (best first by the critic) in the same order, each with its calibrated P
+        (:mod:`ranet.calibrator`) as its quality; the critic's P is kept as ``image["critic_quality"]``."""
+        if not grasps:
+            return grasps
+        from ranet.calibrator import plan_records
+
+        judge = None
+        if self.judge is not None:  # the judge's P: the mean logit of its members
+            keys = [(g.image["u"], g.image["v"], g.image["angle"], g.image["width_px"]) for g in grasps]
+            p = np.clip([j.score(depth, keys, rgb) for j in self.judge], 1e-6, 1 - 1e-6)
+            judge = 1 / (1 + np.exp(-np.log(p / (1 - p)).mean(axis=0)))
+        nq = [g.image.get("network_quality", g.quality) for g in grasps]
+        p = self.calibrator.probabilities(plan_records([g.quality for g in grasps], judge, [q == 0.0 for q in nq],
+                                                       nq, [g.width_m for g in grasps]))
+        return [replace(g, quality=float(pi), image={**g.image, "critic_quality": g.quality})
+                for g, pi in zip(grasps, p, strict=True)]
+
+    def _plan(self, frame: RgbdFrame, view, rng: np.random.Generator) -> PlanResult:
+        """The candidates, best first by the critic's P (the network's quality without one), uncalibrated."""
         depth = fill_depth_or_raise(frame.depth)
         maps = self.detector.predict_maps(frame.rgb, depth)
         f = maps.filtered

@@ -175,3 +175,50 @@ def test_ranet_dense_adds_grasps_across_every_object_where_few_candidates_convin
     plain = make_planner("ranet-dense", round_cfg=RoundConfig(scene="single", critic="none"))
     assert plain.critic is None and len(plain.plan(frame, scene, rng).grasps) == len(
         make_planner("ranet", round_cfg=RoundConfig(scene="single", critic="none")).plan(frame, scene, rng).grasps)
+
+
+def test_a_calibrator_rescores_the_critics_candidates_in_the_critics_order(tmp_path):
+    import json
+
+    import torch
+
+    from pipelines.picking import RoundConfig, make_planner
+    from pipelines.picking.errors import PickingError
+    from ranet.calibrator import Calibrator, plan_records
+    from ranet.critic import Critic, CriticConfig, GraspCritic, save_critic
+
+    scene = build_scene("clutter", rng=4242, n_objects=3)
+    cam = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
+    frame = cam.render(scene.data)
+    cam.close()
+    torch.manual_seed(2)
+    judge = save_critic(str(tmp_path / "judge"), GraspCritic(CriticConfig(channels=(8, 8, 8), hidden=8)), {})
+    cal_path = tmp_path / "calibrator.json"
+    cal_path.write_text(json.dumps({
+        "kind": "ranet-grasp-calibrator", "features": ["quality", "judge", "grid", "log_convincing"],
+        "mean": [3.0, 0.0, 0.3, 1.0], "std": [1.0, 1.0, 0.5, 1.0], "weights": [0.5, 1.0, -0.4, 0.2], "bias": 3.0,
+        "judge": "judge/critic.safetensors"}))
+    plain = make_planner("ranet-dense", round_cfg=RoundConfig(scene="clutter", calibrator="none")).plan(
+        frame, scene, np.random.default_rng(0)).grasps
+    planner = make_planner("ranet-dense", round_cfg=RoundConfig(scene="clutter", calibrator=str(cal_path)))
+    got = planner.plan(frame, scene, np.random.default_rng(0)).grasps
+
+    def key(g):
+        return g.image["u"], g.image["v"], g.image["angle"], g.image["width_px"]
+
+    assert [key(g) for g in got] == [key(g) for g in plain]  # the critic's order, the same candidates
+    assert [g.image["critic_quality"] for g in got] == [g.quality for g in plain]
+    p_judge = Critic(judge).score(frame.depth, [key(g) for g in plain], frame.rgb)
+    expected = Calibrator.load(str(cal_path)).probabilities(plan_records(
+        [g.quality for g in plain], p_judge, [g.image["network_quality"] == 0.0 for g in plain],
+        [g.image["network_quality"] for g in plain], [g.width_m for g in plain]))
+    np.testing.assert_allclose([g.quality for g in got], expected, rtol=1e-6)
+    assert len({round(g.quality, 6) for g in got}) > 1
+    with pytest.raises(PickingError, match="--calibrator re-scores the critic's candidates"):
+        RoundConfig(scene="clutter", planner="oracle", calibrator=str(cal_path))
+    with pytest.raises(PickingError, match="--calibrator re-scores the critic's candidates"):
+        RoundConfig(scene="clutter", critic="none", calibrator=str(cal_path))
+    with pytest.raises(PickingError, match="calibrator file not found"):
+        RoundConfig(scene="clutter", calibrator=str(tmp_path / "nowhere.json"))
+    assert RoundConfig(scene="clutter", calibrator="none").resolved_calibrator() is None
+    assert RoundConfig(scene="clutter", planner="naive").resolved_calibrator() is None

@@ -1,0 +1,215 @@
+r"""Issue 25, round 12: what the robot knows about each executed grasp, beside its P, and whether it held.
+
+``collect`` runs closed-loop rounds (``ranet-dense``, the shipped network and critic, ``--collision-check observed``,
+the same ``Round`` as ``evaluate``) and writes one JSON line per executed attempt: the choosing critic's P, the P of
+other critics that did not choose (judges), and what the plan itself says (how many candidates, how many reached
+P 0.9, the runner-up's P, where in the list the executed one was, whether it came from the grid), the grasp's
+opening and height, the attempt's index in the round and the failures before it, and the outcome. Rounds already in
+``OUT`` are skipped (resumable); ``--part K/N`` takes every N-th seed, for N processes.
+
+``fit`` fits the calibrator (:mod:`ranet.calibrator`) on such files of the *seen* families and writes it.
+``score`` gives, for files of any families, the AUC of the choosing critic's P, of each judge and of the calibrator.
+
+Usage (``docs/calib/run.sh`` runs all of it)::
+
+    python docs/calib/collect.py collect OUT.jsonl --families seen-household --first 3000000 --rounds 400 --part 0/2
+    python docs/calib/collect.py fit CALIB.json SEEN.jsonl [SEEN2.jsonl ...]
+    python docs/calib/collect.py score SCORE.json CALIB.json NAME=FILE.jsonl [NAME=FILE.jsonl ...]
+"""
+
+import argparse
+import json
+import math
+import os
+import sys
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..")
+sys.path.insert(0, ROOT)
+
+from ranet.provenance import provenance  # noqa: E402
+
+JUDGES = {"robust": "ranet/weights/candidates/critic_robust.safetensors",
+          "c7": "ranet/weights/candidates/critic_c7.safetensors"}
+SEEN_HOUSEHOLD = "bottle,bowl,vase,can,polygon,letter,plate,blob,card,coin,composite,shell"
+
+
+def _logit(p: float) -> float:
+    p = min(max(p, 1e-6), 1 - 1e-6)
+    return math.log(p / (1 - p))
+
+
+def collect(a) -> None:
+    import numpy as np
+    import torch
+
+    from pipelines.picking.config import RoundConfig
+    from pipelines.picking.planners.base import fill_depth_or_raise
+    from pipelines.picking.round import Round
+    from ranet.critic import Critic
+
+    torch.set_num_threads(1)  # one process per core (as evaluate's workers)
+    families = SEEN_HOUSEHOLD if a.families == "seen-household" else a.families
+    judges = {n: Critic(os.path.join(ROOT, p)) for n, p in JUDGES.items()}
+    done = set()
+    if os.path.exists(a.out):
+        done = {json.loads(line)["seed"] for line in open(a.out) if line.strip()}
+    k, n = map(int, a.part.split("/"))
+    seeds = [s for i, s in enumerate(range(a.first, a.first + a.rounds)) if i % n == k and s not in done]
+    with open(a.out, "a") as out:
+        for seed in seeds:
+            rnd = Round(RoundConfig(scene=a.scene, planner="ranet-dense", seed=seed, families=families,
+                                    collision_check="observed"))
+            plan, execute = rnd.planner.plan, rnd.executor.execute
+            seen, rows = {}, []
+
+            def planned(frame, view, rng, plan=plan, seen=seen):
+                res = plan(frame, view, rng)
+                seen["depth"], seen["rgb"], seen["plan"] = fill_depth_or_raise(frame.depth), frame.rgb, res.grasps
+                return res
+
+            def traced(chosen, t=None, execute=execute, seen=seen, rows=rows, seed=seed):
+                g, cands = chosen.grasp, seen["plan"]
+                q = np.array([c.quality for c in cands])
+                key = (g.image["u"], g.image["v"], g.image["angle"], g.image["width_px"])
+                rank = next((i for i, c in enumerate(cands)
+                             if (c.image["u"], c.image["v"], c.image["angle"], c.image["width_px"]) == key), -1)
+                row = {"seed": seed, "attempt": len(rows), "failures_before": sum(not r["success"] for r in rows),
+                       "quality": float(g.quality), "network_quality": float(g.image.get("network_quality", 1.0)),
+                       "grid": g.image.get("network_quality", 1.0) == 0.0, "candidates": len(cands),
+                       "convincing": int((q >= 0.9).sum()), "rank": rank,
+                       "runner_up": float(np.delete(q, rank).max()) if rank >= 0 and len(q) > 1 else 0.0,
+                       "grid_in_plan": any(c.image.get("network_quality", 1.0) == 0.0 for c in cands),
+                       "width_m": float(g.width_m), "z": float(g.position[2])}
+                for name, j in judges.items():
+                    row[name] = float(j.score(seen["depth"], [key], seen["rgb"])[0])
+                res = execute(chosen, t)
+                rows.append({**row, "success": not res.reason, "diagnosis": res.diagnosis,
+                             "shape": (lambda o: o.spec.shape if o is not None else None)(res.attributed()[0])})
+                return res
+
+            rnd.planner.plan, rnd.executor.execute = planned, traced
+            try:
+                rnd.run()
+            finally:
+                rnd.close()
+            for r in rows:
+                out.write(json.dumps(r) + "\n")
+            out.flush()
+            print(seed, len(rows), sum(r["success"] for r in rows), flush=True)
+
+
+def _rows(paths):
+    return [json.loads(line) for p in paths for line in open(p) if line.strip()]
+
+
+def _judge_p(r, judge):
+    """The judge's P of a row: one critic's, or for ``a+b`` the mean logit of both (an ensemble, as ``Critic``)."""
+    z = sum(_logit(r[j]) for j in judge.split("+")) / len(judge.split("+"))
+    return 1 / (1 + math.exp(-z))
+
+
+def _with_judge(rows, judge):
+    return [{**r, "judge": _judge_p(r, judge)} for r in rows]
+
+
+def cv_auc(rows, features, l2, folds=5):
+    """Mean AUC over ``folds`` folds of whole rounds (by seed) of the calibrator fitted on the other folds."""
+    import numpy as np
+
+    from ranet.calibrator import fit_calibrator
+    from ranet.ranking import rank_auc
+
+    fold = np.array([r["seed"] % folds for r in rows])
+    ok = np.array([r["success"] for r in rows])
+    z = np.zeros(len(rows))
+    for k in range(folds):
+        tr = [r for r, f in zip(rows, fold, strict=True) if f != k]
+        cal = fit_calibrator(tr, features, l2)
+        z[fold == k] = cal.logits([r for r, f in zip(rows, fold, strict=True) if f == k])
+    return rank_auc(z, ok)
+
+
+def fit(a) -> None:
+    """Forward selection of the features by 5-fold (whole rounds) cross-validated AUC on the seen families' rows,
+    one judge at a time; the best set is fitted on all of them."""
+    from pipelines.common.files import write_json_atomic
+    from ranet.calibrator import FEATURES, fit_calibrator
+
+    rows0 = _rows(a.files)
+    path, best = [], None
+    for judge in [*JUDGES, "+".join(JUDGES)]:
+        rows = _with_judge(rows0, judge)
+        chosen, score = [], 0.5
+        while True:
+            trials = {f: cv_auc(rows, [*chosen, f], a.l2) for f in FEATURES if f not in chosen}
+            f, s = max(trials.items(), key=lambda kv: kv[1])
+            path.append({"judge": judge, "features": [*chosen, f], "cv_auc": s})
+            print(judge, [*chosen, f], round(s, 4), flush=True)
+            if s < score + a.min_gain:
+                break
+            chosen, score = [*chosen, f], s
+        if best is None or score > best[2]:
+            best = (judge, chosen, score)
+    judge, chosen, score = best
+    rows = _with_judge(rows0, judge)
+    weights = os.path.join(ROOT, "ranet", "weights")
+    cal = fit_calibrator(rows, chosen, a.l2, judge=",".join(os.path.relpath(os.path.join(ROOT, JUDGES[j]), weights)
+                                                            for j in judge.split("+")) if "judge" in chosen else None)
+    write_json_atomic(a.out, {**cal.to_json(), "cv_auc": score, "judge_name": judge, "l2": a.l2,
+                              "selection": path, "fitted_on": [os.path.relpath(p, ROOT) for p in a.files],
+                              "attempts": len(rows), "failures": sum(not r["success"] for r in rows),
+                              "provenance": provenance()})
+    print(json.dumps(cal.to_json(), indent=1))
+
+
+def score(a) -> None:
+    import numpy as np
+
+    from pipelines.common.files import write_json_atomic
+    from ranet.calibrator import Calibrator
+    from ranet.ranking import rank_auc
+
+    d = json.load(open(a.calibrator))
+    cal = Calibrator.from_json(d)
+    result = {}
+    for spec in a.files:
+        name, paths = spec.split("=", 1)
+        files = paths.split(",")
+        rows = _with_judge(_rows(files), d.get("judge_name") or "robust")
+        ok = np.array([r["success"] for r in rows])
+        grid = np.array([r["grid"] for r in rows])
+        scores = {"quality": np.array([_logit(r["quality"]) for r in rows]),
+                  **{j: np.array([_logit(r[j]) for r in rows]) for j in JUDGES},
+                  "calibrated": cal.logits(rows)}
+        scores["quality + robust"] = (scores["quality"] + scores["robust"]) / 2
+        result[name] = {"files": [os.path.relpath(p, ROOT) for p in files], "rounds": len({r["seed"] for r in rows}),
+                        "attempts": len(rows), "failures": int((~ok).sum()),
+                        "auc": {k: {"all": rank_auc(z, ok), "grid": rank_auc(z[grid], ok[grid]),
+                                    "network": rank_auc(z[~grid], ok[~grid])} for k, z in scores.items()}}
+    write_json_atomic(a.out, {"calibrator": os.path.relpath(a.calibrator, ROOT), "runs": result,
+                              "provenance": provenance()})
+    print(json.dumps(result, indent=1))
+
+
+if __name__ == "__main__":
+    p = argparse.ArgumentParser()
+    sub = p.add_subparsers(dest="cmd", required=True)
+    c = sub.add_parser("collect")
+    c.add_argument("out")
+    c.add_argument("--scene", default="pile")
+    c.add_argument("--families", default="seen-household")
+    c.add_argument("--first", type=int, required=True)
+    c.add_argument("--rounds", type=int, required=True)
+    c.add_argument("--part", default="0/1")
+    f = sub.add_parser("fit")
+    f.add_argument("out")
+    f.add_argument("files", nargs="+")
+    f.add_argument("--l2", type=float, default=1.0)
+    f.add_argument("--min-gain", type=float, default=0.005)
+    s = sub.add_parser("score")
+    s.add_argument("out")
+    s.add_argument("calibrator")
+    s.add_argument("files", nargs="+")
+    a = p.parse_args()
+    {"collect": collect, "fit": fit, "score": score}[a.cmd](a)
