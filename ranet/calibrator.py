@@ -44,6 +44,9 @@ FEATURES = {
     "runner_up": lambda r: _logit(r["runner_up"]),
     "network_quality": lambda r: float(r["network_quality"]),
     "width_m": lambda r: float(r["width_m"]),
+    # the round so far, which a robot knows too (whether its grasps held): failures before, the last one failed
+    "failures_before": lambda r: math.log1p(r["failures_before"]),
+    "previous_failed": lambda r: float(r["previous_failed"]),
 }
 
 
@@ -159,10 +162,13 @@ def fit_calibrator(rows: Sequence[Mapping], features: Sequence[str], l2: float =
 
 
 def plan_records(qualities: Sequence[float], judge: Sequence[float] | None, grid: Sequence[bool],
-                 network_quality: Sequence[float], width_m: Sequence[float]) -> list[dict]:
+                 network_quality: Sequence[float], width_m: Sequence[float],
+                 outcomes: Sequence[bool] = ()) -> list[dict]:
     """The calibrator's records of one plan's candidates, in the plan's order (best first by the critic): the
-    plan-level features (how many candidates, how many convincing) and each one's runner-up (the best P of the
-    others) and rank, as ``docs/calib/collect.py`` records them for the executed one."""
+    plan-level features (how many candidates, how many convincing), each one's runner-up (the best P of the
+    others) and rank, and the round so far (``outcomes``: whether each earlier attempt held), as
+    ``docs/calib/collect.py`` records them for the executed one."""
+    fails, last_failed = sum(not o for o in outcomes), bool(outcomes) and not outcomes[-1]
     q = np.asarray(qualities, dtype=np.float64)
     n, conv = len(q), int((q >= CONVINCING_P).sum())
     top2 = np.sort(q)[::-1][:2] if n else q
@@ -172,5 +178,5 @@ def plan_records(qualities: Sequence[float], judge: Sequence[float] | None, grid
         out.append({"quality": float(q[i]), "judge": float(judge[i]) if judge is not None else float(q[i]),
                     "grid": bool(grid[i]), "candidates": n, "convincing": conv, "rank": i,
                     "runner_up": float(runner), "network_quality": float(network_quality[i]),
-                    "width_m": float(width_m[i])})
+                    "width_m": float(width_m[i]), "failures_before": fails, "previous_failed": last_failed})
     return out

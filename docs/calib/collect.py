@@ -100,7 +100,12 @@ def collect(a) -> None:
 
 
 def _rows(paths):
-    return [json.loads(line) for p in paths for line in open(p) if line.strip()]
+    """The rows of ``paths``, each with ``previous_failed`` (the round's attempt before it failed)."""
+    rows = [json.loads(line) for p in paths for line in open(p) if line.strip()]
+    for prev, r in zip([None, *rows[:-1]], rows, strict=True):
+        r["previous_failed"] = (prev is not None and prev["seed"] == r["seed"] and not prev["success"]
+                                and r["attempt"] == prev["attempt"] + 1)
+    return rows
 
 
 def _judge_p(r, judge):

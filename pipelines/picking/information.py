@@ -49,13 +49,15 @@ class PlannerView:
     workspace_size_m: float  # [m] side of the square workspace
     arm_q_rad: tuple[float, ...]  # [rad] the arm's 7 joints at the observation
     gripper_max_opening_m: float  # [m] the gripper's stroke
+    outcomes: tuple[bool, ...] = ()  # whether each of this round's earlier attempts held (what a robot sees too)
 
 
-def planner_view(arm_q_rad) -> PlannerView:
-    """The view of a network planner for an observation taken with the arm at ``arm_q_rad``."""
+def planner_view(arm_q_rad, outcomes=()) -> PlannerView:
+    """The view of a network planner for an observation taken with the arm at ``arm_q_rad``, after the round's
+    attempts with ``outcomes`` (held or not, in order)."""
     return PlannerView(float(TABLE_TOP_Z), (float(WORKSPACE_CENTER[0]), float(WORKSPACE_CENTER[1])),
                        float(WORKSPACE_SIZE), tuple(float(q) for q in np.asarray(arm_q_rad).ravel()),
-                       float(GRIPPER_MAX_OPENING_M))
+                       float(GRIPPER_MAX_OPENING_M), tuple(bool(o) for o in outcomes))
 
 
 def network_frame(frame: RgbdFrame) -> RgbdFrame:

@@ -98,6 +98,7 @@ class Round:
         )
         self.camera = Camera(self.scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
         self.arm = ArmController(self.scene.model, self.scene.data)
+        self.outcomes: list[bool] = []  # whether each executed grasp of the round held (the planner's view has it)
         self.executor = GraspExecutor(self.scene, self.arm, IKSolver(), cfg.speed_fraction, on_step=self._on_step)
         self.planner = planner if planner is not None else make_planner(cfg.planner, cfg.checkpoint, cfg)
         collision_rule(cfg.collision_check, self.planner)  # a privileged planner takes no observed check
@@ -198,7 +199,7 @@ class Round:
         if self.privileged:  # the world and this round's executor, whose world the look-ahead ceilings copy
             return self.planner.plan(frame, SimulatorWorld(self.scene, self.executor), self.rng)
         # the frame (no segmentation) and plain numbers: nothing of the simulator
-        return self.planner.plan(network_frame(frame), planner_view(self.arm.q()), self.rng)
+        return self.planner.plan(network_frame(frame), planner_view(self.arm.q(), self.outcomes), self.rng)
 
     def act(self, index: int, frame: RgbdFrame, plan: PlanResult, t: dict, t_start: float) -> Attempt | NoGrasp:
         """The rest of attempt ``index`` once ``plan`` is made on ``frame``: the first candidate that passes the
@@ -226,6 +227,7 @@ class Round:
         tried = index_in_plan + 1
         att = Attempt(index, False, "", grasp=chosen.grasp, candidates_tried=tried, timings=t)
         out = self.executor.execute(chosen, t)
+        self.outcomes.append(bool(out.success))
         att.reason, att.diagnosis = out.reason, out.diagnosis
         counted_for, att.attribution = out.attributed()
         if counted_for is not None:

@@ -71,11 +71,14 @@ class RanetPlanner:
         res = self._plan(frame, view, rng)
         if self.calibrator is None:
             return res
-        return replace(res, grasps=self.calibrated(fill_depth_or_raise(frame.depth), res.grasps, frame.rgb))
+        return replace(res, grasps=self.calibrated(fill_depth_or_raise(frame.depth), res.grasps, frame.rgb,
+                                                   getattr(view, "outcomes", ())))
 
-    def calibrated(self, depth: np.ndarray, grasps: list[GraspPose], rgb: np.ndarray | None = None) -> list[GraspPose]:
+    def calibrated(self, depth: np.ndarray, grasps: list[GraspPose], rgb: np.ndarray | None = None,
+                   outcomes=()) -> list[GraspPose]:
         """``grasps`` (best first by the critic) in the same order, each with its calibrated P
-        (:mod:`ranet.calibrator`) as its quality; the critic's P is kept as ``image["critic_quality"]``."""
+        (:mod:`ranet.calibrator`) as its quality; the critic's P is kept as ``image["critic_quality"]``.
+        ``outcomes``: whether the round's earlier attempts held."""
         if not grasps:
             return grasps
         from ranet.calibrator import plan_records
@@ -87,7 +90,7 @@ class RanetPlanner:
             judge = 1 / (1 + np.exp(-np.log(p / (1 - p)).mean(axis=0)))
         nq = [g.image.get("network_quality", g.quality) for g in grasps]
         p = self.calibrator.probabilities(plan_records([g.quality for g in grasps], judge, [q == 0.0 for q in nq],
-                                                       nq, [g.width_m for g in grasps]))
+                                                       nq, [g.width_m for g in grasps], outcomes))
         return [replace(g, quality=float(pi), image={**g.image, "critic_quality": g.quality})
                 for g, pi in zip(grasps, p, strict=True)]
 

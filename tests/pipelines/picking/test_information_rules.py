@@ -146,3 +146,14 @@ def test_a_miss_is_counted_for_the_nearest_object_in_the_per_shape_table():
     assert (att.object, att.shape, att.attribution) == (near.body_name, near.spec.shape, "nearest")
     per_shape, _ = success_tables([res.to_dict()])
     assert per_shape[near.spec.shape]["attempts"] >= 1 and "unknown" not in per_shape
+
+
+def test_a_network_planners_view_says_how_the_rounds_earlier_grasps_ended():
+    spy = _Spy((0.62, 0.12))  # an empty patch of table: every grasp fails
+    rnd = Round(RoundConfig(scene="single", planner="naive", seed=2, max_attempts=2), planner=spy)
+    try:
+        res = rnd.run()
+    finally:
+        rnd.close()
+    assert not res.attempts[0].success  # (its repeat is then suppressed: the round's memory of failed grasps)
+    assert [view.outcomes for _, view in spy.seen] == [(), (False,)]
