@@ -44,10 +44,20 @@ FEATURES = {
     "runner_up": lambda r: _logit(r["runner_up"]),
     "network_quality": lambda r: float(r["network_quality"]),
     "width_m": lambda r: float(r["width_m"]),
+    # the object under the grasp, from the depth image (pipelines.picking.planners.geometry)
+    "log_volume": lambda r: math.log(max(r["volume_m3"], 1e-7)),
+    "offset_jaw_m": lambda r: float(r["offset_jaw_m"]),
+    "offset_closing_m": lambda r: float(r["offset_closing_m"]),
+    "log_torque": lambda r: math.log(max(r["torque_m4"], 1e-10)),
+    "contact_m": lambda r: float(r["contact_m"]),
     # the round so far, which a robot knows too (whether its grasps held): failures before, the last one failed
     "failures_before": lambda r: math.log1p(r["failures_before"]),
     "previous_failed": lambda r: float(r["previous_failed"]),
 }
+
+
+GEOMETRY_KEYS = ("volume_m3", "offset_jaw_m", "offset_closing_m", "torque_m4", "contact_m")
+GEOMETRY_FEATURES = ("log_volume", "offset_jaw_m", "offset_closing_m", "log_torque", "contact_m")  # read them
 
 
 def feature_matrix(rows: Sequence[Mapping], names: Sequence[str]) -> np.ndarray:
@@ -99,6 +109,11 @@ class Calibrator:
 
     def probabilities(self, rows: Sequence[Mapping]) -> np.ndarray:
         return 1 / (1 + np.exp(-self.logits(rows)))
+
+    @property
+    def needs_geometry(self) -> bool:
+        """Whether a feature reads the object under the grasp (:data:`GEOMETRY_KEYS` in the records)."""
+        return any(f in GEOMETRY_FEATURES for f in self.features)
 
     def p(self, row: Mapping) -> float:
         return float(self.probabilities([row])[0])
@@ -163,11 +178,12 @@ def fit_calibrator(rows: Sequence[Mapping], features: Sequence[str], l2: float =
 
 def plan_records(qualities: Sequence[float], judge: Sequence[float] | None, grid: Sequence[bool],
                  network_quality: Sequence[float], width_m: Sequence[float],
-                 outcomes: Sequence[bool] = ()) -> list[dict]:
+                 outcomes: Sequence[bool] = (), geometry: Sequence[Mapping] | None = None) -> list[dict]:
     """The calibrator's records of one plan's candidates, in the plan's order (best first by the critic): the
     plan-level features (how many candidates, how many convincing), each one's runner-up (the best P of the
-    others) and rank, and the round so far (``outcomes``: whether each earlier attempt held), as
-    ``docs/calib/collect.py`` records them for the executed one."""
+    others) and rank, the round so far (``outcomes``: whether each earlier attempt held) and, with ``geometry``,
+    each one's object under it (:data:`GEOMETRY_KEYS`), as ``docs/calib/collect.py`` records them for the executed
+    one."""
     fails, last_failed = sum(not o for o in outcomes), bool(outcomes) and not outcomes[-1]
     q = np.asarray(qualities, dtype=np.float64)
     n, conv = len(q), int((q >= CONVINCING_P).sum())
@@ -178,5 +194,6 @@ def plan_records(qualities: Sequence[float], judge: Sequence[float] | None, grid
         out.append({"quality": float(q[i]), "judge": float(judge[i]) if judge is not None else float(q[i]),
                     "grid": bool(grid[i]), "candidates": n, "convincing": conv, "rank": i,
                     "runner_up": float(runner), "network_quality": float(network_quality[i]),
-                    "width_m": float(width_m[i]), "failures_before": fails, "previous_failed": last_failed})
+                    "width_m": float(width_m[i]), "failures_before": fails, "previous_failed": last_failed,
+                    **({} if geometry is None else {k: float(geometry[i][k]) for k in GEOMETRY_KEYS})})
     return out

@@ -45,6 +45,7 @@ def collect(a) -> None:
 
     from pipelines.picking.config import RoundConfig
     from pipelines.picking.planners.base import fill_depth_or_raise
+    from pipelines.picking.planners.geometry import grasp_geometry
     from pipelines.picking.round import Round
     from ranet.critic import Critic
 
@@ -59,13 +60,14 @@ def collect(a) -> None:
     with open(a.out, "a") as out:
         for seed in seeds:
             rnd = Round(RoundConfig(scene=a.scene, planner="ranet-dense", seed=seed, families=families,
-                                    collision_check="observed"))
+                                    collision_check="observed", calibrator="none"))  # the critic's own P
             plan, execute = rnd.planner.plan, rnd.executor.execute
             seen, rows = {}, []
 
             def planned(frame, view, rng, plan=plan, seen=seen):
                 res = plan(frame, view, rng)
                 seen["depth"], seen["rgb"], seen["plan"] = fill_depth_or_raise(frame.depth), frame.rgb, res.grasps
+                seen["frame"] = frame
                 return res
 
             def traced(chosen, t=None, execute=execute, seen=seen, rows=rows, seed=seed):
@@ -80,7 +82,8 @@ def collect(a) -> None:
                        "convincing": int((q >= 0.9).sum()), "rank": rank,
                        "runner_up": float(np.delete(q, rank).max()) if rank >= 0 and len(q) > 1 else 0.0,
                        "grid_in_plan": any(c.image.get("network_quality", 1.0) == 0.0 for c in cands),
-                       "width_m": float(g.width_m), "z": float(g.position[2])}
+                       "width_m": float(g.width_m), "z": float(g.position[2]),
+                       **grasp_geometry(seen["frame"], seen["depth"], [key])[0]}
                 for name, j in judges.items():
                     row[name] = float(j.score(seen["depth"], [key], seen["rgb"])[0])
                 res = execute(chosen, t)

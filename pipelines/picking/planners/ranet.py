@@ -71,14 +71,13 @@ class RanetPlanner:
         res = self._plan(frame, view, rng)
         if self.calibrator is None:
             return res
-        return replace(res, grasps=self.calibrated(fill_depth_or_raise(frame.depth), res.grasps, frame.rgb,
+        return replace(res, grasps=self.calibrated(frame, fill_depth_or_raise(frame.depth), res.grasps,
                                                    getattr(view, "outcomes", ())))
 
-    def calibrated(self, depth: np.ndarray, grasps: list[GraspPose], rgb: np.ndarray | None = None,
-                   outcomes=()) -> list[GraspPose]:
+    def calibrated(self, frame: RgbdFrame, depth: np.ndarray, grasps: list[GraspPose], outcomes=()) -> list[GraspPose]:
         """``grasps`` (best first by the critic) in the same order, each with its calibrated P
         (:mod:`ranet.calibrator`) as its quality; the critic's P is kept as ``image["critic_quality"]``.
-        ``outcomes``: whether the round's earlier attempts held."""
+        ``depth``: ``frame``'s, filled; ``outcomes``: whether the round's earlier attempts held."""
         if not grasps:
             return grasps
         from ranet.calibrator import plan_records
@@ -86,11 +85,17 @@ class RanetPlanner:
         judge = None
         if self.judge is not None:  # the judge's P: the mean logit of its members
             keys = [(g.image["u"], g.image["v"], g.image["angle"], g.image["width_px"]) for g in grasps]
-            p = np.clip([j.score(depth, keys, rgb) for j in self.judge], 1e-6, 1 - 1e-6)
+            p = np.clip([j.score(depth, keys, frame.rgb) for j in self.judge], 1e-6, 1 - 1e-6)
             judge = 1 / (1 + np.exp(-np.log(p / (1 - p)).mean(axis=0)))
+        geometry = None
+        if self.calibrator.needs_geometry:
+            from pipelines.picking.planners.geometry import grasp_geometry
+
+            geometry = grasp_geometry(frame, depth, [(g.image["u"], g.image["v"], g.image["angle"], g.image["width_px"])
+                                                     for g in grasps])
         nq = [g.image.get("network_quality", g.quality) for g in grasps]
         p = self.calibrator.probabilities(plan_records([g.quality for g in grasps], judge, [q == 0.0 for q in nq],
-                                                       nq, [g.width_m for g in grasps], outcomes))
+                                                       nq, [g.width_m for g in grasps], outcomes, geometry))
         return [replace(g, quality=float(pi), image={**g.image, "critic_quality": g.quality})
                 for g, pi in zip(grasps, p, strict=True)]
 

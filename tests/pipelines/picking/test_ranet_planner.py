@@ -195,8 +195,9 @@ def test_a_calibrator_rescores_the_critics_candidates_in_the_critics_order(tmp_p
     judge = save_critic(str(tmp_path / "judge"), GraspCritic(CriticConfig(channels=(8, 8, 8), hidden=8)), {})
     cal_path = tmp_path / "calibrator.json"
     cal_path.write_text(json.dumps({
-        "kind": "ranet-grasp-calibrator", "features": ["quality", "judge", "grid", "log_convincing"],
-        "mean": [3.0, 0.0, 0.3, 1.0], "std": [1.0, 1.0, 0.5, 1.0], "weights": [0.5, 1.0, -0.4, 0.2], "bias": 3.0,
+        "kind": "ranet-grasp-calibrator", "features": ["quality", "judge", "grid", "log_convincing", "log_torque"],
+        "mean": [3.0, 0.0, 0.3, 1.0, -12.0], "std": [1.0, 1.0, 0.5, 1.0, 2.0], "weights": [0.5, 1.0, -0.4, 0.2, -0.5],
+        "bias": 3.0,
         "judge": "judge/critic.safetensors"}))
     plain = make_planner("ranet-dense", round_cfg=RoundConfig(scene="clutter", calibrator="none")).plan(
         frame, scene, np.random.default_rng(0)).grasps
@@ -209,9 +210,12 @@ def test_a_calibrator_rescores_the_critics_candidates_in_the_critics_order(tmp_p
     assert [key(g) for g in got] == [key(g) for g in plain]  # the critic's order, the same candidates
     assert [g.image["critic_quality"] for g in got] == [g.quality for g in plain]
     p_judge = Critic(judge).score(frame.depth, [key(g) for g in plain], frame.rgb)
+    from pipelines.picking.planners.geometry import grasp_geometry
+
     expected = Calibrator.load(str(cal_path)).probabilities(plan_records(
         [g.quality for g in plain], p_judge, [g.image["network_quality"] == 0.0 for g in plain],
-        [g.image["network_quality"] for g in plain], [g.width_m for g in plain]))
+        [g.image["network_quality"] for g in plain], [g.width_m for g in plain], (),
+        grasp_geometry(frame, frame.depth, [key(g) for g in plain])))
     np.testing.assert_allclose([g.quality for g in got], expected, rtol=1e-6)
     assert len({round(g.quality, 6) for g in got}) > 1
     with pytest.raises(PickingError, match="--calibrator re-scores the critic's candidates"):
