@@ -161,7 +161,7 @@ def fit(a) -> None:
             best = (judge, chosen, score)
     judge, chosen, score = best
     rows = _with_judge(rows0, judge)
-    weights = os.path.join(ROOT, "ranet", "weights")
+    weights = os.path.dirname(os.path.abspath(a.out))  # the judge's path is relative to the calibrator's folder
     cal = fit_calibrator(rows, chosen, a.l2, judge=",".join(os.path.relpath(os.path.join(ROOT, JUDGES[j]), weights)
                                                             for j in judge.split("+")) if "judge" in chosen else None)
     write_json_atomic(a.out, {**cal.to_json(), "cv_auc": score, "judge_name": judge, "l2": a.l2,
@@ -191,8 +191,13 @@ def score(a) -> None:
                   **{j: np.array([_logit(r[j]) for r in rows]) for j in JUDGES},
                   "calibrated": cal.logits(rows)}
         scores["quality + robust"] = (scores["quality"] + scores["robust"]) / 2
+        from ranet.calibrator import FEATURES, feature_matrix
+
+        x = feature_matrix(rows, list(FEATURES))
         result[name] = {"files": [os.path.relpath(p, ROOT) for p in files], "rounds": len({r["seed"] for r in rows}),
                         "attempts": len(rows), "failures": int((~ok).sum()),
+                        "grid_attempts": int(grid.sum()), "grid_failures": int((~ok[grid]).sum()),
+                        "feature_auc": {f: rank_auc(x[:, k], ok) for k, f in enumerate(FEATURES)},
                         "auc": {k: {"all": rank_auc(z, ok), "grid": rank_auc(z[grid], ok[grid]),
                                     "network": rank_auc(z[~grid], ok[~grid])} for k, z in scores.items()}}
     write_json_atomic(a.out, {"calibrator": os.path.relpath(a.calibrator, ROOT), "runs": result,

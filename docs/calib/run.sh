@@ -7,9 +7,11 @@
 #   collect: 300 rounds of the seen families' pile (seeds 3000000...) and of the held-out pile (seeds 2000000...,
 #            round 10's run: the same rounds), 2 processes each (resumable)
 #   fit:     forward selection of the features by cross-validated AUC on the seen rows; writes
-#            ranet/weights/calibrator.json
+#            ranet/weights/candidates/calibrator_seen.json (a candidate: ranet/weights/calibrator.json would be the
+#            default of --calibrator)
 #   score:   the AUC of each score on the seen and the held-out rows -> docs/calib/score.json
-#   eval:    evaluate with the shipped calibrator on the held-out pile (both seed sets) and packed
+#   eval:    evaluate with that calibrator on the held-out pile (both seed sets): the same rounds as round 10's runs
+#            (the order is the critic's), the quality recorded the calibrator's
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 STEP=${1:?step: collect fit score eval}
@@ -25,17 +27,16 @@ case $STEP in
     done
     wait ;;
   fit)
-    exec $PY docs/calib/collect.py fit ranet/weights/calibrator.json $ROWS/seen_pile_*.jsonl ;;
+    exec $PY docs/calib/collect.py fit ranet/weights/candidates/calibrator_seen.json $ROWS/seen_pile_*.jsonl ;;
   score)
-    exec $PY docs/calib/collect.py score docs/calib/score.json ranet/weights/calibrator.json \
+    exec $PY docs/calib/collect.py score docs/calib/score.json ranet/weights/candidates/calibrator_seen.json \
         "seen=$(ls $ROWS/seen_pile_*.jsonl | paste -sd,)" "held-out=$(ls $ROWS/heldout_pile_*.jsonl | paste -sd,)" ;;
   eval)
     NET=ranet/weights/ranet_rgbd.safetensors
     for s in 2000000 2000300; do
       $PY -m pipelines.evaluate --scene pile --families held-out --seed $s --rounds "${PILE_ROUNDS:-300}" \
-          --checkpoint $NET --collision-check observed --workers 2 --resume --out docs/calib/runs/pile_heldout_$s
-    done
-    $PY -m pipelines.evaluate --scene packed --families held-out --seed 2000000 --rounds "${PACKED_ROUNDS:-200}" \
-        --checkpoint $NET --collision-check observed --workers 2 --resume --out docs/calib/runs/packed_heldout_2000000 ;;
+          --checkpoint $NET --collision-check observed --calibrator ranet/weights/candidates/calibrator_seen.json \
+          --workers 2 --resume --out docs/calib/runs/pile_heldout_$s
+    done ;;
   *) echo "unknown step $STEP; choose one of collect fit score eval" >&2; exit 2 ;;
 esac

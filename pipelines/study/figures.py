@@ -476,18 +476,60 @@ ROBUST_CELLS = (("`pile`, seeds 2000000…", "docs/dense/runs/pile_heldout", "do
 the share of moved re-tries that held; ``docs/robust/run.sh``): (label, shipped-critic run, robust-critic run)."""
 
 
-def robust_critic(root: str) -> str:
-    """Every cell of :data:`ROBUST_CELLS`: grasp success [95 % CI] (rounds), declutter and the executed attempts'
-    quality AUC with each critic, and whether the grasp-success intervals overlap."""
-    rows = ["| held-out families | shipped critic: GSR % [95 % CI] (rounds), DR %, AUC | robust critic: GSR % "
+def _two_runs(root: str, cells, old_name: str, new_name: str) -> str:
+    """A table of ``cells`` ((label, old run, new run)): grasp success [95 % CI] (rounds), declutter and the executed
+    attempts' quality AUC of each run, and whether the grasp-success intervals overlap."""
+    rows = [f"| held-out families | {old_name}: GSR % [95 % CI] (rounds), DR %, AUC | {new_name}: GSR % "
             "[95 % CI] (rounds), DR %, AUC | GSR intervals |", "|---|---|---|---|"]
-    for label, old_rel, new_rel in ROBUST_CELLS:
+    for label, old_rel, new_rel in cells:
         runs = [_pooled_run(root, rel) for rel in (old_rel, new_rel)]
-        cells = ["not run" if r is None else f"{_pct(r['grasp_success_rate'], r['grasp_success_ci95'])} "
-                 f"({r['rounds']}), {_pct(r['declutter_rate'])}, {_auc(r)}" for r in runs]
+        cells_ = ["not run" if r is None else f"{_pct(r['grasp_success_rate'], r['grasp_success_ci95'])} "
+                  f"({r['rounds']}), {_pct(r['declutter_rate'])}, {_auc(r)}" for r in runs]
         verdict = "–" if None in runs else _interval_verdict(*runs)
-        rows.append(f"| {label} | {cells[0]} | {cells[1]} | {verdict} |")
+        rows.append(f"| {label} | {cells_[0]} | {cells_[1]} | {verdict} |")
     return "\n".join(rows) + "\n"
+
+
+def robust_critic(root: str) -> str:
+    """Every cell of :data:`ROBUST_CELLS` with the shipped and the robust critic (:func:`_two_runs`)."""
+    return _two_runs(root, ROBUST_CELLS, "shipped critic", "robust critic")
+
+
+CALIB_SCORE = "docs/calib/score.json"
+CALIB_SCORES = (("quality", "the choosing critic's P (what the loop records without a calibrator)"),
+                ("robust", "the robust critic as a judge (it did not choose)"),
+                ("c7", "critic 7 as a judge"),
+                ("quality + robust", "mean logit of the choosing critic and the robust one"),
+                ("calibrated", "the calibrator (fitted on the seen rows: in-sample there)"))
+"""Round 12: the AUC of each score of an executed grasp, success vs failure (``docs/calib/run.sh score``)."""
+
+
+def calibrator(root: str) -> str:
+    """Every score of :data:`CALIB_SCORES` on the rows of :data:`CALIB_SCORE`: the AUC over all executed attempts
+    and over the grid's and the network's candidates apart, on the seen and on the held-out families."""
+    d = _load(root, CALIB_SCORE)
+    runs = d["runs"]
+    head = " | ".join(f"{name} ({r['rounds']} rounds, {r['attempts']} attempts, {r['failures']} misses): all / grid / "
+                      "network" for name, r in runs.items())
+    rows = [f"| score | {head} |", "|---|" + "---|" * len(runs)]
+
+    def f(x):
+        return "–" if x is None else f"{x:.3f}"
+
+    for key, label in CALIB_SCORES:
+        cells = [" / ".join(f(r["auc"][key][part]) for part in ("all", "grid", "network")) for r in runs.values()]
+        rows.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(rows) + "\n"
+
+
+CALIB_CELLS = (("`pile`, seeds 2000000…", "docs/dense/runs/pile_heldout", "docs/calib/runs/pile_heldout_2000000"),)
+"""Round 12: the held-out families with ``ranet-dense`` and the shipped critic, without and with the seen-family
+calibrator (``docs/calib/run.sh eval``): (label, run without, run with)."""
+
+
+def calibrator_loop(root: str) -> str:
+    """Every cell of :data:`CALIB_CELLS` without and with the calibrator (:func:`_two_runs`)."""
+    return _two_runs(root, CALIB_CELLS, "critic's P", "calibrated")
 
 
 BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
@@ -495,7 +537,8 @@ BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite"
                                            "critic": critic, "line": line, "depth": depth,
                                            "relabel": relabel, "context": context, "rect": rect,
                                            "pooled": pooled, "dense": dense,
-                                           "default-planner": default_planner, "robust-critic": robust_critic}
+                                           "default-planner": default_planner, "robust-critic": robust_critic,
+                                           "calibrator": calibrator, "calibrator-loop": calibrator_loop}
 
 
 def render(text: str, root: str = ROOT) -> str:
