@@ -110,10 +110,14 @@ class RoundConfig:
                                    f"{' or '.join(CRITIC_PLANNERS)} with a critic")
             from ranet.calibrator import Calibrator
 
+            from ranet.critic import check_critic
+
             try:
-                Calibrator.load(self.calibrator)
+                judge = Calibrator.load(self.calibrator).judge_path(self.calibrator)
+                for member in judge.split(",") if judge else ():
+                    check_critic(member)
             except RanetError as exc:
-                raise PickingError(str(exc)) from None
+                raise PickingError(f"--calibrator {self.calibrator}: {exc}") from None
         if self.depth_noise not in DEPTH_NOISE:
             raise PickingError(f"unknown depth noise {self.depth_noise!r}; valid: {', '.join(DEPTH_NOISE)}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral) or self.seed < 0:

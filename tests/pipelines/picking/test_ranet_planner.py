@@ -224,5 +224,9 @@ def test_a_calibrator_rescores_the_critics_candidates_in_the_critics_order(tmp_p
         RoundConfig(scene="clutter", critic="none", calibrator=str(cal_path))
     with pytest.raises(PickingError, match="calibrator file not found"):
         RoundConfig(scene="clutter", calibrator=str(tmp_path / "nowhere.json"))
+    no_judge = tmp_path / "no_judge.json"
+    no_judge.write_text(cal_path.read_text().replace("judge/critic.safetensors", "gone/critic.safetensors"))
+    with pytest.raises(PickingError, match="no_judge.json: .*does not exist"):
+        RoundConfig(scene="clutter", calibrator=str(no_judge))
     assert RoundConfig(scene="clutter", calibrator="none").resolved_calibrator() is None
     assert RoundConfig(scene="clutter", planner="naive").resolved_calibrator() is None
