@@ -134,7 +134,10 @@ class Calibrator:
             if any(not s > 0 for s in vals[1]):
                 raise ValueError("a std is not positive")
             cal = cls(names, *vals, float(d["bias"]), d.get("judge"))
-        except (KeyError, TypeError, ValueError) as exc:
+        except KeyError as exc:
+            raise RanetError(f"{where}: not a valid calibrator (it lacks {exc.args[0]!r}; a calibrator has features, "
+                             "mean, std, weights and bias)") from None
+        except (TypeError, ValueError) as exc:
             raise RanetError(f"{where}: not a valid calibrator ({exc})") from None
         feature_matrix([], names)  # unknown feature names are an error here, not at the first plan
         if "judge" in names and not cal.judge:

@@ -117,7 +117,8 @@ class RoundConfig:
                 for member in judge.split(",") if judge else ():
                     check_critic(member)
             except RanetError as exc:
-                raise PickingError(f"--calibrator {self.calibrator}: {exc}") from None
+                msg = str(exc)  # named by the calibrator's path, or by its judge's (then the flag says whose)
+                raise PickingError(msg if self.calibrator in msg else f"--calibrator {self.calibrator}: {msg}") from None
         if self.depth_noise not in DEPTH_NOISE:
             raise PickingError(f"unknown depth noise {self.depth_noise!r}; valid: {', '.join(DEPTH_NOISE)}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral) or self.seed < 0:
