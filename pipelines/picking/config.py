@@ -109,7 +109,6 @@ class RoundConfig:
                 raise PickingError(f"--calibrator re-scores the critic's candidates: it needs --planner "
                                    f"{' or '.join(CRITIC_PLANNERS)} with a critic")
             from ranet.calibrator import Calibrator
-
             from ranet.critic import check_critic
 
             try:
@@ -118,7 +117,8 @@ class RoundConfig:
                     check_critic(member)
             except RanetError as exc:
                 msg = str(exc)  # named by the calibrator's path, or by its judge's (then the flag says whose)
-                raise PickingError(msg if self.calibrator in msg else f"--calibrator {self.calibrator}: {msg}") from None
+                msg = msg if self.calibrator in msg else f"--calibrator {self.calibrator}: {msg}"
+                raise PickingError(msg) from None
         if self.depth_noise not in DEPTH_NOISE:
             raise PickingError(f"unknown depth noise {self.depth_noise!r}; valid: {', '.join(DEPTH_NOISE)}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral) or self.seed < 0:

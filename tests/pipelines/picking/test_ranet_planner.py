@@ -94,19 +94,26 @@ def test_the_calibrated_stop_rule_ends_a_round_before_a_grasp_not_worth_trying_a
         RoundConfig(stop_below=float("nan"))
 
 
-def test_a_critic_reorders_the_same_candidates_by_its_probability_and_keeps_the_networks_quality(tmp_path):
+def _clutter_and_a_tiny_critic(folder, seed: int):
+    """A 3-object clutter scene, its frame, and an untrained 8-channel critic saved in ``folder`` (its path)."""
     import torch
 
-    from pipelines.picking import RoundConfig, make_planner
-    from pipelines.picking.errors import PickingError
-    from ranet.critic import Critic, CriticConfig, GraspCritic, save_critic
+    from ranet.critic import CriticConfig, GraspCritic, save_critic
 
     scene = build_scene("clutter", rng=4242, n_objects=3)
     cam = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
     frame = cam.render(scene.data)
     cam.close()
-    torch.manual_seed(1)
-    path = save_critic(str(tmp_path / "critic"), GraspCritic(CriticConfig(channels=(8, 8, 8), hidden=8)), {})
+    torch.manual_seed(seed)
+    return scene, frame, save_critic(str(folder), GraspCritic(CriticConfig(channels=(8, 8, 8), hidden=8)), {})
+
+
+def test_a_critic_reorders_the_same_candidates_by_its_probability_and_keeps_the_networks_quality(tmp_path):
+    from pipelines.picking import RoundConfig, make_planner
+    from pipelines.picking.errors import PickingError
+    from ranet.critic import Critic
+
+    scene, frame, path = _clutter_and_a_tiny_critic(tmp_path / "critic", 1)
     plain = make_planner("ranet", round_cfg=RoundConfig(scene="clutter", critic="none")).plan(
         frame, scene, np.random.default_rng(0)).grasps
     ranked = make_planner("ranet", round_cfg=RoundConfig(scene="clutter", critic=path)).plan(
@@ -180,19 +187,12 @@ def test_ranet_dense_adds_grasps_across_every_object_where_few_candidates_convin
 def test_a_calibrator_rescores_the_critics_candidates_in_the_critics_order(tmp_path):
     import json
 
-    import torch
-
     from pipelines.picking import RoundConfig, make_planner
     from pipelines.picking.errors import PickingError
     from ranet.calibrator import Calibrator, plan_records
-    from ranet.critic import Critic, CriticConfig, GraspCritic, save_critic
+    from ranet.critic import Critic
 
-    scene = build_scene("clutter", rng=4242, n_objects=3)
-    cam = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
-    frame = cam.render(scene.data)
-    cam.close()
-    torch.manual_seed(2)
-    judge = save_critic(str(tmp_path / "judge"), GraspCritic(CriticConfig(channels=(8, 8, 8), hidden=8)), {})
+    scene, frame, judge = _clutter_and_a_tiny_critic(tmp_path / "judge", 2)
     cal_path = tmp_path / "calibrator.json"
     cal_path.write_text(json.dumps({
         "kind": "ranet-grasp-calibrator", "features": ["quality", "judge", "grid", "log_convincing", "log_torque"],
