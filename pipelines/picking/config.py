@@ -55,7 +55,8 @@ class RoundConfig:
     calibrator: str | None = field(default=None, metadata=flag(
         "grasp calibrator (JSON, docs/calib/run.sh): the quality recorded for each candidate of the ranet planners "
         "with a critic becomes its calibrated P(success), fitted on executed attempts of the seen families (the "
-        "order stays the critic's); default: the shipped one (ranet/weights/calibrator.json); none: the critic's P"))
+        "order stays the critic's); default: ranet/weights/calibrator.json if it exists (none is shipped: "
+        "ranet/weights/candidates/calibrator_seen.json is a candidate); none: the critic's P"))
     depth_noise: str = field(default="none", metadata=flag(
         "sensor noise on the depth the planner sees (gaussian: sigma 2 mm; stereo: the dataset's stereo-like depth)",
         choices=lambda: DEPTH_NOISE))
