@@ -30,20 +30,21 @@ NO_CALIBRATOR = "none"  # --calibrator none: the critic's own P is the recorded 
 CONVINCING_P = 0.9  # a candidate the critic gives at least this counts as convincing (ranet-dense's DENSE_BELOW)
 
 
-def _logit(p) -> np.ndarray:
+def logit(p) -> np.ndarray:
+    """log(p / (1 - p)), with p clipped to [1e-6, 1 - 1e-6]."""
     p = np.clip(np.asarray(p, dtype=np.float64), 1e-6, 1 - 1e-6)
     return np.log(p / (1 - p))
 
 
 # name -> the feature from one attempt's record (docs/calib/collect.py's rows; the planner builds the same keys)
 FEATURES = {
-    "quality": lambda r: _logit(r["quality"]),  # the choosing critic's logit
-    "judge": lambda r: _logit(r["judge"]),  # the judge critic's logit on the same grasp
+    "quality": lambda r: logit(r["quality"]),  # the choosing critic's logit
+    "judge": lambda r: logit(r["judge"]),  # the judge critic's logit on the same grasp
     "grid": lambda r: float(r["grid"]),
     "log_candidates": lambda r: math.log(max(r["candidates"], 1)),
     "log_convincing": lambda r: math.log1p(r["convincing"]),
     "log_rank": lambda r: math.log1p(max(r["rank"], 0)),
-    "runner_up": lambda r: _logit(r["runner_up"]),
+    "runner_up": lambda r: logit(r["runner_up"]),
     "network_quality": lambda r: float(r["network_quality"]),
     "width_m": lambda r: float(r["width_m"]),
     # the object under the grasp, from the depth image (pipelines.picking.planners.geometry)

@@ -27,16 +27,12 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..")
 sys.path.insert(0, ROOT)
 
+from ranet.calibrator import CONVINCING_P, FEATURES, feature_matrix, logit  # noqa: E402
 from ranet.provenance import provenance  # noqa: E402
 
 JUDGES = {"robust": "ranet/weights/candidates/critic_robust.safetensors",
           "c7": "ranet/weights/candidates/critic_c7.safetensors"}
 SEEN_HOUSEHOLD = "bottle,bowl,vase,can,polygon,letter,plate,blob,card,coin,composite,shell"
-
-
-def _logit(p: float) -> float:
-    p = min(max(p, 1e-6), 1 - 1e-6)
-    return math.log(p / (1 - p))
 
 
 def collect(a) -> None:
@@ -46,6 +42,7 @@ def collect(a) -> None:
     from pipelines.picking.config import RoundConfig
     from pipelines.picking.planners.base import fill_depth_or_raise
     from pipelines.picking.planners.geometry import grasp_geometry
+    from pipelines.picking.planners.ranet import image_grasps
     from pipelines.picking.round import Round
     from ranet.critic import Critic
 
@@ -73,13 +70,12 @@ def collect(a) -> None:
             def traced(chosen, t=None, execute=execute, seen=seen, rows=rows, seed=seed):
                 g, cands = chosen.grasp, seen["plan"]
                 q = np.array([c.quality for c in cands])
-                key = (g.image["u"], g.image["v"], g.image["angle"], g.image["width_px"])
-                rank = next((i for i, c in enumerate(cands)
-                             if (c.image["u"], c.image["v"], c.image["angle"], c.image["width_px"]) == key), -1)
+                [key] = image_grasps([g])
+                rank = next((i for i, c in enumerate(image_grasps(cands)) if c == key), -1)
                 row = {"seed": seed, "attempt": len(rows), "failures_before": sum(not r["success"] for r in rows),
                        "quality": float(g.quality), "network_quality": float(g.image.get("network_quality", 1.0)),
                        "grid": g.image.get("network_quality", 1.0) == 0.0, "candidates": len(cands),
-                       "convincing": int((q >= 0.9).sum()), "rank": rank,
+                       "convincing": int((q >= CONVINCING_P).sum()), "rank": rank,
                        "runner_up": float(np.delete(q, rank).max()) if rank >= 0 and len(q) > 1 else 0.0,
                        "grid_in_plan": any(c.image.get("network_quality", 1.0) == 0.0 for c in cands),
                        "width_m": float(g.width_m), "z": float(g.position[2]),
@@ -113,7 +109,7 @@ def _rows(paths):
 
 def _judge_p(r, judge):
     """The judge's P of a row: one critic's, or for ``a+b`` the mean logit of both (an ensemble, as ``Critic``)."""
-    z = sum(_logit(r[j]) for j in judge.split("+")) / len(judge.split("+"))
+    z = sum(float(logit(r[j])) for j in judge.split("+")) / len(judge.split("+"))
     return 1 / (1 + math.exp(-z))
 
 
@@ -142,7 +138,7 @@ def fit(a) -> None:
     """Forward selection of the features by 5-fold (whole rounds) cross-validated AUC on the seen families' rows,
     one judge at a time; the best set is fitted on all of them."""
     from pipelines.common.files import write_json_atomic
-    from ranet.calibrator import FEATURES, fit_calibrator
+    from ranet.calibrator import fit_calibrator
 
     rows0 = _rows(a.files)
     path, best = [], None
@@ -187,12 +183,9 @@ def score(a) -> None:
         rows = _with_judge(_rows(files), d.get("judge_name") or "robust")
         ok = np.array([r["success"] for r in rows])
         grid = np.array([r["grid"] for r in rows])
-        scores = {"quality": np.array([_logit(r["quality"]) for r in rows]),
-                  **{j: np.array([_logit(r[j]) for r in rows]) for j in JUDGES},
+        scores = {"quality": logit([r["quality"] for r in rows]), **{j: logit([r[j] for r in rows]) for j in JUDGES},
                   "calibrated": cal.logits(rows)}
         scores["quality + robust"] = (scores["quality"] + scores["robust"]) / 2
-        from ranet.calibrator import FEATURES, feature_matrix
-
         x = feature_matrix(rows, list(FEATURES))
         result[name] = {"files": [os.path.relpath(p, ROOT) for p in files], "rounds": len({r["seed"] for r in rows}),
                         "attempts": len(rows), "failures": int((~ok).sum()),

@@ -80,19 +80,17 @@ class RanetPlanner:
         ``depth``: ``frame``'s, filled; ``outcomes``: whether the round's earlier attempts held."""
         if not grasps:
             return grasps
-        from ranet.calibrator import plan_records
+        from ranet.calibrator import logit, plan_records
 
+        keys = image_grasps(grasps)
         judge = None
         if self.judge is not None:  # the judge's P: the mean logit of its members
-            keys = [(g.image["u"], g.image["v"], g.image["angle"], g.image["width_px"]) for g in grasps]
-            p = np.clip([j.score(depth, keys, frame.rgb) for j in self.judge], 1e-6, 1 - 1e-6)
-            judge = 1 / (1 + np.exp(-np.log(p / (1 - p)).mean(axis=0)))
+            judge = 1 / (1 + np.exp(-np.mean([logit(j.score(depth, keys, frame.rgb)) for j in self.judge], axis=0)))
         geometry = None
         if self.calibrator.needs_geometry:
             from pipelines.picking.planners.geometry import grasp_geometry
 
-            geometry = grasp_geometry(frame, depth, [(g.image["u"], g.image["v"], g.image["angle"], g.image["width_px"])
-                                                     for g in grasps])
+            geometry = grasp_geometry(frame, depth, keys)
         nq = [g.image.get("network_quality", g.quality) for g in grasps]
         p = self.calibrator.probabilities(plan_records([g.quality for g in grasps], judge, [q == 0.0 for q in nq],
                                                        nq, [g.width_m for g in grasps], outcomes, geometry))
@@ -136,8 +134,7 @@ class RanetPlanner:
         a colour critic reads."""
         if not grasps:
             return grasps
-        p = self.critic.score(depth, [(g.image["u"], g.image["v"], g.image["angle"], g.image["width_px"])
-                                      for g in grasps], rgb)
+        p = self.critic.score(depth, image_grasps(grasps), rgb)
         order = np.argsort(-p, kind="stable")
         return [replace(grasps[i], quality=float(p[i]), image={**grasps[i].image, "network_quality": grasps[i].quality})
                 for i in order]
@@ -208,6 +205,12 @@ class RanetPlanner:
                                  wrap_half_pi(float(yaw[i])), float(opening[i]), ci[4],
                                  {"u": ci[0], "v": ci[1], "angle": ci[2], "width_px": ci[3]}))
         return out
+
+
+def image_grasps(grasps: list[GraspPose]) -> list[tuple[float, float, float, float]]:
+    """The image grasps (u, v, angle, width_px) of world grasps that carry them (a ranet planner's), as a critic
+    scores them."""
+    return [(g.image["u"], g.image["v"], g.image["angle"], g.image["width_px"]) for g in grasps]
 
 
 def refine_grasp(above: np.ndarray, u: float, v: float, angle: float, width_px: float, margin_px: float,
