@@ -56,6 +56,9 @@ FEATURES = {
     # the round so far, which a robot knows too (whether its grasps held): failures before, the last one failed
     "failures_before": lambda r: math.log1p(r["failures_before"]),
     "previous_failed": lambda r: float(r["previous_failed"]),
+    # the grasp tried on a twin of the depth image (pipelines.picking.planners.twin): the fraction of its trials
+    # that held; 0 for a candidate below the plan's ``twin_checked`` best, which was not tried
+    "twin": lambda r: float(r["twin"]),
 }
 
 
@@ -105,6 +108,8 @@ class Calibrator:
     weights: tuple[float, ...]
     bias: float
     judge: str | None = None
+    twin: Mapping | None = None  # the twin's settings (pipelines.picking.planners.twin.TwinConfig's fields)
+    twin_checked: int = 1  # how many of a plan's best candidates are tried on the twin
 
     def logits(self, rows: Sequence[Mapping]) -> np.ndarray:
         x = feature_matrix(rows, self.features)
@@ -118,12 +123,18 @@ class Calibrator:
         """Whether a feature reads the object under the grasp (:data:`GEOMETRY_KEYS` in the records)."""
         return any(f in GEOMETRY_FEATURES for f in self.features)
 
+    @property
+    def needs_twin(self) -> bool:
+        """Whether a feature reads the twin check (``twin`` in the records)."""
+        return "twin" in self.features
+
     def p(self, row: Mapping) -> float:
         return float(self.probabilities([row])[0])
 
     def to_json(self) -> dict:
         return {"kind": "ranet-grasp-calibrator", "features": list(self.features), "mean": list(self.mean),
-                "std": list(self.std), "weights": list(self.weights), "bias": self.bias, "judge": self.judge}
+                "std": list(self.std), "weights": list(self.weights), "bias": self.bias, "judge": self.judge,
+                **({"twin": dict(self.twin), "twin_checked": self.twin_checked} if self.needs_twin else {})}
 
     @classmethod
     def from_json(cls, d: Mapping, where: str = "calibrator") -> Calibrator:
@@ -136,7 +147,13 @@ class Calibrator:
                 raise ValueError("features, mean, std and weights differ in length")
             if any(not s > 0 for s in vals[1]):
                 raise ValueError("a std is not positive")
-            cal = cls(names, *vals, float(d["bias"]), d.get("judge"))
+            twin = d.get("twin")
+            if twin is not None and not isinstance(twin, Mapping):
+                raise ValueError("'twin' is not an object of the twin's settings")
+            checked = d.get("twin_checked", 1)
+            if isinstance(checked, bool) or not isinstance(checked, int) or checked < 1:
+                raise ValueError(f"'twin_checked' must be a positive integer, got {checked!r}")
+            cal = cls(names, *vals, float(d["bias"]), d.get("judge"), None if twin is None else dict(twin), checked)
         except KeyError as exc:
             raise RanetError(f"{where}: not a valid calibrator (it lacks {exc.args[0]!r}; a calibrator has features, "
                              "mean, std, weights and bias)") from None
@@ -170,8 +187,9 @@ class Calibrator:
 
 
 def fit_calibrator(rows: Sequence[Mapping], features: Sequence[str], l2: float = 1.0,
-                   judge: str | None = None) -> Calibrator:
-    """The calibrator of ``features`` fitted on ``rows`` (each with ``success``)."""
+                   judge: str | None = None, twin: Mapping | None = None, twin_checked: int = 1) -> Calibrator:
+    """The calibrator of ``features`` fitted on ``rows`` (each with ``success``); ``twin``: the settings of the twin
+    that scored the rows' ``twin`` (the planner runs the same)."""
     y = np.array([bool(r["success"]) for r in rows], dtype=np.float64)
     if len(y) == 0 or y.min() == y.max():
         raise RanetError("fitting a calibrator needs both held and failed attempts")
@@ -179,17 +197,20 @@ def fit_calibrator(rows: Sequence[Mapping], features: Sequence[str], l2: float =
     mean, std = x.mean(axis=0), x.std(axis=0)
     std[std < 1e-9] = 1.0
     w, b = fit_logistic((x - mean) / std, y, l2)
-    return Calibrator(tuple(features), tuple(map(float, mean)), tuple(map(float, std)), tuple(map(float, w)), b, judge)
+    return Calibrator(tuple(features), tuple(map(float, mean)), tuple(map(float, std)), tuple(map(float, w)), b, judge,
+                      None if twin is None else dict(twin), twin_checked)
 
 
 def plan_records(qualities: Sequence[float], judge: Sequence[float] | None, grid: Sequence[bool],
                  network_quality: Sequence[float], width_m: Sequence[float],
-                 outcomes: Sequence[bool] = (), geometry: Sequence[Mapping] | None = None) -> list[dict]:
+                 outcomes: Sequence[bool] = (), geometry: Sequence[Mapping] | None = None,
+                 twin: Sequence[float] | None = None) -> list[dict]:
     """The calibrator's records of one plan's candidates, in the plan's order (best first by the critic): the
     plan-level features (how many candidates, how many convincing), each one's runner-up (the best P of the
     others) and rank, the round so far (``outcomes``: whether each earlier attempt held) and, with ``geometry``,
-    each one's object under it (:data:`GEOMETRY_KEYS`), as ``docs/calib/collect.py`` records them for the executed
-    one."""
+    each one's object under it (:data:`GEOMETRY_KEYS`) and, with ``twin``, its twin check (the first
+    ``len(twin)`` candidates; the others were not tried: 0), as ``docs/calib/collect.py`` records them for the
+    executed one."""
     fails, last_failed = sum(not o for o in outcomes), bool(outcomes) and not outcomes[-1]
     q = np.asarray(qualities, dtype=np.float64)
     n, conv = len(q), int((q >= CONVINCING_P).sum())
@@ -201,5 +222,6 @@ def plan_records(qualities: Sequence[float], judge: Sequence[float] | None, grid
                     "grid": bool(grid[i]), "candidates": n, "convincing": conv, "rank": i,
                     "runner_up": float(runner), "network_quality": float(network_quality[i]),
                     "width_m": float(width_m[i]), "failures_before": fails, "previous_failed": last_failed,
-                    **({} if geometry is None else {k: float(geometry[i][k]) for k in GEOMETRY_KEYS})})
+                    **({} if geometry is None else {k: float(geometry[i][k]) for k in GEOMETRY_KEYS}),
+                    **({} if twin is None else {"twin": float(twin[i]) if i < len(twin) else 0.0})})
     return out

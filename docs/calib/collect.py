@@ -27,6 +27,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..")
 sys.path.insert(0, ROOT)
 
+from ranet import INPUT_SIZE  # noqa: E402
 from ranet.calibrator import CONVINCING_P, FEATURES, feature_matrix, logit  # noqa: E402
 from ranet.provenance import provenance  # noqa: E402
 
@@ -59,7 +60,7 @@ def collect(a) -> None:
             rnd = Round(RoundConfig(scene=a.scene, planner="ranet-dense", seed=seed, families=families,
                                     collision_check="observed", calibrator="none"))  # the critic's own P
             plan, execute = rnd.planner.plan, rnd.executor.execute
-            seen, rows = {}, []
+            seen, rows, stored = {}, [], []
 
             def planned(frame, view, rng, plan=plan, seen=seen):
                 res = plan(frame, view, rng)
@@ -67,7 +68,7 @@ def collect(a) -> None:
                 seen["frame"] = frame
                 return res
 
-            def traced(chosen, t=None, execute=execute, seen=seen, rows=rows, seed=seed):
+            def traced(chosen, t=None, execute=execute, seen=seen, rows=rows, seed=seed, stored=stored):
                 g, cands = chosen.grasp, seen["plan"]
                 q = np.array([c.quality for c in cands])
                 [key] = image_grasps([g])
@@ -83,6 +84,8 @@ def collect(a) -> None:
                 for name, j in judges.items():
                     row[name] = float(j.score(seen["depth"], [key], seen["rgb"])[0])
                 res = execute(chosen, t)
+                if a.store:
+                    stored.append((seen["frame"], seen["depth"], g, cands[:STORED_CANDIDATES], not res.reason))
                 rows.append({**row, "success": not res.reason, "diagnosis": res.diagnosis,
                              "shape": (lambda o: o.spec.shape if o is not None else None)(res.attributed()[0])})
                 return res
@@ -92,19 +95,73 @@ def collect(a) -> None:
                 rnd.run()
             finally:
                 rnd.close()
+            if a.store:
+                _store(os.path.join(a.store, f"{seed}.npz"), stored)
             for r in rows:
                 out.write(json.dumps(r) + "\n")
             out.flush()
             print(seed, len(rows), sum(r["success"] for r in rows), flush=True)
 
 
-def _rows(paths):
-    """The rows of ``paths``, each with ``previous_failed`` (the round's attempt before it failed)."""
+STORED_CANDIDATES = 16
+"""How many of a plan's best candidates ``--store`` keeps beside the executed grasp."""
+
+
+def _grasp_array(grasps):
+    """(N, 9): x, y, z, yaw, width_m, quality, u, v, angle of each grasp (image fields NaN when absent)."""
+    import numpy as np
+
+    return np.array([[*map(float, g.position), g.yaw, g.width_m, g.quality,
+                      *(float(g.image.get(k, np.nan)) for k in ("u", "v", "angle"))] for g in grasps],
+                    dtype=np.float64).reshape(-1, 9)
+
+
+def _store(path, stored) -> None:
+    """One round's executed attempts as the robot saw them (``--store``): the filled depth image, the camera, the
+    executed grasp, the plan's best candidates and the outcome; written atomically."""
+    import numpy as np
+
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    cands = np.full((len(stored), STORED_CANDIDATES, 9), np.nan)
+    for i, s in enumerate(stored):
+        cands[i, :len(s[3])] = _grasp_array(s[3])
+    tmp = path + ".tmp.npz"
+    depth = np.array([s[1] for s in stored], dtype=np.float32).reshape(-1, INPUT_SIZE, INPUT_SIZE)
+    np.savez_compressed(tmp, depth=depth,
+                        K=np.array([s[0].K for s in stored]).reshape(-1, 3, 3),
+                        T_world_cam=np.array([s[0].T_world_cam for s in stored]).reshape(-1, 4, 4),
+                        grasp=_grasp_array([s[2] for s in stored]), candidates=cands,
+                        success=np.array([s[4] for s in stored], dtype=bool))
+    os.replace(tmp, path)
+
+
+def _rows(paths, twin_paths=()):
+    """The rows of ``paths``, each with ``previous_failed`` (the round's attempt before it failed) and, with
+    ``twin_paths`` (``docs/twin/score.py``'s lines of the same attempts), its ``twin`` check."""
     rows = [json.loads(line) for p in paths for line in open(p) if line.strip()]
+    if twin_paths:
+        twin = {(t["seed"], t["attempt"]): t["twin"] for p in twin_paths for t in map(json.loads, open(p))}
+        missing = [(r["seed"], r["attempt"]) for r in rows if (r["seed"], r["attempt"]) not in twin]
+        if missing:
+            sys.exit(f"{len(missing)} attempts have no twin check in {', '.join(twin_paths)}, e.g. {missing[0]}")
+        rows = [{**r, "twin": twin[r["seed"], r["attempt"]]} for r in rows]
     for prev, r in zip([None, *rows[:-1]], rows, strict=True):
         r["previous_failed"] = (prev is not None and prev["seed"] == r["seed"] and not prev["success"]
                                 and r["attempt"] == prev["attempt"] + 1)
     return rows
+
+
+def _paths(spec):
+    """The files of a comma-separated list (empty: none)."""
+    return [p for p in (spec or "").split(",") if p]
+
+
+def _twin_settings(spec):
+    """The twin's settings that scored the files of ``spec`` (``docs/twin/score.py`` writes them beside each)."""
+    found = {json.dumps(json.load(open(p + ".settings.json")), sort_keys=True) for p in _paths(spec)}
+    if len(found) != 1:
+        sys.exit(f"the twin files {spec} were scored with different settings: {sorted(found)}")
+    return json.loads(found.pop())
 
 
 def _judge_p(r, judge):
@@ -140,13 +197,14 @@ def fit(a) -> None:
     from pipelines.common.files import write_json_atomic
     from ranet.calibrator import fit_calibrator
 
-    rows0 = _rows(a.files)
+    rows0 = _rows(a.files, _paths(a.twin))
+    features = [f for f in FEATURES if f != "twin" or a.twin]
     path, best = [], None
     for judge in [*JUDGES, "+".join(JUDGES)]:
         rows = _with_judge(rows0, judge)
         chosen, score = [], 0.5
         while True:
-            trials = {f: cv_auc(rows, [*chosen, f], a.l2) for f in FEATURES if f not in chosen}
+            trials = {f: cv_auc(rows, [*chosen, f], a.l2) for f in features if f not in chosen}
             f, s = max(trials.items(), key=lambda kv: kv[1])
             path.append({"judge": judge, "features": [*chosen, f], "cv_auc": s})
             print(judge, [*chosen, f], round(s, 4), flush=True)
@@ -159,9 +217,11 @@ def fit(a) -> None:
     rows = _with_judge(rows0, judge)
     weights = os.path.dirname(os.path.abspath(a.out))  # the judge's path is relative to the calibrator's folder
     cal = fit_calibrator(rows, chosen, a.l2, judge=",".join(os.path.relpath(os.path.join(ROOT, JUDGES[j]), weights)
-                                                            for j in judge.split("+")) if "judge" in chosen else None)
+                                                            for j in judge.split("+")) if "judge" in chosen else None,
+                         twin=_twin_settings(a.twin) if "twin" in chosen else None)
     write_json_atomic(a.out, {**cal.to_json(), "cv_auc": score, "judge_name": judge, "l2": a.l2,
-                              "selection": path, "fitted_on": [os.path.relpath(p, ROOT) for p in a.files],
+                              "selection": path, "fitted_on": [os.path.relpath(p, ROOT)
+                                                               for p in [*a.files, *_paths(a.twin)]],
                               "attempts": len(rows), "failures": sum(not r["success"] for r in rows),
                               "provenance": provenance()})
     print(json.dumps(cal.to_json(), indent=1))
@@ -180,17 +240,24 @@ def score(a) -> None:
     for spec in a.files:
         name, paths = spec.split("=", 1)
         files = paths.split(",")
-        rows = _with_judge(_rows(files), d.get("judge_name") or "robust")
+        name, twin = (name.split("+", 1) + [""])[:2] if "+" in name else (name, "")
+        rows = _with_judge(_rows(files, _paths(twin)), d.get("judge_name") or "robust")
+        features = [f for f in FEATURES if f != "twin" or twin]
         ok = np.array([r["success"] for r in rows])
         grid = np.array([r["grid"] for r in rows])
         scores = {"quality": logit([r["quality"] for r in rows]), **{j: logit([r[j] for r in rows]) for j in JUDGES},
                   "calibrated": cal.logits(rows)}
         scores["quality + robust"] = (scores["quality"] + scores["robust"]) / 2
-        x = feature_matrix(rows, list(FEATURES))
+        if twin:
+            scores["twin"] = np.array([r["twin"] for r in rows])
+            scores["twin, then quality"] = scores["twin"] + 1e-3 * scores["quality"] / 20
+        if not twin and cal.needs_twin:
+            del scores["calibrated"]
+        x = feature_matrix(rows, features)
         result[name] = {"files": [os.path.relpath(p, ROOT) for p in files], "rounds": len({r["seed"] for r in rows}),
                         "attempts": len(rows), "failures": int((~ok).sum()),
                         "grid_attempts": int(grid.sum()), "grid_failures": int((~ok[grid]).sum()),
-                        "feature_auc": {f: rank_auc(x[:, k], ok) for k, f in enumerate(FEATURES)},
+                        "feature_auc": {f: rank_auc(x[:, k], ok) for k, f in enumerate(features)},
                         "auc": {k: {"all": rank_auc(z, ok), "grid": rank_auc(z[grid], ok[grid]),
                                     "network": rank_auc(z[~grid], ok[~grid])} for k, z in scores.items()}}
     write_json_atomic(a.out, {"calibrator": os.path.relpath(a.calibrator, ROOT), "runs": result,
@@ -208,14 +275,18 @@ if __name__ == "__main__":
     c.add_argument("--first", type=int, required=True)
     c.add_argument("--rounds", type=int, required=True)
     c.add_argument("--part", default="0/1")
+    c.add_argument("--store", default="", help="also write each round's observations to STORE/<seed>.npz")
     f = sub.add_parser("fit")
     f.add_argument("out")
     f.add_argument("files", nargs="+")
     f.add_argument("--l2", type=float, default=1.0)
     f.add_argument("--min-gain", type=float, default=0.005)
+    f.add_argument("--twin", default="", help="docs/twin/score.py's files of the same attempts (comma-separated): "
+                                               "the twin check becomes a feature")
     s = sub.add_parser("score")
     s.add_argument("out")
     s.add_argument("calibrator")
-    s.add_argument("files", nargs="+")
+    s.add_argument("files", nargs="+", help="NAME=ROWS[,ROWS...] or NAME+TWIN[,TWIN...]=ROWS[,...] (with the twin "
+                                            "checks of the same attempts)")
     a = p.parse_args()
     {"collect": collect, "fit": fit, "score": score}[a.cmd](a)

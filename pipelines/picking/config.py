@@ -113,13 +113,18 @@ class RoundConfig:
             from ranet.critic import check_critic
 
             try:
-                judge = Calibrator.load(self.calibrator).judge_path(self.calibrator)
+                cal = Calibrator.load(self.calibrator)
+                judge = cal.judge_path(self.calibrator)
                 for member in judge.split(",") if judge else ():
                     check_critic(member)
             except RanetError as exc:
                 msg = str(exc)  # named by the calibrator's path, or by its judge's (then the flag says whose)
                 msg = msg if self.calibrator in msg else f"--calibrator {self.calibrator}: {msg}"
                 raise PickingError(msg) from None
+            if cal.needs_twin:
+                from pipelines.picking.planners.twin import twin_config
+
+                twin_config(cal.twin, self.calibrator)
         if self.depth_noise not in DEPTH_NOISE:
             raise PickingError(f"unknown depth noise {self.depth_noise!r}; valid: {', '.join(DEPTH_NOISE)}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral) or self.seed < 0:

@@ -39,6 +39,17 @@ def test_a_fitted_calibrator_ranks_new_attempts_by_the_features_that_decide_them
     assert again.judge_path(str(path)) == str(tmp_path / "critic.safetensors")
     with pytest.raises(RanetError, match="both held and failed"):
         fit_calibrator([r for r in train if r["success"]], ["quality"])
+    assert "twin" not in cal.to_json() and not cal.needs_twin
+
+
+def test_a_calibrator_of_the_twin_check_keeps_the_twins_settings():
+    rows = [{**r, "twin": 1.0 if r["success"] else 0.5} for r in _attempts(400, 2)]
+    cal = fit_calibrator(rows, ["quality", "twin"], twin={"copies": 2}, twin_checked=3)
+    assert cal.needs_twin and dict(zip(cal.features, cal.weights, strict=True))["twin"] > 0
+    again = Calibrator.from_json(json.loads(json.dumps(cal.to_json())))
+    assert again.twin == {"copies": 2} and again.twin_checked == 3
+    recs = plan_records([0.99, 0.98, 0.9], None, [False] * 3, [0.5] * 3, [0.05] * 3, twin=[0.5, 1.0])
+    assert [r["twin"] for r in recs] == [0.5, 1.0, 0.0]  # the third was not tried
 
 
 @pytest.mark.parametrize("text, match", [
@@ -55,6 +66,10 @@ def test_a_fitted_calibrator_ranks_new_attempts_by_the_features_that_decide_them
      ', "bias": 0}', "names no judge critic"),
     ('{"kind": "ranet-grasp-calibrator", "features": ["quality"], "mean": [0], "std": [1], "weights": [1]}',
      "bias"),
+    ('{"kind": "ranet-grasp-calibrator", "features": ["twin"], "mean": [0], "std": [1], "weights": [1]'
+     ', "bias": 0, "twin_checked": 0}', "'twin_checked' must be a positive integer"),
+    ('{"kind": "ranet-grasp-calibrator", "features": ["twin"], "mean": [0], "std": [1], "weights": [1]'
+     ', "bias": 0, "twin": [1]}', "'twin' is not an object"),
 ])
 def test_a_bad_calibrator_file_is_one_error_naming_it(tmp_path, text, match):
     path = tmp_path / "c.json"

@@ -66,6 +66,11 @@ class RanetPlanner:
             self.calibrator = Calibrator.load(calibrator)
             judge = self.calibrator.judge_path(calibrator)  # members apart: they need not share one geometry
             self.judge = [Critic(m) for m in judge.split(",")] if judge else None
+            self.twin = None
+            if self.calibrator.needs_twin:
+                from pipelines.picking.planners.twin import twin_config
+
+                self.twin = twin_config(self.calibrator.twin, calibrator)
 
     def plan(self, frame: RgbdFrame, view, rng: np.random.Generator) -> PlanResult:
         res = self._plan(frame, view, rng)
@@ -91,11 +96,19 @@ class RanetPlanner:
             from pipelines.picking.planners.geometry import grasp_geometry
 
             geometry = grasp_geometry(frame, depth, keys)
+        twin = None
+        if self.calibrator.needs_twin:  # the plan's best few tried on the twin of this depth image
+            from pipelines.picking.planners.twin import twin_rng, twin_score
+
+            twin = [twin_score(frame, depth, g, twin_rng(depth, i), self.twin)
+                    for i, g in enumerate(grasps[:self.calibrator.twin_checked])]
         nq = [g.image.get("network_quality", g.quality) for g in grasps]
         p = self.calibrator.probabilities(plan_records([g.quality for g in grasps], judge, [q == 0.0 for q in nq],
-                                                       nq, [g.width_m for g in grasps], outcomes, geometry))
-        return [replace(g, quality=float(pi), image={**g.image, "critic_quality": g.quality})
-                for g, pi in zip(grasps, p, strict=True)]
+                                                       nq, [g.width_m for g in grasps], outcomes, geometry, twin))
+        tried = twin or []
+        return [replace(g, quality=float(pi), image={**g.image, "critic_quality": g.quality,
+                                                     **({"twin": tried[i]} if i < len(tried) else {})})
+                for i, (g, pi) in enumerate(zip(grasps, p, strict=True))]
 
     def _plan(self, frame: RgbdFrame, view, rng: np.random.Generator) -> PlanResult:
         """The candidates, best first by the critic's P (the network's quality without one), uncalibrated."""

@@ -230,3 +230,35 @@ def test_a_calibrator_rescores_the_critics_candidates_in_the_critics_order(tmp_p
         RoundConfig(scene="clutter", calibrator=str(no_judge))
     assert RoundConfig(scene="clutter", calibrator="none").resolved_calibrator() is None
     assert RoundConfig(scene="clutter", planner="naive").resolved_calibrator() is None
+
+
+def test_a_calibrator_with_the_twin_check_tries_the_plans_best_candidates_on_the_twin(tmp_path):
+    import json
+
+    from pipelines.picking import RoundConfig, make_planner
+    from pipelines.picking.errors import PickingError
+    from pipelines.picking.planners.base import fill_depth_or_raise
+    from pipelines.picking.planners.twin import TwinConfig, twin_rng, twin_score
+    from ranet.calibrator import Calibrator, plan_records
+
+    scene, frame, _ = _clutter_and_a_tiny_critic(tmp_path / "judge", 2)
+    cal_path = tmp_path / "twin.json"
+    cal_path.write_text(json.dumps({
+        "kind": "ranet-grasp-calibrator", "features": ["quality", "twin"], "mean": [3.0, 0.9], "std": [1.0, 0.2],
+        "weights": [0.5, 1.5], "bias": 3.0, "twin": {"copies": 1}, "twin_checked": 2}))
+    plain = make_planner("ranet-dense", round_cfg=RoundConfig(scene="clutter", calibrator="none")).plan(
+        frame, scene, np.random.default_rng(0)).grasps
+    got = make_planner("ranet-dense", round_cfg=RoundConfig(scene="clutter", calibrator=str(cal_path))).plan(
+        frame, scene, np.random.default_rng(0)).grasps
+    assert [g.image["u"] for g in got] == [g.image["u"] for g in plain] and len(got) > 2
+    depth = fill_depth_or_raise(frame.depth)
+    twin = [twin_score(frame, depth, g, twin_rng(depth, i), TwinConfig(copies=1)) for i, g in enumerate(plain[:2])]
+    assert [g.image["twin"] for g in got[:2]] == twin and all("twin" not in g.image for g in got[2:])
+    expected = Calibrator.load(str(cal_path)).probabilities(plan_records(
+        [g.quality for g in plain], None, [g.image["network_quality"] == 0.0 for g in plain],
+        [g.image["network_quality"] for g in plain], [g.width_m for g in plain], (), None, twin))
+    np.testing.assert_allclose([g.quality for g in got], expected, rtol=1e-6)
+    bad = tmp_path / "bad_twin.json"
+    bad.write_text(cal_path.read_text().replace('"copies"', '"copy"'))
+    with pytest.raises(PickingError, match=r"bad_twin.json: unknown twin setting\(s\) copy"):
+        RoundConfig(scene="clutter", calibrator=str(bad))

@@ -1,0 +1,73 @@
+r"""Issue 25, round 13: the twin check (:mod:`pipelines.picking.planners.twin`) of every stored executed attempt.
+
+Reads the rounds ``docs/calib/collect.py collect --store DIR`` wrote (one ``<seed>.npz`` per round: the depth
+image as the robot saw it, the camera, the executed grasp and its outcome) and writes one JSON line per attempt
+with the twin's score. Resumable (rounds already in ``OUT`` are skipped); ``--part K/N`` for N processes.
+
+    python docs/twin/score.py DIR OUT.jsonl [--part 0/2] [--tile-px 2] [--edge-m 0.015] [--copies 6]
+"""
+
+import argparse
+import glob
+import json
+import os
+import sys
+import time
+from dataclasses import asdict
+from types import SimpleNamespace
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".."))
+
+
+def main() -> None:
+    import numpy as np
+
+    from pipelines.picking.planners.twin import TwinConfig, twin_rng, twin_score
+
+    p = argparse.ArgumentParser()
+    p.add_argument("dir")
+    p.add_argument("out")
+    p.add_argument("--part", default="0/1")
+    p.add_argument("--tile-px", type=int, default=TwinConfig.tile_px)
+    p.add_argument("--edge-m", type=float, default=TwinConfig.edge_m)
+    p.add_argument("--density", type=float, default=TwinConfig.density)
+    p.add_argument("--copies", type=int, default=TwinConfig.copies)
+    p.add_argument("--columns", choices=("hull", "box"), default=TwinConfig.columns)
+    p.add_argument("--limit", type=int, default=0)
+    a = p.parse_args()
+    cfg = TwinConfig(tile_px=a.tile_px, edge_m=a.edge_m, density=a.density, copies=a.copies, columns=a.columns)
+    settings = a.out + ".settings.json"  # what docs/calib/collect.py fit records in a calibrator
+    if os.path.exists(settings) and json.load(open(settings)) != asdict(cfg):
+        sys.exit(f"{a.out} was scored with other twin settings ({settings}); use another OUT")
+    with open(settings, "w") as f:
+        json.dump(asdict(cfg), f, indent=1)
+    done = set()
+    if os.path.exists(a.out):
+        done = {json.loads(line)["seed"] for line in open(a.out) if line.strip()}
+    k, n = map(int, a.part.split("/"))
+    files = sorted(glob.glob(os.path.join(a.dir, "*.npz")))
+    files = [f for i, f in enumerate(files) if i % n == k]
+    if a.limit:
+        files = files[:a.limit]
+    with open(a.out, "a") as out:
+        for f in files:
+            seed = int(os.path.basename(f).split(".")[0])
+            if seed in done:
+                continue
+            z = np.load(f)
+            for i in range(len(z["success"])):
+                t0 = time.process_time()
+                x, y, zz, yaw, width, q, u, v, ang = z["grasp"][i]
+                frame = SimpleNamespace(K=z["K"][i], T_world_cam=z["T_world_cam"][i])
+                g = SimpleNamespace(position=np.array([x, y, zz]), yaw=yaw, width_m=width,
+                                    image={"u": u, "v": v, "angle": ang})
+                s = twin_score(frame, z["depth"][i], g, twin_rng(z["depth"][i]), cfg)
+                out.write(json.dumps({"seed": seed, "attempt": i, "twin": s, "quality": float(q),
+                                      "success": bool(z["success"][i]),
+                                      "cpu_s": time.process_time() - t0}) + "\n")
+            out.flush()
+
+
+if __name__ == "__main__":
+    main()

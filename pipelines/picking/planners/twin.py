@@ -1,0 +1,228 @@
+"""A grasp tried on a twin of what the camera sees: a model-based check a real robot can run too.
+
+The depth image is all the twin knows. Every pixel above the table is a column of material down to the table (what
+a camera cannot see below a surface is taken as solid); the columns of one connected region (cut where the height
+jumps by more than ``edge_m``) are one rigid object, of a typical density (``density``, kg/m^3) and the objects'
+friction. The object under the grasp is free; the others are static, so the fingers can hit them. The same
+floating gripper and the same trial as the dataset's labels (:class:`pipelines.picking.trials.GraspTrials`) then
+try the grasp as planned and moved copies of it (±``jitter_m`` across the table, ±``jitter_rad`` in yaw): the
+score is the fraction that hold. Nothing here reads the simulated world the grasp will be executed in.
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+from dataclasses import dataclass
+
+import cv2
+import mujoco
+import numpy as np
+
+from pipelines.picking.planners.ranet import ON_OBJECT_M
+from scenes.camera import RgbdFrame, deproject_image
+from scenes.objects import CONTACT_SOLIMP, CONTACT_SOLREF, FREE_JOINT_DAMPING, MASS_RANGE
+from scenes.scene import TABLE_TOP_Z, Scene, add_environment
+
+TWIN_TARGET = "twin_target"
+_COLUMN_BIT = 2  # contype of the columns: they touch the gripper only (the free one's slab stands on the table)
+
+
+@dataclass(frozen=True)
+class TwinConfig:
+    tile_px: int = 2  # [px] side of a column's footprint
+    edge_m: float = 0.015  # [m] a height jump larger than this between neighbouring pixels separates objects
+    density: float = 600.0  # [kg/m^3] the generated objects' mean (300-900)
+    friction: float = 1.0  # the objects' sliding friction
+    columns: str = "hull"  # "hull": each tile the convex hull of its surface points and their feet on the table
+    # (the surface's slopes, one contact per tile as the objects' mesh pieces give); "box": flat-topped boxes
+    copies: int = 6  # moved copies besides the grasp as planned
+    lift_s: float = 0.75  # [s] the arm's lift (pipelines.picking.trials.ARM_LIFT_S) and hold
+    hold_s: float = 0.3
+    jitter_m: float = 0.002
+    jitter_rad: float = math.radians(3.0)
+
+
+def twin_config(settings, where: str = "calibrator") -> TwinConfig:
+    """The :class:`TwinConfig` of a calibrator's ``twin`` settings (None: the defaults); a bad one is a
+    :class:`~pipelines.picking.errors.PickingError` naming ``where`` and the valid settings."""
+    from dataclasses import fields
+
+    from pipelines.picking.errors import PickingError
+
+    names = [f.name for f in fields(TwinConfig)]
+    settings = dict(settings or {})
+    unknown = sorted(set(settings) - set(names))
+    if unknown:
+        raise PickingError(f"{where}: unknown twin setting(s) {', '.join(unknown)}; valid: {', '.join(names)}")
+    cfg = TwinConfig(**settings)
+    if cfg.columns not in ("hull", "box") or cfg.tile_px < 1 or cfg.copies < 0 or not cfg.density > 0:
+        raise PickingError(f"{where}: bad twin settings {settings} (columns hull or box, tile_px >= 1, copies >= 0, "
+                           "density > 0)")
+    return cfg
+
+
+def segment(heights: np.ndarray, edge_m: float) -> np.ndarray:
+    """Labels (H, W) of the regions above the table (0: table): 8-connected pixels higher than ``ON_OBJECT_M``,
+    cut where a 4-neighbour differs by more than ``edge_m``; the cut pixels join the neighbour closest in height."""
+    above = heights - TABLE_TOP_Z > ON_OBJECT_M
+    jump = np.zeros_like(heights)
+    dv = np.abs(np.diff(heights, axis=0))
+    du = np.abs(np.diff(heights, axis=1))
+    jump[1:] = np.maximum(jump[1:], dv)
+    jump[:-1] = np.maximum(jump[:-1], dv)
+    jump[:, 1:] = np.maximum(jump[:, 1:], du)
+    jump[:, :-1] = np.maximum(jump[:, :-1], du)
+    core = above & (jump <= edge_m)
+    _, labels = cv2.connectedComponents(core.astype(np.uint8), connectivity=8)
+    for _ in range(3):  # seams are a pixel or two wide
+        todo = np.argwhere(above & (labels == 0))
+        if len(todo) == 0:
+            break
+        H, W = heights.shape
+        new = labels.copy()
+        for v, u in todo:
+            best, lab = math.inf, 0
+            for dv_, du_ in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+                y, x = v + dv_, u + du_
+                if 0 <= y < H and 0 <= x < W and labels[y, x] > 0:
+                    d = abs(heights[y, x] - heights[v, u])
+                    if d < best:
+                        best, lab = d, labels[y, x]
+            new[v, u] = lab
+        labels = new
+    return labels
+
+
+def _columns(points: np.ndarray, heights: np.ndarray, mask: np.ndarray, m_per_px: np.ndarray, tile: int):
+    """(centre xy (N, 2), half side (N,), height (N,)) of the tiles of ``mask``, one column per tile that the mask
+    covers at least half of."""
+    H, W = mask.shape
+    vs, us = np.nonzero(mask)
+    if len(vs) == 0:
+        return np.zeros((0, 2)), np.zeros(0), np.zeros(0)
+    key = (vs // tile) * ((W + tile - 1) // tile) + us // tile
+    order = np.argsort(key, kind="stable")
+    key, vs, us = key[order], vs[order], us[order]
+    starts = np.r_[0, np.flatnonzero(np.diff(key)) + 1]
+    counts = np.diff(np.r_[starts, len(key)])
+    keep = counts * 2 >= tile * tile
+    xy, half, h = [], [], []
+    for s, n in zip(starts[keep], counts[keep], strict=True):
+        v, u = vs[s:s + n], us[s:s + n]
+        xy.append(points[v, u, :2].mean(axis=0))
+        half.append(0.5 * tile * float(np.median(m_per_px[v, u])))
+        h.append(float(np.median(heights[v, u])) - TABLE_TOP_Z)
+    return np.array(xy), np.array(half), np.array(h)
+
+
+def _hull_tiles(points: np.ndarray, mask: np.ndarray, tile: int):
+    """Per tile of ``mask`` (at least half covered): the surface points of its pixels and of the next row and column
+    (so that neighbouring tiles meet), each with its foot on the table: (M, 3) vertex arrays."""
+    H, W = mask.shape
+    out = []
+    for v0 in range(0, H, tile):
+        for u0 in range(0, W, tile):
+            core = mask[v0:v0 + tile, u0:u0 + tile]
+            if core.sum() * 2 < tile * tile:
+                continue
+            sub = mask[v0:v0 + tile + 1, u0:u0 + tile + 1]
+            top = points[v0:v0 + tile + 1, u0:u0 + tile + 1][sub]
+            xy = top[:, :2] - top[:, :2].mean(axis=0)
+            if len(top) < 3 or np.linalg.svd(xy, compute_uv=False)[-1] < 1e-5:
+                continue  # the pixels lie on a line: no volume
+            foot = top.copy()
+            foot[:, 2] = TABLE_TOP_Z
+            out.append(np.vstack([top, foot]))
+    return out
+
+
+def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: TwinConfig = TwinConfig()):
+    """The twin scene of ``depth`` (filled) with the object under image point (u, v) free, and that object's body id;
+    ``None`` when no object is under it."""
+    from robot.floating import load_floating_gripper_spec
+
+    pts = deproject_image(depth, frame.K, frame.T_world_cam)
+    heights = pts[..., 2]
+    labels = segment(heights, cfg.edge_m)
+    H, W = labels.shape
+    ui, vi = min(max(int(round(u)), 0), W - 1), min(max(int(round(v)), 0), H - 1)
+    target = int(labels[vi, ui])
+    if target == 0:
+        near = labels[max(vi - 3, 0):vi + 4, max(ui - 3, 0):ui + 4]
+        vals = near[near > 0]
+        if len(vals) == 0:
+            return None
+        target = int(np.bincount(vals).argmax())
+    m_per_px = depth.astype(np.float64) / float(frame.K[0, 0])
+
+    spec = load_floating_gripper_spec()
+    for g in spec.geoms:  # the gripper's colliding geoms also touch the columns
+        if g.contype or g.conaffinity:
+            g.conaffinity = g.conaffinity | _COLUMN_BIT
+    add_environment(spec)
+    geom = {"condim": 4, "friction": [cfg.friction, 0.005, 0.0001], "solref": list(CONTACT_SOLREF),
+            "solimp": list(CONTACT_SOLIMP)}
+    box = mujoco.mjtGeom.mjGEOM_BOX
+    others = (labels > 0) & (labels != target)
+    xy, half, h = _columns(pts, heights, others, m_per_px, cfg.tile_px)
+    for k in range(len(h)):
+        spec.worldbody.add_geom(name=f"twin_static{k}", type=box, size=[half[k], half[k], h[k] / 2],
+                                pos=[xy[k, 0], xy[k, 1], TABLE_TOP_Z + h[k] / 2], contype=_COLUMN_BIT,
+                                conaffinity=0, **geom)
+    xy, half, h = _columns(pts, heights, labels == target, m_per_px, cfg.tile_px)
+    if len(h) == 0:
+        return None
+    vol = (2 * half) ** 2 * h
+    mass = float(np.clip(cfg.density * vol.sum(), *MASS_RANGE))
+    centre = (xy * vol[:, None]).sum(axis=0) / vol.sum()
+    body = spec.worldbody.add_body(name=TWIN_TARGET, pos=[centre[0], centre[1], TABLE_TOP_Z])
+    body.add_freejoint(name=f"{TWIN_TARGET}_joint").damping = [FREE_JOINT_DAMPING, 0.0, 0.0]
+    if cfg.columns == "box":
+        for k in range(len(h)):
+            body.add_geom(name=f"twin_column{k}", type=box, size=[half[k], half[k], h[k] / 2],
+                          pos=[xy[k, 0] - centre[0], xy[k, 1] - centre[1], h[k] / 2],
+                          mass=mass * vol[k] / vol.sum(), contype=_COLUMN_BIT, conaffinity=0, **geom)
+    else:
+        tiles = _hull_tiles(pts, labels == target, cfg.tile_px)
+        for k, verts in enumerate(tiles):
+            local = verts - (centre[0], centre[1], TABLE_TOP_Z)
+            spec.add_mesh(name=f"twin_tile{k}", uservert=local.ravel().tolist())
+            body.add_geom(name=f"twin_column{k}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"twin_tile{k}",
+                          mass=mass / len(tiles), contype=_COLUMN_BIT, conaffinity=0, **geom)
+    lo, hi = (xy - half[:, None]).min(axis=0) - centre, (xy + half[:, None]).max(axis=0) - centre
+    slab_half = 0.0005
+    body.add_geom(name="twin_slab", type=box, size=[*(0.5 * (hi - lo)), slab_half],
+                  pos=[*(0.5 * (hi + lo)), slab_half], mass=1e-4, **geom)  # stands on the table
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    return Scene("twin", model, data), mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, TWIN_TARGET)
+
+
+def twin_rng(depth: np.ndarray, index: int = 0) -> np.random.Generator:
+    """The generator of the moved copies of a plan's ``index``-th candidate: seeded by the depth image itself, so a
+    plan's twin scores depend on what the camera saw and not on how many random numbers the round drew before."""
+    return np.random.default_rng([zlib.crc32(np.ascontiguousarray(depth, dtype=np.float32).tobytes()), index])
+
+
+def twin_score(frame: RgbdFrame, depth: np.ndarray, grasp, rng: np.random.Generator,
+               cfg: TwinConfig = TwinConfig()) -> float:
+    """The fraction of the grasp's trials on the twin that hold: as planned, then ``cfg.copies`` moved copies
+    (their offsets drawn from ``rng``)."""
+    from pipelines.picking.trials import GraspTrials, TrialTiming
+
+    built = build_twin(frame, depth, float(grasp.image["u"]), float(grasp.image["v"]), cfg)
+    if built is None:
+        return 0.0
+    scene, target = built
+    trials = GraspTrials(scene, TrialTiming(lift_s=cfg.lift_s, hold_s=cfg.hold_s))
+    pos = np.asarray(grasp.position, dtype=float)
+    held = 0
+    for k in range(1 + cfg.copies):
+        p, yaw = pos, float(grasp.yaw)
+        if k:
+            p = pos + np.r_[rng.uniform(-cfg.jitter_m, cfg.jitter_m, size=2), 0.0]
+            yaw += float(rng.uniform(-cfg.jitter_rad, cfg.jitter_rad))
+        held += trials.trial(p, yaw, float(grasp.width_m), target).success
+    return held / (1 + cfg.copies)

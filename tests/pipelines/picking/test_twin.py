@@ -1,0 +1,86 @@
+"""The twin of a depth image: it looks like what the camera saw, it weighs what its volume says, and a grasp tried
+on it holds where one on the real object would and misses where there is nothing to hold."""
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from pipelines.picking.planners.twin import TWIN_TARGET, TwinConfig, build_twin, twin_config, twin_rng, twin_score
+from scenes.camera import Camera, project
+from scenes.objects import GeomPart, ObjectSpec
+from scenes.scene import CAMERA_NAME, IMAGE_SIZE, build_scene
+
+BAR = ObjectSpec("bar", "box", (GeomPart("box", (0.04, 0.012, 0.015)),), 0.1, (0.5, 0.5, 0.5, 1.0))  # 80x24x30 mm
+
+
+def _two_bars():
+    other = ObjectSpec("other", "box", (GeomPart("box", (0.02, 0.02, 0.01)),), 0.1, (0.5, 0.5, 0.5, 1.0))
+    scene = build_scene("clutter", 3, objects=[BAR, other])
+    cam = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
+    frame = cam.render(scene.data)
+    cam.close()
+    return scene, frame
+
+
+def _across(scene, frame, body, width_m=0.04):
+    """A grasp closing across the bar's 24 mm at its centre, its pads 12 mm below the top (as the planners place
+    them), with its image point."""
+    centre = scene.data.xpos[body].copy()
+    y_axis = scene.data.xmat[body].reshape(3, 3)[:, 1]
+    u, v = project(centre[None, :], frame.K, frame.T_world_cam)[0]
+    yaw = math.atan2(y_axis[1], y_axis[0])
+    yaw = (yaw + math.pi / 2) % math.pi - math.pi / 2
+    return SimpleNamespace(position=np.array([centre[0], centre[1], 0.030 - 0.012]), yaw=yaw, width_m=width_m,
+                           image={"u": float(u), "v": float(v)})
+
+
+def test_the_twin_renders_the_depth_it_was_built_from_and_weighs_its_volume():
+    scene, frame = _two_bars()
+    g = _across(scene, frame, scene.objects[0].body_id)
+    for columns in ("hull", "box"):
+        cfg = TwinConfig(columns=columns, density=500.0)
+        twin, target = build_twin(frame, frame.depth, g.image["u"], g.image["v"], cfg)
+        cam = Camera(twin.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
+        seen = cam.render(twin.data)
+        cam.close()
+        np.testing.assert_allclose(seen.K, frame.K)
+        diff = np.abs(seen.depth - frame.depth)
+        assert np.median(diff) < 1e-4 and np.percentile(diff, 90) < 2e-3, columns
+        assert twin.model.body(target).name == TWIN_TARGET
+        mass = twin.model.body_subtreemass[target]
+        assert abs(mass - 500.0 * 0.08 * 0.024 * 0.03) < 0.2 * 500.0 * 0.08 * 0.024 * 0.03, (columns, mass)
+        # the other box is static (world geoms), the bar alone is free
+        import mujoco
+
+        m = twin.model
+        free = [m.jnt_bodyid[j] for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
+        assert free == [target]
+        static = [k for k in range(m.ngeom) if m.geom(k).name.startswith("twin_static")]
+        assert static and all(m.geom_bodyid[k] == 0 for k in static)
+
+
+def test_a_grasp_across_the_bar_holds_on_its_twin_and_one_off_the_objects_or_too_narrow_does_not():
+    scene, frame = _two_bars()
+    g = _across(scene, frame, scene.objects[0].body_id)
+    cfg = TwinConfig(copies=2)
+    assert twin_score(frame, frame.depth, g, np.random.default_rng(0), cfg) == 1.0
+    narrow = SimpleNamespace(**{**vars(g), "width_m": 0.015})  # the fingers land on the bar's top
+    assert twin_score(frame, frame.depth, narrow, np.random.default_rng(0), cfg) == 0.0
+    table = SimpleNamespace(**{**vars(g), "image": {"u": 2.0, "v": 2.0}})  # the image's corner: the table
+    assert twin_score(frame, frame.depth, table, np.random.default_rng(0), cfg) == 0.0
+    # same depth image, same moved copies
+    a, b = twin_rng(frame.depth, 1).random(3), twin_rng(frame.depth.copy(), 1).random(3)
+    assert np.array_equal(a, b) and not np.array_equal(a, twin_rng(frame.depth, 0).random(3))
+
+
+def test_bad_twin_settings_name_the_file_and_the_valid_ones():
+    from pipelines.picking.errors import PickingError
+
+    assert twin_config(None) == TwinConfig()
+    assert twin_config({"copies": 2}).copies == 2
+    with pytest.raises(PickingError, match=r"cal.json: unknown twin setting\(s\) colour; valid: tile_px"):
+        twin_config({"colour": 1}, "cal.json")
+    with pytest.raises(PickingError, match="cal.json: bad twin settings"):
+        twin_config({"columns": "spheres"}, "cal.json")
