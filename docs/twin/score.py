@@ -23,7 +23,9 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 def main() -> None:
     import numpy as np
 
+    from pipelines.common.files import write_json_atomic
     from pipelines.picking.planners.twin import TwinConfig, twin_rng, twin_score
+    from ranet.provenance import provenance
 
     p = argparse.ArgumentParser()
     p.add_argument("dir")
@@ -38,10 +40,11 @@ def main() -> None:
     a = p.parse_args()
     cfg = TwinConfig(tile_px=a.tile_px, edge_m=a.edge_m, density=a.density, copies=a.copies, columns=a.columns)
     settings = a.out + ".settings.json"  # what docs/calib/collect.py fit records in a calibrator
-    if os.path.exists(settings) and json.load(open(settings)) != asdict(cfg):
-        sys.exit(f"{a.out} was scored with other twin settings ({settings}); use another OUT")
-    with open(settings, "w") as f:
-        json.dump(asdict(cfg), f, indent=1)
+    if os.path.exists(settings):
+        if json.load(open(settings))["twin"] != asdict(cfg):
+            sys.exit(f"{a.out} was scored with other twin settings ({settings}); use another OUT")
+    else:
+        write_json_atomic(settings, {"twin": asdict(cfg), "provenance": provenance()})
     done = set()
     if os.path.exists(a.out):
         done = {json.loads(line)["seed"] for line in open(a.out) if line.strip()}

@@ -504,10 +504,10 @@ CALIB_SCORES = (("quality", "the choosing critic's P (what the loop records with
 """Round 12: the AUC of each score of an executed grasp, success vs failure (``docs/calib/run.sh score``)."""
 
 
-def calibrator(root: str) -> str:
-    """Every score of :data:`CALIB_SCORES` on the rows of :data:`CALIB_SCORE`: the AUC over all executed attempts
-    and over the grid's and the network's candidates apart, on the seen and on the held-out families."""
-    d = _load(root, CALIB_SCORE)
+def _score_table(root: str, rel: str, scores) -> str:
+    """Every score of ``scores`` ((key, label)) on the rows of ``rel`` (``docs/calib/collect.py score``'s json): the
+    AUC over all executed attempts and over the grid's and the network's candidates apart, per set of rows."""
+    d = _load(root, rel)
     runs = d["runs"]
     head = " | ".join(f"{name} ({r['rounds']} rounds, {r['attempts']} attempts, {r['failures']} misses): all / grid / "
                       "network" for name, r in runs.items())
@@ -516,10 +516,15 @@ def calibrator(root: str) -> str:
     def f(x):
         return "–" if x is None else f"{x:.3f}"
 
-    for key, label in CALIB_SCORES:
+    for key, label in scores:
         cells = [" / ".join(f(r["auc"][key][part]) for part in ("all", "grid", "network")) for r in runs.values()]
         rows.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(rows) + "\n"
+
+
+def calibrator(root: str) -> str:
+    """Every score of :data:`CALIB_SCORES` on the rows of :data:`CALIB_SCORE` (:func:`_score_table`)."""
+    return _score_table(root, CALIB_SCORE, CALIB_SCORES)
 
 
 CALIB_CELLS = (("`pile`, seeds 2000000…", "docs/dense/runs/pile_heldout", "docs/calib/runs/pile_heldout_2000000"),)
@@ -532,13 +537,51 @@ def calibrator_loop(root: str) -> str:
     return _two_runs(root, CALIB_CELLS, "critic's P", "calibrated")
 
 
+TWIN_SCORE = "docs/twin/score.json"
+TWIN_SCORES = (("quality", "the choosing critic's P (what the loop records without a calibrator)"),
+               ("quality + robust", "mean logit of the choosing critic and the robust one"),
+               ("twin", "the twin check: the share of its 7 trials on the twin that held"),
+               ("twin, then quality", "the twin check, ties broken by the critic's P"),
+               ("calibrated", "the calibrator the selection chose with the twin among the features (it left the "
+                              "twin out: round 12's; fitted on the seen rows, in-sample there)"))
+"""Round 13: the AUC of each score of an executed grasp with the twin check (``docs/twin/run.sh auc``)."""
+
+
+def twin(root: str) -> str:
+    """Every score of :data:`TWIN_SCORES` on the rows of :data:`TWIN_SCORE` (:func:`_score_table`)."""
+    return _score_table(root, TWIN_SCORE, TWIN_SCORES)
+
+
+TWIN_CEILING = "docs/twin/ceiling.json"
+TWIN_CEILING_SCORES = (("quality", "the choosing critic's P"), ("twin", "the twin check (the depth image only)"),
+                       ("twin, then quality", "the twin check, ties broken by the critic's P"),
+                       ("true state", "the same check on the true state (privileged: shapes, poses, masses)"),
+                       ("true state, then quality", "the true-state check, ties broken by the critic's P"))
+"""Round 13: the twin check against the same check on the simulator's true state (``docs/twin/ceiling.py``)."""
+
+
+def twin_ceiling(root: str) -> str:
+    """The AUC of each score of :data:`TWIN_CEILING_SCORES` over the executed attempts of the rounds with a miss."""
+    runs = _load(root, TWIN_CEILING)["runs"]
+    names = {"seen": "seen", "heldout": "held-out"}
+    head = " | ".join(f"{names.get(n, n)} ({r['rounds']} rounds with a miss, {r['attempts']} attempts, "
+                      f"{r['failures']} misses)" for n, r in runs.items())
+    rows = [f"| score | {head} |", "|---|" + "---|" * len(runs)]
+    for key, label in TWIN_CEILING_SCORES:
+        rows.append(f"| {label} | " + " | ".join(f"{r['auc'][key]:.3f}" for r in runs.values()) + " |")
+    rows.append("| the twin and the true state agree on whether all 7 trials hold | "
+                + " | ".join(f"{100 * r['twin_agrees_all_held']:.0f} %" for r in runs.values()) + " |")
+    return "\n".join(rows) + "\n"
+
+
 BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
                                            "per-family": per_family, "engine": engine, "engine3": engine3,
                                            "critic": critic, "line": line, "depth": depth,
                                            "relabel": relabel, "context": context, "rect": rect,
                                            "pooled": pooled, "dense": dense,
                                            "default-planner": default_planner, "robust-critic": robust_critic,
-                                           "calibrator": calibrator, "calibrator-loop": calibrator_loop}
+                                           "calibrator": calibrator, "calibrator-loop": calibrator_loop,
+                                           "twin": twin, "twin-ceiling": twin_ceiling}
 
 
 def render(text: str, root: str = ROOT) -> str:

@@ -1,0 +1,132 @@
+r"""Issue 25, round 13: how well a perfect twin could rank the executed grasps (a privileged diagnostic).
+
+For every round of round 12's rows with a miss (``docs/calib/rows/``), the round is re-run (the same seeds, planner
+and rule: the same attempts) and, before each executed grasp, the grasp is tried with the floating gripper on the
+*true* world state (the simulator's objects, their poses, masses and shapes), as planned and in 6 moved copies
+(±2 mm, ±3°), with the twin's timing. That is the twin check with nothing unknown: its AUC bounds what a better twin
+of the depth image could give. Nothing of this runs in a planner.
+
+    python docs/twin/ceiling.py run seen|heldout OUT.jsonl        # resumable
+    python docs/twin/ceiling.py summary OUT.json NAME=CEILING.jsonl ...
+"""
+
+import argparse
+import json
+import os
+import sys
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..")
+sys.path.insert(0, ROOT)
+sys.path.insert(0, os.path.join(ROOT, "docs", "calib"))
+
+ROWS = {"seen": ("docs/calib/rows/seen_pile_3000000", "docs/twin/rows/seen.jsonl"),
+        "heldout": ("docs/calib/rows/heldout_pile_2000000", "docs/twin/rows/heldout.jsonl")}
+
+
+def _rows(name):
+    import glob
+
+    stem, _ = ROWS[name]
+    return [json.loads(line) for p in sorted(glob.glob(os.path.join(ROOT, stem + ".part*.jsonl"))) for line in open(p)]
+
+
+def run(a) -> None:
+    import mujoco
+    import numpy as np
+    import torch
+    from collect import SEEN_HOUSEHOLD
+
+    from pipelines.picking.config import RoundConfig
+    from pipelines.picking.planners.twin import TwinConfig
+    from pipelines.picking.round import Round
+    from pipelines.picking.trials import GraspTrials, TrialTiming, render_observation
+    from robot.floating import load_floating_gripper_spec
+    from scenes.scene import build_scene
+
+    torch.set_num_threads(1)
+    cfg = TwinConfig()
+    families = "held-out" if a.set == "heldout" else SEEN_HOUSEHOLD
+    seeds = sorted({r["seed"] for r in _rows(a.set) if not r["success"]})
+    done = {json.loads(line)["seed"] for line in open(a.out)} if os.path.exists(a.out) else set()
+    with open(a.out, "a") as out:
+        for seed in (s for s in seeds if s not in done):
+            rnd = Round(RoundConfig(scene="pile", planner="ranet-dense", seed=seed, families=families,
+                                    collision_check="observed", calibrator="none"))
+            execute, rows = rnd.executor.execute, []
+
+            def traced(chosen, t=None, execute=execute, rows=rows, rnd=rnd, seed=seed):
+                g, s = chosen.grasp, rnd.scene
+                copy = build_scene("clutter", 0, objects=[o.spec for o in s.objects],
+                                   base_spec=load_floating_gripper_spec, settle_s=0.0)
+                for real, o in zip(s.objects, copy.objects, strict=True):  # the true state, at rest
+                    copy.data.qpos[o.qpos_adr:o.qpos_adr + 7] = s.data.qpos[real.qpos_adr:real.qpos_adr + 7]
+                copy.data.qvel[:] = 0.0
+                mujoco.mj_forward(copy.model, copy.data)
+                seg = render_observation(copy).segmentation
+                u, v = int(round(g.image["u"])), int(round(g.image["v"]))
+                body = int(seg[v, u]) if 0 <= v < seg.shape[0] and 0 <= u < seg.shape[1] else -1
+                trials = GraspTrials(copy, TrialTiming(lift_s=cfg.lift_s, hold_s=cfg.hold_s))
+                rng, pos, held = np.random.default_rng(len(rows)), np.asarray(g.position, float), []
+                for k in range(1 + cfg.copies):
+                    p, yaw = pos, float(g.yaw)
+                    if k:
+                        p = pos + np.r_[rng.uniform(-cfg.jitter_m, cfg.jitter_m, size=2), 0.0]
+                        yaw += float(rng.uniform(-cfg.jitter_rad, cfg.jitter_rad))
+                    held.append(body > 0 and trials.trial(p, yaw, float(g.width_m), body).success)
+                res = execute(chosen, t)
+                rows.append({"seed": seed, "attempt": len(rows), "true_twin": sum(held) / len(held),
+                             "success": not res.reason, "diagnosis": res.diagnosis})
+                return res
+
+            rnd.executor.execute = traced
+            try:
+                rnd.run()
+            finally:
+                rnd.close()
+            for r in rows:
+                out.write(json.dumps(r) + "\n")
+            out.flush()
+            print(seed, len(rows), flush=True)
+
+
+def summary(a) -> None:
+    import numpy as np
+
+    from pipelines.common.files import write_json_atomic
+    from ranet.provenance import provenance
+    from ranet.ranking import rank_auc
+
+    result = {}
+    for spec in a.files:
+        name, path = spec.split("=", 1)
+        rows = {(r["seed"], r["attempt"]): r for r in _rows(name)}
+        twin = {(t["seed"], t["attempt"]): t["twin"] for t in map(json.loads, open(os.path.join(ROOT, ROWS[name][1])))}
+        got = [json.loads(line) for line in open(path)]
+        same = all(rows[(c["seed"], c["attempt"])]["success"] == c["success"] for c in got)
+        ok = np.array([c["success"] for c in got])
+        keys = [(c["seed"], c["attempt"]) for c in got]
+        q = np.array([rows[k]["quality"] for k in keys])
+        tie = 1e-3 * np.clip(q, 0, 1)  # ties broken by the critic's P (below a 1/7 step)
+        true_t, t = np.array([c["true_twin"] for c in got]), np.array([twin[k] for k in keys])
+        result[name] = {"file": os.path.relpath(path, ROOT), "rounds": len({c["seed"] for c in got}),
+                        "attempts": len(got), "failures": int((~ok).sum()), "outcomes_as_rows": same,
+                        "auc": {"quality": rank_auc(q, ok), "twin": rank_auc(t, ok),
+                                "twin, then quality": rank_auc(t + tie, ok), "true state": rank_auc(true_t, ok),
+                                "true state, then quality": rank_auc(true_t + tie, ok)},
+                        "twin_agrees_all_held": float(np.mean((t == 1) == (true_t == 1)))}
+    write_json_atomic(a.out, {"runs": result, "provenance": provenance()})
+    print(json.dumps(result, indent=1))
+
+
+if __name__ == "__main__":
+    p = argparse.ArgumentParser()
+    sub = p.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run")
+    r.add_argument("set", choices=tuple(ROWS))
+    r.add_argument("out")
+    s = sub.add_parser("summary")
+    s.add_argument("out")
+    s.add_argument("files", nargs="+")
+    a = p.parse_args()
+    {"run": run, "summary": summary}[a.cmd](a)
