@@ -90,17 +90,25 @@ def collect(a) -> None:
                              "shape": (lambda o: o.spec.shape if o is not None else None)(res.attributed()[0])})
                 return res
 
-            rnd.planner.plan, rnd.executor.execute = planned, traced
-            try:
-                rnd.run()
-            finally:
-                rnd.close()
+            run_traced(rnd, traced, planned)
             if a.store:
                 _store(os.path.join(a.store, f"{seed}.npz"), stored)
             for r in rows:
                 out.write(json.dumps(r) + "\n")
             out.flush()
             print(seed, len(rows), sum(r["success"] for r in rows), flush=True)
+
+
+def run_traced(rnd, execute, plan=None) -> None:
+    """Run the round ``rnd`` to its end with its executor's ``execute`` (and its planner's ``plan``, if given)
+    replaced by a tracing wrapper, then close it."""
+    rnd.executor.execute = execute
+    if plan is not None:
+        rnd.planner.plan = plan
+    try:
+        rnd.run()
+    finally:
+        rnd.close()
 
 
 STORED_CANDIDATES = 16

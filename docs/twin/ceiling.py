@@ -35,7 +35,7 @@ def run(a) -> None:
     import mujoco
     import numpy as np
     import torch
-    from collect import SEEN_HOUSEHOLD
+    from collect import SEEN_HOUSEHOLD, run_traced
 
     from pipelines.picking.config import RoundConfig
     from pipelines.picking.planners.twin import TwinConfig
@@ -79,11 +79,7 @@ def run(a) -> None:
                              "success": not res.reason, "diagnosis": res.diagnosis})
                 return res
 
-            rnd.executor.execute = traced
-            try:
-                rnd.run()
-            finally:
-                rnd.close()
+            run_traced(rnd, traced)
             for r in rows:
                 out.write(json.dumps(r) + "\n")
             out.flush()
