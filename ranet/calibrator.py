@@ -5,10 +5,10 @@ more so the more candidates it saw and the less it knows the object. The calibra
 on the executed attempts of closed-loop rounds of the *seen* families (``docs/calib/run.sh``), over features the
 robot has when it plans (:data:`FEATURES`): the choosing critic's logit, the logit of a second critic that did not
 choose (a judge), whether the grasp came from ``ranet-dense``'s grid, how many candidates the plan had and how many
-convinced the critic, the object under the grasp as the depth image shows it, and whether the round's earlier grasps
-held. It re-scores the planner's candidates (their order stays the critic's); its P is what the loop records as the
-grasp's quality. None is shipped as the default (README, "A calibrator fitted on the seen families' executed
-grasps").
+convinced the critic, the object under the grasp as the depth image shows it, whether the round's earlier grasps
+held, and how often the grasp held when tried on a twin of the depth image (``twin``). It re-scores the planner's
+candidates (their order stays the critic's); its P is what the loop records as the grasp's quality. None is shipped
+as the default (README, "A calibrator fitted on the seen families' executed grasps").
 
 No MuJoCo and no torch here: feature dicts in, probabilities out. Stored as JSON (a handful of numbers).
 """

@@ -58,7 +58,7 @@ class RanetPlanner:
             from ranet.critic import Critic
 
             self.critic = critic if isinstance(critic, Critic) else Critic(critic)
-        self.calibrator, self.judge = None, None
+        self.calibrator, self.judge, self.twin = None, None, None
         if calibrator is not None and self.critic is not None:  # the quality recorded: the calibrated P
             from ranet.calibrator import Calibrator
             from ranet.critic import Critic
@@ -66,7 +66,6 @@ class RanetPlanner:
             self.calibrator = Calibrator.load(calibrator)
             judge = self.calibrator.judge_path(calibrator)  # members apart: they need not share one geometry
             self.judge = [Critic(m) for m in judge.split(",")] if judge else None
-            self.twin = None
             if self.calibrator.needs_twin:
                 from pipelines.picking.planners.twin import twin_config
 

@@ -56,9 +56,12 @@ def twin_config(settings, where: str = "calibrator") -> TwinConfig:
     if unknown:
         raise PickingError(f"{where}: unknown twin setting(s) {', '.join(unknown)}; valid: {', '.join(names)}")
     cfg = TwinConfig(**settings)
-    if cfg.columns not in ("hull", "box") or cfg.tile_px < 1 or cfg.copies < 0 or not cfg.density > 0:
-        raise PickingError(f"{where}: bad twin settings {settings} (columns hull or box, tile_px >= 1, copies >= 0, "
-                           "density > 0)")
+    numbers = [getattr(cfg, f) for f in names if f != "columns"]
+    ints = isinstance(cfg.tile_px, int) and isinstance(cfg.copies, int)
+    if (cfg.columns not in ("hull", "box") or not ints or not all(isinstance(x, int | float) for x in numbers)
+            or isinstance(cfg.tile_px, bool) or cfg.tile_px < 1 or cfg.copies < 0 or not cfg.density > 0):
+        raise PickingError(f"{where}: bad twin settings {settings} (columns hull or box, tile_px >= 1 and copies >= 0 "
+                           "integers, density > 0, the others numbers)")
     return cfg
 
 

@@ -82,5 +82,6 @@ def test_bad_twin_settings_name_the_file_and_the_valid_ones():
     assert twin_config({"copies": 2}).copies == 2
     with pytest.raises(PickingError, match=r"cal.json: unknown twin setting\(s\) colour; valid: tile_px"):
         twin_config({"colour": 1}, "cal.json")
-    with pytest.raises(PickingError, match="cal.json: bad twin settings"):
-        twin_config({"columns": "spheres"}, "cal.json")
+    for bad in ({"columns": "spheres"}, {"copies": "two"}, {"tile_px": 0}, {"density": None}):
+        with pytest.raises(PickingError, match="cal.json: bad twin settings"):
+            twin_config(bad, "cal.json")
