@@ -40,7 +40,7 @@ def run(a) -> None:
     from pipelines.picking.config import RoundConfig
     from pipelines.picking.planners.twin import TwinConfig
     from pipelines.picking.round import Round
-    from pipelines.picking.trials import GraspTrials, TrialTiming, render_observation
+    from pipelines.picking.trials import GraspTrials, TrialTiming, jitter, render_observation
     from robot.floating import load_floating_gripper_spec
     from scenes.scene import build_scene
 
@@ -67,12 +67,10 @@ def run(a) -> None:
                 u, v = int(round(g.image["u"])), int(round(g.image["v"]))
                 body = int(seg[v, u]) if 0 <= v < seg.shape[0] and 0 <= u < seg.shape[1] else -1
                 trials = GraspTrials(copy, TrialTiming(lift_s=cfg.lift_s, hold_s=cfg.hold_s))
-                rng, pos, held = np.random.default_rng(len(rows)), np.asarray(g.position, float), []
+                rng, held = np.random.default_rng(len(rows)), []
                 for k in range(1 + cfg.copies):
-                    p, yaw = pos, float(g.yaw)
-                    if k:
-                        p = pos + np.r_[rng.uniform(-cfg.jitter_m, cfg.jitter_m, size=2), 0.0]
-                        yaw += float(rng.uniform(-cfg.jitter_rad, cfg.jitter_rad))
+                    p, yaw = (np.asarray(g.position, float), float(g.yaw)) if k == 0 else \
+                        jitter(g, rng, cfg.jitter_m, cfg.jitter_rad)
                     held.append(body > 0 and trials.trial(p, yaw, float(g.width_m), body).success)
                 res = execute(chosen, t)
                 rows.append({"seed": seed, "attempt": len(rows), "true_twin": sum(held) / len(held),

@@ -538,8 +538,7 @@ def calibrator_loop(root: str) -> str:
 
 
 TWIN_SCORE = "docs/twin/score.json"
-TWIN_SCORES = (("quality", "the choosing critic's P (what the loop records without a calibrator)"),
-               ("quality + robust", "mean logit of the choosing critic and the robust one"),
+TWIN_SCORES = (CALIB_SCORES[0], CALIB_SCORES[3],  # the critic's P, and its mean logit with the robust critic's
                ("twin", "the twin check: the share of its 7 trials on the twin that held"),
                ("twin, then quality", "the twin check, ties broken by the critic's P"),
                ("calibrated", "the calibrator the selection chose with the twin among the features (it left the "

@@ -119,9 +119,10 @@ def _columns(points: np.ndarray, heights: np.ndarray, mask: np.ndarray, m_per_px
     return np.array(xy), np.array(half), np.array(h)
 
 
-def _hull_tiles(points: np.ndarray, mask: np.ndarray, tile: int):
+def _hull_tiles(points: np.ndarray, heights: np.ndarray, mask: np.ndarray, m_per_px: np.ndarray, tile: int):
     """Per tile of ``mask`` (at least half covered): the surface points of its pixels and of the next row and column
-    (so that neighbouring tiles meet), each with its foot on the table: (M, 3) vertex arrays."""
+    (so that neighbouring tiles meet), each with its foot on the table, as an (M, 3) vertex array, and the tile's
+    volume (its pixels' heights times their footprints) [m^3], which its share of the mass follows."""
     H, W = mask.shape
     out = []
     for v0 in range(0, H, tile):
@@ -136,7 +137,8 @@ def _hull_tiles(points: np.ndarray, mask: np.ndarray, tile: int):
                 continue  # the pixels lie on a line: no volume
             foot = top.copy()
             foot[:, 2] = TABLE_TOP_Z
-            out.append(np.vstack([top, foot]))
+            h = heights[v0:v0 + tile, u0:u0 + tile][core] - TABLE_TOP_Z
+            out.append((np.vstack([top, foot]), float((h * m_per_px[v0:v0 + tile, u0:u0 + tile][core] ** 2).sum())))
     return out
 
 
@@ -187,12 +189,13 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
                           pos=[xy[k, 0] - centre[0], xy[k, 1] - centre[1], h[k] / 2],
                           mass=mass * vol[k] / vol.sum(), contype=_COLUMN_BIT, conaffinity=0, **geom)
     else:
-        tiles = _hull_tiles(pts, labels == target, cfg.tile_px)
-        for k, verts in enumerate(tiles):
+        tiles = _hull_tiles(pts, heights, labels == target, m_per_px, cfg.tile_px)
+        total = sum(w for _, w in tiles)
+        for k, (verts, w) in enumerate(tiles):  # the mass where the volume is (a tool's head outweighs its handle)
             local = verts - (centre[0], centre[1], TABLE_TOP_Z)
             spec.add_mesh(name=f"twin_tile{k}", uservert=local.ravel().tolist())
             body.add_geom(name=f"twin_column{k}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"twin_tile{k}",
-                          mass=mass / len(tiles), contype=_COLUMN_BIT, conaffinity=0, **geom)
+                          mass=mass * w / total, contype=_COLUMN_BIT, conaffinity=0, **geom)
     lo, hi = (xy - half[:, None]).min(axis=0) - centre, (xy + half[:, None]).max(axis=0) - centre
     slab_half = 0.0005
     body.add_geom(name="twin_slab", type=box, size=[*(0.5 * (hi - lo)), slab_half],
@@ -213,19 +216,16 @@ def twin_score(frame: RgbdFrame, depth: np.ndarray, grasp, rng: np.random.Genera
                cfg: TwinConfig = TwinConfig()) -> float:
     """The fraction of the grasp's trials on the twin that hold: as planned, then ``cfg.copies`` moved copies
     (their offsets drawn from ``rng``)."""
-    from pipelines.picking.trials import GraspTrials, TrialTiming
+    from pipelines.picking.trials import GraspTrials, TrialTiming, jitter
 
     built = build_twin(frame, depth, float(grasp.image["u"]), float(grasp.image["v"]), cfg)
     if built is None:
         return 0.0
     scene, target = built
     trials = GraspTrials(scene, TrialTiming(lift_s=cfg.lift_s, hold_s=cfg.hold_s))
-    pos = np.asarray(grasp.position, dtype=float)
     held = 0
     for k in range(1 + cfg.copies):
-        p, yaw = pos, float(grasp.yaw)
-        if k:
-            p = pos + np.r_[rng.uniform(-cfg.jitter_m, cfg.jitter_m, size=2), 0.0]
-            yaw += float(rng.uniform(-cfg.jitter_rad, cfg.jitter_rad))
+        p, yaw = (np.asarray(grasp.position, dtype=float), float(grasp.yaw)) if k == 0 else \
+            jitter(grasp, rng, cfg.jitter_m, cfg.jitter_rad)
         held += trials.trial(p, yaw, float(grasp.width_m), target).success
     return held / (1 + cfg.copies)

@@ -85,3 +85,20 @@ def test_bad_twin_settings_name_the_file_and_the_valid_ones():
     for bad in ({"columns": "spheres"}, {"copies": "two"}, {"tile_px": 0}, {"density": None}):
         with pytest.raises(PickingError, match="cal.json: bad twin settings"):
             twin_config(bad, "cal.json")
+
+
+def test_the_twins_mass_sits_where_its_volume_is():
+    # a hammer lying flat: a 90 x 16 x 12 mm handle and a 20 x 44 x 26 mm head at one end
+    hammer = ObjectSpec("hammer", "box", (GeomPart("box", (0.045, 0.008, 0.006), pos=(0.0, 0.0, -0.007)),
+                                          GeomPart("box", (0.010, 0.022, 0.013), pos=(0.05, 0.0, 0.0))),
+                        0.1, (0.5, 0.5, 0.5, 1.0))
+    scene = build_scene("single", 5, objects=[hammer])
+    cam = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
+    frame = cam.render(scene.data)
+    cam.close()
+    body = scene.objects[0].body_id
+    true_com = scene.data.xipos[body].copy()
+    u, v = project(scene.data.xpos[body][None, :], frame.K, frame.T_world_cam)[0]
+    for columns in ("hull", "box"):
+        twin, target = build_twin(frame, frame.depth, u, v, TwinConfig(columns=columns))
+        assert np.linalg.norm(twin.data.xipos[target][:2] - true_com[:2]) < 0.005, columns
