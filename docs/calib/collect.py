@@ -246,9 +246,9 @@ def score(a) -> None:
     cal = Calibrator.from_json(d)
     result = {}
     for spec in a.files:
-        name, paths = spec.split("=", 1)
-        files = paths.split(",")
-        name, twin = (name.split("+", 1) + [""])[:2] if "+" in name else (name, "")
+        names, paths = spec.split("=", 1)
+        files = _paths(paths)
+        name, _, twin = names.partition("+")
         rows = _with_judge(_rows(files, _paths(twin)), d.get("judge_name") or "robust")
         features = [f for f in FEATURES if f != "twin" or twin]
         ok = np.array([r["success"] for r in rows])
