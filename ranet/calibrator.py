@@ -6,9 +6,10 @@ on the executed attempts of closed-loop rounds of the *seen* families (``docs/ca
 robot has when it plans (:data:`FEATURES`): the choosing critic's logit, the logit of a second critic that did not
 choose (a judge), whether the grasp came from ``ranet-dense``'s grid, how many candidates the plan had and how many
 convinced the critic, the object under the grasp as the depth image shows it, whether the round's earlier grasps
-held, and how often the grasp held when tried on a twin of the depth image (``twin``). It re-scores the planner's
-candidates (their order stays the critic's); its P is what the loop records as the grasp's quality. None is shipped
-as the default (README, "A calibrator fitted on the seen families' executed grasps").
+held, and how often the grasp held when tried on a twin of the depth image and how far its object slid in the
+pads there (``twin``, ``twin_slip``). It re-scores the planner's candidates (their order stays the critic's); its P
+is what the loop records as the grasp's quality. None is shipped as the default (README, "A calibrator fitted on
+the seen families' executed grasps").
 
 No MuJoCo and no torch here: feature dicts in, probabilities out. Stored as JSON (a handful of numbers).
 """
@@ -59,7 +60,13 @@ FEATURES = {
     # the grasp tried on a twin of the depth image (pipelines.picking.planners.twin): the fraction of its trials
     # that held; 0 for a candidate below the plan's ``twin_checked`` best, which was not tried
     "twin": lambda r: float(r["twin"]),
+    # and how far its object slid in the pads over those trials, log(1 + mm) (the cap for an untried candidate)
+    "twin_slip": lambda r: math.log1p(float(r["twin_slip_mm"])),
 }
+TWIN_FEATURES = ("twin", "twin_slip")  # the features that need the twin check
+TWIN_SLIP_CAP_MM = 30.0
+"""[mm] a twin trial's slip counts at most this (an object that fell out slid its whole way); a check whose trials all
+ended before the close (each collided), and a candidate not tried, slip this much."""
 
 
 GEOMETRY_KEYS = ("volume_m3", "offset_jaw_m", "offset_closing_m", "torque_m4", "contact_m")
@@ -125,8 +132,8 @@ class Calibrator:
 
     @property
     def needs_twin(self) -> bool:
-        """Whether a feature reads the twin check (``twin`` in the records)."""
-        return "twin" in self.features
+        """Whether a feature reads the twin check (``twin`` and ``twin_slip_mm`` in the records)."""
+        return any(f in TWIN_FEATURES for f in self.features)
 
     def p(self, row: Mapping) -> float:
         return float(self.probabilities([row])[0])
@@ -201,17 +208,24 @@ def fit_calibrator(rows: Sequence[Mapping], features: Sequence[str], l2: float =
                       None if twin is None else dict(twin), twin_checked)
 
 
+def _twin_record(check) -> dict:
+    held, slip_mm = check
+    return {"twin": float(held), "twin_slip_mm": float(slip_mm)}
+
+
 def plan_records(qualities: Sequence[float], judge: Sequence[float] | None, grid: Sequence[bool],
                  network_quality: Sequence[float], width_m: Sequence[float],
                  outcomes: Sequence[bool] = (), geometry: Sequence[Mapping] | None = None,
-                 twin: Sequence[float] | None = None) -> list[dict]:
+                 twin: Sequence | None = None) -> list[dict]:
     """The calibrator's records of one plan's candidates, in the plan's order (best first by the critic): the
     plan-level features (how many candidates, how many convincing), each one's runner-up (the best P of the
     others) and rank, the round so far (``outcomes``: whether each earlier attempt held) and, with ``geometry``,
-    each one's object under it (:data:`GEOMETRY_KEYS`) and, with ``twin``, its twin check (the first
-    ``len(twin)`` candidates; the others were not tried: 0), as ``docs/calib/collect.py`` records them for the
+    each one's object under it (:data:`GEOMETRY_KEYS`) and, with ``twin`` (``(held, slip_mm)`` pairs, as
+    :class:`pipelines.picking.planners.twin.TwinCheck`), its twin check (the first ``len(twin)`` candidates; the
+    others were not tried: held 0, slip :data:`TWIN_SLIP_CAP_MM`), as ``docs/calib/collect.py`` records them for the
     executed one."""
     fails, last_failed = sum(not o for o in outcomes), bool(outcomes) and not outcomes[-1]
+    untried = (0.0, TWIN_SLIP_CAP_MM)
     q = np.asarray(qualities, dtype=np.float64)
     n, conv = len(q), int((q >= CONVINCING_P).sum())
     top2 = np.sort(q)[::-1][:2] if n else q
@@ -223,5 +237,5 @@ def plan_records(qualities: Sequence[float], judge: Sequence[float] | None, grid
                     "runner_up": float(runner), "network_quality": float(network_quality[i]),
                     "width_m": float(width_m[i]), "failures_before": fails, "previous_failed": last_failed,
                     **({} if geometry is None else {k: float(geometry[i][k]) for k in GEOMETRY_KEYS}),
-                    **({} if twin is None else {"twin": float(twin[i]) if i < len(twin) else 0.0})})
+                    **({} if twin is None else _twin_record(twin[i] if i < len(twin) else untried))})
     return out

@@ -28,7 +28,7 @@ ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..")
 sys.path.insert(0, ROOT)
 
 from ranet import INPUT_SIZE  # noqa: E402
-from ranet.calibrator import CONVINCING_P, FEATURES, feature_matrix, logit  # noqa: E402
+from ranet.calibrator import CONVINCING_P, FEATURES, TWIN_FEATURES, feature_matrix, logit  # noqa: E402
 from ranet.provenance import provenance  # noqa: E402
 
 JUDGES = {"robust": "ranet/weights/candidates/critic_robust.safetensors",
@@ -145,18 +145,31 @@ def _store(path, stored) -> None:
 
 def _rows(paths, twin_paths=()):
     """The rows of ``paths``, each with ``previous_failed`` (the round's attempt before it failed) and, with
-    ``twin_paths`` (``docs/twin/score.py``'s lines of the same attempts), its ``twin`` check."""
+    ``twin_paths`` (``docs/twin/score.py``'s lines of the same attempts), its twin check (``twin`` and, where the
+    lines have it, ``twin_slip_mm``)."""
     rows = [json.loads(line) for p in paths for line in open(p) if line.strip()]
     if twin_paths:
-        twin = {(t["seed"], t["attempt"]): t["twin"] for p in twin_paths for t in map(json.loads, open(p))}
+        twin = {(t["seed"], t["attempt"]): {k: t[k] for k in TWIN_KEYS if k in t}
+                for p in twin_paths for t in map(json.loads, open(p))}
         missing = [(r["seed"], r["attempt"]) for r in rows if (r["seed"], r["attempt"]) not in twin]
         if missing:
             sys.exit(f"{len(missing)} attempts have no twin check in {', '.join(twin_paths)}, e.g. {missing[0]}")
-        rows = [{**r, "twin": twin[r["seed"], r["attempt"]]} for r in rows]
+        rows = [{**r, **twin[r["seed"], r["attempt"]]} for r in rows]
     for prev, r in zip([None, *rows[:-1]], rows, strict=True):
         r["previous_failed"] = (prev is not None and prev["seed"] == r["seed"] and not prev["success"]
                                 and r["attempt"] == prev["attempt"] + 1)
     return rows
+
+
+TWIN_KEYS = ("twin", "twin_slip_mm")  # what docs/twin/score.py's lines add to an attempt's row
+
+
+def _features(rows):
+    """The calibrator's features these rows have: the twin's only where their twin checks are joined."""
+    return [f for f in FEATURES if f not in TWIN_FEATURES or (rows and all(k in rows[0] for k in _TWIN_NEEDS[f]))]
+
+
+_TWIN_NEEDS = {"twin": ("twin",), "twin_slip": ("twin_slip_mm",)}
 
 
 def _paths(spec):
@@ -201,14 +214,24 @@ def cv_auc(rows, features, l2, folds=5):
 
 def fit(a) -> None:
     """Forward selection of the features by 5-fold (whole rounds) cross-validated AUC on the seen families' rows,
-    one judge at a time; the best set is fitted on all of them."""
+    one judge at a time; the best set is fitted on all of them. With ``--features``, no selection: those features
+    (and ``--judge``) are fitted and their cross-validated AUC recorded."""
     from pipelines.common.files import write_json_atomic
     from ranet.calibrator import fit_calibrator
 
     rows0 = _rows(a.files, _paths(a.twin))
-    features = [f for f in FEATURES if f != "twin" or a.twin]
+    features = [f for f in _features(rows0) if f not in _paths(a.exclude)]
+    forced = _paths(a.features)
+    if set(forced) - set(features):
+        sys.exit(f"--features: not features of these rows: {sorted(set(forced) - set(features))}; "
+                 f"valid: {', '.join(features)}")
     path, best = [], None
-    for judge in [*JUDGES, "+".join(JUDGES)]:
+    if forced:
+        judge = a.judge
+        s = cv_auc(_with_judge(rows0, judge), forced, a.l2)
+        path.append({"judge": judge, "features": forced, "cv_auc": s, "forced": True})
+        best = (judge, forced, s)
+    for judge in [] if forced else [*JUDGES, "+".join(JUDGES)]:
         rows = _with_judge(rows0, judge)
         chosen, score = [], 0.5
         while True:
@@ -226,13 +249,33 @@ def fit(a) -> None:
     weights = os.path.dirname(os.path.abspath(a.out))  # the judge's path is relative to the calibrator's folder
     cal = fit_calibrator(rows, chosen, a.l2, judge=",".join(os.path.relpath(os.path.join(ROOT, JUDGES[j]), weights)
                                                             for j in judge.split("+")) if "judge" in chosen else None,
-                         twin=_twin_settings(a.twin) if "twin" in chosen else None)
+                         twin=_twin_settings(a.twin) if set(chosen) & set(TWIN_FEATURES) else None)
     write_json_atomic(a.out, {**cal.to_json(), "cv_auc": score, "judge_name": judge, "l2": a.l2,
                               "selection": path, "fitted_on": [os.path.relpath(p, ROOT)
                                                                for p in [*a.files, *_paths(a.twin)]],
                               "attempts": len(rows), "failures": sum(not r["success"] for r in rows),
                               "provenance": provenance()})
     print(json.dumps(cal.to_json(), indent=1))
+
+
+def _round_bootstrap(rows, z, ok, n=2000):
+    """The 95 % interval of the AUC of ``z`` over the rows, by resampling whole rounds (seeds) with replacement
+    (percentiles of ``n`` resamples; its own generator, so the same rows give the same interval)."""
+    import numpy as np
+
+    from ranet.ranking import rank_auc
+
+    seeds = np.array([r["seed"] for r in rows])
+    uniq, inv = np.unique(seeds, return_inverse=True)
+    members = [np.flatnonzero(inv == i) for i in range(len(uniq))]
+    rng = np.random.default_rng(0)
+    aucs = []
+    for _ in range(n):
+        idx = np.concatenate([members[i] for i in rng.integers(len(uniq), size=len(uniq))])
+        v = rank_auc(z[idx], ok[idx])
+        if v is not None:
+            aucs.append(v)
+    return [float(x) for x in np.percentile(aucs, [2.5, 97.5])]
 
 
 def score(a) -> None:
@@ -250,7 +293,7 @@ def score(a) -> None:
         files = _paths(paths)
         name, _, twin = names.partition("+")
         rows = _with_judge(_rows(files, _paths(twin)), d.get("judge_name") or "robust")
-        features = [f for f in FEATURES if f != "twin" or twin]
+        features = _features(rows)
         ok = np.array([r["success"] for r in rows])
         grid = np.array([r["grid"] for r in rows])
         scores = {"quality": logit([r["quality"] for r in rows]), **{j: logit([r[j] for r in rows]) for j in JUDGES},
@@ -259,6 +302,9 @@ def score(a) -> None:
         if twin:
             scores["twin"] = np.array([r["twin"] for r in rows])
             scores["twin, then quality"] = scores["twin"] + 1e-3 * scores["quality"] / 20
+            if "twin_slip_mm" in rows[0]:  # round 14: the slip in the pads, less is better
+                scores["twin slip"] = -np.log1p([r["twin_slip_mm"] for r in rows])
+                scores["twin, then slip"] = scores["twin"] + 1e-3 * scores["twin slip"] / 4
         if not twin and cal.needs_twin:
             del scores["calibrated"]
         x = feature_matrix(rows, features)
@@ -267,7 +313,9 @@ def score(a) -> None:
                         "grid_attempts": int(grid.sum()), "grid_failures": int((~ok[grid]).sum()),
                         "feature_auc": {f: rank_auc(x[:, k], ok) for k, f in enumerate(features)},
                         "auc": {k: {"all": rank_auc(z, ok), "grid": rank_auc(z[grid], ok[grid]),
-                                    "network": rank_auc(z[~grid], ok[~grid])} for k, z in scores.items()}}
+                                    "network": rank_auc(z[~grid], ok[~grid]),
+                                    **({"all_ci": _round_bootstrap(rows, z, ok)} if a.ci else {})}
+                                for k, z in scores.items()}}
     write_json_atomic(a.out, {"calibrator": os.path.relpath(a.calibrator, ROOT), "runs": result,
                               "provenance": provenance()})
     print(json.dumps(result, indent=1))
@@ -291,10 +339,16 @@ if __name__ == "__main__":
     f.add_argument("--min-gain", type=float, default=0.005)
     f.add_argument("--twin", default="", help="docs/twin/score.py's files of the same attempts (comma-separated): "
                                                "the twin check becomes a feature")
+    f.add_argument("--exclude", default="", help="features to leave out of the selection (comma-separated)")
+    f.add_argument("--features", default="", help="fit exactly these features (comma-separated): no selection")
+    f.add_argument("--judge", default="+".join(JUDGES), choices=[*JUDGES, "+".join(JUDGES)],
+                   help="the judge of --features")
     s = sub.add_parser("score")
     s.add_argument("out")
     s.add_argument("calibrator")
     s.add_argument("files", nargs="+", help="NAME=ROWS[,ROWS...] or NAME+TWIN[,TWIN...]=ROWS[,...] (with the twin "
                                             "checks of the same attempts)")
+    s.add_argument("--ci", action="store_true", help="also each AUC's 95 %% interval over all attempts, by "
+                                                     "resampling whole rounds")
     a = p.parse_args()
     {"collect": collect, "fit": fit, "score": score}[a.cmd](a)

@@ -30,7 +30,8 @@ case $STEP in
     exec $PY docs/calib/collect.py fit ranet/weights/candidates/calibrator_seen.json $ROWS/seen_pile_*.jsonl ;;
   score)
     exec $PY docs/calib/collect.py score docs/calib/score.json ranet/weights/candidates/calibrator_seen.json \
-        "seen=$(ls $ROWS/seen_pile_*.jsonl | paste -sd,)" "held-out=$(ls $ROWS/heldout_pile_*.jsonl | paste -sd,)" ;;
+        "seen=$(ls $ROWS/seen_pile_*.jsonl | paste -sd,)" \
+        "held-out=$(ls $ROWS/heldout_pile_2000000.*.jsonl | paste -sd,)" ;;
   eval)
     NET=ranet/weights/ranet_rgbd.safetensors
     for s in 2000000 2000300; do

@@ -1,4 +1,4 @@
-r"""Issue 25, round 13: how well a perfect twin could rank the executed grasps (a privileged diagnostic).
+r"""Issue 25, rounds 13-14: how well a perfect twin could rank the executed grasps (a privileged diagnostic).
 
 For every round of round 12's rows with a miss (``docs/calib/rows/``), the round is re-run (the same seeds, planner
 and rule: the same attempts) and, before each executed grasp, the grasp is tried with the floating gripper on the
@@ -7,10 +7,14 @@ and rule: the same attempts) and, before each executed grasp, the grasp is tried
 of the depth image could give. Nothing of this runs in a planner.
 
     python docs/twin/ceiling.py run seen|heldout OUT.jsonl        # resumable
-    python docs/twin/ceiling.py summary OUT.json NAME=CEILING.jsonl ...
+    python docs/twin/ceiling.py summary OUT.json NAME=CEILING.jsonl ... [--calibrator CAL.json]
+
+Round 14 keeps each check's slip (how far the object slid in the pads) too, and ``--calibrator`` gives a calibrator
+fitted on the twin's checks the true state's in their place.
 """
 
 import argparse
+import glob
 import json
 import os
 import sys
@@ -25,8 +29,6 @@ ROWS = {"seen": ("docs/calib/rows/seen_pile_3000000", "docs/twin/rows/seen.jsonl
 
 
 def _rows(name):
-    import glob
-
     stem, _ = ROWS[name]
     return [json.loads(line) for p in sorted(glob.glob(os.path.join(ROOT, stem + ".part*.jsonl"))) for line in open(p)]
 
@@ -38,9 +40,9 @@ def run(a) -> None:
     from collect import SEEN_HOUSEHOLD, run_traced
 
     from pipelines.picking.config import RoundConfig
-    from pipelines.picking.planners.twin import TwinConfig
+    from pipelines.picking.planners.twin import NOT_CHECKED, TwinConfig, check_trials
     from pipelines.picking.round import Round
-    from pipelines.picking.trials import GraspTrials, TrialTiming, jitter, render_observation
+    from pipelines.picking.trials import GraspTrials, TrialTiming, render_observation
     from robot.floating import load_floating_gripper_spec
     from scenes.scene import build_scene
 
@@ -66,15 +68,13 @@ def run(a) -> None:
                 seg = render_observation(copy).segmentation
                 u, v = int(round(g.image["u"])), int(round(g.image["v"]))
                 body = int(seg[v, u]) if 0 <= v < seg.shape[0] and 0 <= u < seg.shape[1] else -1
-                trials = GraspTrials(copy, TrialTiming(lift_s=cfg.lift_s, hold_s=cfg.hold_s))
-                rng, held = np.random.default_rng(len(rows)), []
-                for k in range(1 + cfg.copies):
-                    p, yaw = (np.asarray(g.position, float), float(g.yaw)) if k == 0 else \
-                        jitter(g, rng, cfg.jitter_m, cfg.jitter_rad)
-                    held.append(body > 0 and trials.trial(p, yaw, float(g.width_m), body).success)
+                check = NOT_CHECKED
+                if body > 0:
+                    trials = GraspTrials(copy, TrialTiming(lift_s=cfg.lift_s, hold_s=cfg.hold_s))
+                    check = check_trials(trials, body, g, np.random.default_rng(len(rows)), cfg)
                 res = execute(chosen, t)
-                rows.append({"seed": seed, "attempt": len(rows), "true_twin": sum(held) / len(held),
-                             "success": not res.reason, "diagnosis": res.diagnosis})
+                rows.append({"seed": seed, "attempt": len(rows), "true_twin": check.held,
+                             "true_slip_mm": check.slip_mm, "success": not res.reason, "diagnosis": res.diagnosis})
                 return res
 
             run_traced(rnd, traced)
@@ -109,6 +109,27 @@ def summary(a) -> None:
                                 "twin, then quality": rank_auc(t + tie, ok), "true state": rank_auc(true_t, ok),
                                 "true state, then quality": rank_auc(true_t + tie, ok)},
                         "twin_agrees_all_held": float(np.mean((t == 1) == (true_t == 1)))}
+        if a.calibrator and "true_slip_mm" in got[0]:  # round 14: the slip, and the calibrator on either check
+            from collect import _rows as calib_rows
+            from collect import _with_judge
+
+            from ranet.calibrator import Calibrator
+
+            d = json.load(open(a.calibrator))
+            cal = Calibrator.from_json(d, a.calibrator)
+            stem = os.path.join(ROOT, ROWS[name][0])
+            full = {(r["seed"], r["attempt"]): r for r in _with_judge(
+                calib_rows(sorted(glob.glob(stem + ".part*.jsonl")), [os.path.join(ROOT, ROWS[name][1])]),
+                d.get("judge_name") or "robust")}
+            twin_rows = [full[k] for k in keys]
+            true_rows = [{**full[k], "twin": c["true_twin"], "twin_slip_mm": c["true_slip_mm"]}
+                         for k, c in zip(keys, got, strict=True)]
+            result[name]["auc"].update({
+                "twin slip": rank_auc(-np.array([r["twin_slip_mm"] for r in twin_rows]), ok),
+                "true state slip": rank_auc(-np.array([c["true_slip_mm"] for c in got]), ok),
+                "calibrated, twin": rank_auc(cal.logits(twin_rows), ok),
+                "calibrated, true state": rank_auc(cal.logits(true_rows), ok)})
+            result[name]["calibrator"] = os.path.relpath(a.calibrator, ROOT)
     write_json_atomic(a.out, {"runs": result, "provenance": provenance()})
     print(json.dumps(result, indent=1))
 
@@ -122,5 +143,7 @@ if __name__ == "__main__":
     s = sub.add_parser("summary")
     s.add_argument("out")
     s.add_argument("files", nargs="+")
+    s.add_argument("--calibrator", default="", help="also the AUC of this calibrator (with the twin's features) on "
+                                                    "the twin's checks and on the true state's")
     a = p.parse_args()
     {"run": run, "summary": summary}[a.cmd](a)

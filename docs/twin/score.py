@@ -1,8 +1,9 @@
-r"""Issue 25, round 13: the twin check (:mod:`pipelines.picking.planners.twin`) of every stored executed attempt.
+r"""Issue 25, rounds 13-14: the twin check (:mod:`pipelines.picking.planners.twin`) of every stored executed attempt.
 
 Reads the rounds ``docs/calib/collect.py collect --store DIR`` wrote (one ``<seed>.npz`` per round: the depth
 image as the robot saw it, the camera, the executed grasp and its outcome) and writes one JSON line per attempt
-with the twin's score. Resumable (rounds already in ``OUT`` are skipped); ``--part K/N`` for N processes.
+with the twin's check: the share of its trials that held (``twin``) and how far the object slid in the pads
+(``twin_slip_mm``). Resumable (rounds already in ``OUT`` are skipped); ``--part K/N`` for N processes.
 
     python docs/twin/score.py DIR OUT.jsonl [--part 0/2] [--tile-px 2] [--edge-m 0.015] [--copies 6]
 """
@@ -24,7 +25,7 @@ def main() -> None:
     import numpy as np
 
     from pipelines.common.files import write_json_atomic
-    from pipelines.picking.planners.twin import TwinConfig, twin_rng, twin_score
+    from pipelines.picking.planners.twin import TwinConfig, twin_check, twin_rng
     from ranet.provenance import provenance
 
     p = argparse.ArgumentParser()
@@ -65,8 +66,9 @@ def main() -> None:
                 frame = SimpleNamespace(K=z["K"][i], T_world_cam=z["T_world_cam"][i])
                 g = SimpleNamespace(position=np.array([x, y, zz]), yaw=yaw, width_m=width,
                                     image={"u": u, "v": v, "angle": ang})
-                s = twin_score(frame, z["depth"][i], g, twin_rng(z["depth"][i]), cfg)
-                out.write(json.dumps({"seed": seed, "attempt": i, "twin": s, "quality": float(q),
+                c = twin_check(frame, z["depth"][i], g, twin_rng(z["depth"][i]), cfg)
+                out.write(json.dumps({"seed": seed, "attempt": i, "twin": c.held, "twin_slip_mm": c.slip_mm,
+                                      "quality": float(q),
                                       "success": bool(z["success"][i]),
                                       "cpu_s": time.process_time() - t0}) + "\n")
             out.flush()

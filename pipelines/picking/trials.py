@@ -55,6 +55,9 @@ class TrialResult:
     success: bool
     reason: Failure | str  # '' on success, else a Failure
     rise_m: float
+    slip_m: float | None = None  # [m] how far the target moved in the TCP's frame from the end of the close to the
+    # end of the hold (a margin: a grasp that holds while its object slides in the pads barely holds); None when the
+    # trial ended before the close did
 
 
 ARM_LIFT_S = 0.75  # [s] the arm's straight 15 cm lift at the loop's speed (GraspExecutor, speed_fraction 0.6)
@@ -162,6 +165,7 @@ class GraspTrials:
         self._run(g.openings(opening_m - GRIPPER_SPEED_M_S * np.arange(1, n + 1) * m.opt.timestep), [g.grip])
         if fast and g.opening() < EMPTY_OPENING_M:
             return TrialResult(False, Failure.MISSED, 0.0)  # closed on nothing
+        in_pads = self._in_tcp_frame(target_body)
         n = self._steps(tm.lift_s)
         lift = g.joint_targets_along(pos, np.array([0.0, 0.0, tm.lift_m]), _smooth(np.arange(1, n + 1) / n), yaw)
         half = n // 2 + 1 if fast else n
@@ -175,13 +179,19 @@ class GraspTrials:
         if not np.all(np.isfinite(d.qpos)):
             return TrialResult(False, Failure.UNSTABLE, 0.0)
         rise = float(d.xpos[target_body][2]) - z0
+        slip = float(np.linalg.norm(self._in_tcp_frame(target_body) - in_pads))
         held = g.touching()
         # Unlike the loop, which counts whatever object it lifted, a trial labels its candidate for the target
         # under it: another object between the pads is no label for that image position.
         if held and target_body not in held:
-            return TrialResult(False, Failure.WRONG_OBJECT, rise)
+            return TrialResult(False, Failure.WRONG_OBJECT, rise, slip)
         verdict = lift_verdict(target_body in held, rise, tm.success_rise_m)
-        return TrialResult(not verdict, verdict, rise)
+        return TrialResult(not verdict, verdict, rise, slip)
+
+    def _in_tcp_frame(self, body: int) -> np.ndarray:
+        """The body's origin in the gripper's TCP frame [m]."""
+        d, tcp = self.d, self.gripper.tcp
+        return d.site_xmat[tcp].reshape(3, 3).T @ (d.xpos[body] - d.site_xpos[tcp])
 
     def robust_trial(self, c: Candidate, rng: np.random.Generator, jitter_m: float = 0.0015,
                      jitter_rad: float = math.radians(3.0)) -> bool:

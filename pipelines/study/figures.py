@@ -504,21 +504,35 @@ CALIB_SCORES = (("quality", "the choosing critic's P (what the loop records with
 """Round 12: the AUC of each score of an executed grasp, success vs failure (``docs/calib/run.sh score``)."""
 
 
-def _score_table(root: str, rel: str, scores) -> str:
-    """Every score of ``scores`` ((key, label)) on the rows of ``rel`` (``docs/calib/collect.py score``'s json): the
-    AUC over all executed attempts and over the grid's and the network's candidates apart, per set of rows."""
-    d = _load(root, rel)
-    runs = d["runs"]
-    head = " | ".join(f"{name} ({r['rounds']} rounds, {r['attempts']} attempts, {r['failures']} misses): all / grid / "
-                      "network" for name, r in runs.items())
+def _f3(x) -> str:
+    return "–" if x is None else f"{x:.3f}"
+
+
+def _parts(auc: dict) -> str:
+    """An AUC cell: over all executed attempts, the grid's and the network's candidates."""
+    return " / ".join(_f3(auc[part]) for part in ("all", "grid", "network"))
+
+
+def _with_ci(auc: dict) -> str:
+    """An AUC cell: over all executed attempts, with its 95 % interval over rounds."""
+    lo, hi = auc["all_ci"]
+    return f"{_f3(auc['all'])} [{lo:.2f}, {hi:.2f}]"
+
+
+def _score_table(root: str, rel: str, scores, cell=_parts, what: str = "all / grid / network") -> str:
+    """Every score of ``scores`` ((key, label), or (key, label, file) for a score of another file of the same rows)
+    on the rows of ``rel`` (``docs/calib/collect.py score``'s json), per set of rows: by default the AUC over all
+    executed attempts and over the grid's and the network's candidates apart (``cell`` formats another)."""
+    files = {rel: _load(root, rel)}
+    runs = files[rel]["runs"]
+    head = " | ".join(f"{name} ({r['rounds']} rounds, {r['attempts']} attempts, {r['failures']} misses): {what}"
+                      for name, r in runs.items())
     rows = [f"| score | {head} |", "|---|" + "---|" * len(runs)]
-
-    def f(x):
-        return "–" if x is None else f"{x:.3f}"
-
-    for key, label in scores:
-        cells = [" / ".join(f(r["auc"][key][part]) for part in ("all", "grid", "network")) for r in runs.values()]
-        rows.append(f"| {label} | " + " | ".join(cells) + " |")
+    for key, label, *other in scores:
+        src = other[0] if other else rel
+        if src not in files:
+            files[src] = _load(root, src)
+        rows.append(f"| {label} | " + " | ".join(cell(files[src]["runs"][name]["auc"][key]) for name in runs) + " |")
     return "\n".join(rows) + "\n"
 
 
@@ -559,18 +573,57 @@ TWIN_CEILING_SCORES = (("quality", "the choosing critic's P"), ("twin", "the twi
 """Round 13: the twin check against the same check on the simulator's true state (``docs/twin/ceiling.py``)."""
 
 
-def twin_ceiling(root: str) -> str:
-    """The AUC of each score of :data:`TWIN_CEILING_SCORES` over the executed attempts of the rounds with a miss."""
+def _ceiling_table(root: str, scores) -> tuple[dict, list[str]]:
+    """The rows of a table of ``scores`` ((key, label)) over the ceiling's runs (:data:`TWIN_CEILING`)."""
     runs = _load(root, TWIN_CEILING)["runs"]
     names = {"seen": "seen", "heldout": "held-out"}
     head = " | ".join(f"{names.get(n, n)} ({r['rounds']} rounds with a miss, {r['attempts']} attempts, "
                       f"{r['failures']} misses)" for n, r in runs.items())
     rows = [f"| score | {head} |", "|---|" + "---|" * len(runs)]
-    for key, label in TWIN_CEILING_SCORES:
+    for key, label in scores:
         rows.append(f"| {label} | " + " | ".join(f"{r['auc'][key]:.3f}" for r in runs.values()) + " |")
+    return runs, rows
+
+
+def twin_ceiling(root: str) -> str:
+    """The AUC of each score of :data:`TWIN_CEILING_SCORES` over the executed attempts of the rounds with a miss."""
+    runs, rows = _ceiling_table(root, TWIN_CEILING_SCORES)
     rows.append("| the twin and the true state agree on whether all 7 trials hold | "
                 + " | ".join(f"{100 * r['twin_agrees_all_held']:.0f} %" for r in runs.values()) + " |")
     return "\n".join(rows) + "\n"
+
+
+TWIN_SLIP_SCORE = "docs/twin/score_slip.json"
+TWIN_SLIP_SCORES = (("quality", "the choosing critic's P"), TWIN_SCORES[3],
+                    ("twin slip", "the twin's slip alone (less is better)"),
+                    ("calibrated", "1. the selection, the slip among the features (round 12's calibrator again)"),
+                    ("calibrated", "2. its features and both twin features (declared before any held-out score)",
+                     "docs/twin/score_slip_judges.json"),
+                    ("calibrated", "3. the critic's P, the twin and the slip, no judge (declared after held-out's "
+                                   "score of 2; before B)", "docs/twin/score_slip_physical.json"),
+                    ("calibrated", "4. the selection without the judges (declared before B)",
+                     "docs/twin/score_slip_nojudge.json"))
+"""Round 14: the AUC of each score of an executed grasp with the twin's slip (``docs/twin/run.sh auc-slip``)."""
+
+
+def twin_slip(root: str) -> str:
+    """Every score of :data:`TWIN_SLIP_SCORES` on the rows of :data:`TWIN_SLIP_SCORE` (:func:`_score_table`)."""
+    return _score_table(root, TWIN_SLIP_SCORE, TWIN_SLIP_SCORES, _with_ci, "AUC [95 % CI]")
+
+
+TWIN_SLIP_CEILING_SCORES = (("twin slip", "the twin's slip (the depth image only)"),
+                            ("true state slip", "the slip on the true state (privileged)"),
+                            ("calibrated, twin", "the no-judge calibrator (critic's P, twin, slip) on the twin's "
+                                                 "checks"),
+                            ("calibrated, true state", "the same calibrator on the true state's checks"))
+"""Round 14: the slip, and the no-judge calibrator, on the twin and on the true state (``docs/twin/run.sh
+ceiling``)."""
+
+
+def twin_slip_ceiling(root: str) -> str:
+    """The AUC of each score of :data:`TWIN_SLIP_CEILING_SCORES` over the executed attempts of the rounds with a
+    miss (:func:`twin_ceiling`'s rows)."""
+    return "\n".join(_ceiling_table(root, TWIN_SLIP_CEILING_SCORES)[1]) + "\n"
 
 
 BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
@@ -580,7 +633,8 @@ BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite"
                                            "pooled": pooled, "dense": dense,
                                            "default-planner": default_planner, "robust-critic": robust_critic,
                                            "calibrator": calibrator, "calibrator-loop": calibrator_loop,
-                                           "twin": twin, "twin-ceiling": twin_ceiling}
+                                           "twin": twin, "twin-ceiling": twin_ceiling,
+                                           "twin-slip": twin_slip, "twin-slip-ceiling": twin_slip_ceiling}
 
 
 def render(text: str, root: str = ROOT) -> str:

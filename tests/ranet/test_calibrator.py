@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from ranet.calibrator import Calibrator, fit_calibrator, plan_records
+from ranet.calibrator import TWIN_SLIP_CAP_MM, Calibrator, fit_calibrator, plan_records
 from ranet.errors import RanetError
 from ranet.ranking import rank_auc
 
@@ -48,8 +48,22 @@ def test_a_calibrator_of_the_twin_check_keeps_the_twins_settings():
     assert cal.needs_twin and dict(zip(cal.features, cal.weights, strict=True))["twin"] > 0
     again = Calibrator.from_json(json.loads(json.dumps(cal.to_json())))
     assert again.twin == {"copies": 2} and again.twin_checked == 3
-    recs = plan_records([0.99, 0.98, 0.9], None, [False] * 3, [0.5] * 3, [0.05] * 3, twin=[0.5, 1.0])
+    recs = plan_records([0.99, 0.98, 0.9], None, [False] * 3, [0.5] * 3, [0.05] * 3, twin=[(0.5, 4.0), (1.0, 0.5)])
     assert [r["twin"] for r in recs] == [0.5, 1.0, 0.0]  # the third was not tried
+    assert [r["twin_slip_mm"] for r in recs] == [4.0, 0.5, TWIN_SLIP_CAP_MM]  # and slips as a fallen object
+
+
+def test_a_calibrator_learns_that_a_grasp_whose_object_slides_in_the_twins_pads_holds_less():
+    rng = np.random.default_rng(3)
+    rows = []
+    for r in _attempts(600, 4):  # every twin trial held; the failed grasps' objects slid farther
+        rows.append({**r, "twin": 1.0, "twin_slip_mm": float(rng.gamma(2.0, 2.5 if not r["success"] else 0.6))})
+    cal = fit_calibrator(rows, ["quality", "twin_slip"], twin={"copies": 6})
+    assert cal.needs_twin and cal.to_json()["twin"] == {"copies": 6}
+    assert dict(zip(cal.features, cal.weights, strict=True))["twin_slip"] < 0
+    ok = np.array([r["success"] for r in rows])
+    assert rank_auc(cal.logits(rows), ok) > rank_auc(np.array([r["quality"] for r in rows]), ok) + 0.1
+    assert not Calibrator.from_json({**cal.to_json(), "features": ["quality", "judge"], "judge": "j"}).needs_twin
 
 
 @pytest.mark.parametrize("text, match", [

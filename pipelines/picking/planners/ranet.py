@@ -97,16 +97,16 @@ class RanetPlanner:
             geometry = grasp_geometry(frame, depth, keys)
         twin = None
         if self.calibrator.needs_twin:  # the plan's best few tried on the twin of this depth image
-            from pipelines.picking.planners.twin import twin_rng, twin_score
+            from pipelines.picking.planners.twin import twin_check, twin_rng
 
-            twin = [twin_score(frame, depth, g, twin_rng(depth, i), self.twin)
+            twin = [twin_check(frame, depth, g, twin_rng(depth, i), self.twin)
                     for i, g in enumerate(grasps[:self.calibrator.twin_checked])]
         nq = [g.image.get("network_quality", g.quality) for g in grasps]
         p = self.calibrator.probabilities(plan_records([g.quality for g in grasps], judge, [q == 0.0 for q in nq],
                                                        nq, [g.width_m for g in grasps], outcomes, geometry, twin))
         tried = twin or []
-        return [replace(g, quality=float(pi), image={**g.image, "critic_quality": g.quality,
-                                                     **({"twin": tried[i]} if i < len(tried) else {})})
+        return [replace(g, quality=float(pi), image={**g.image, "critic_quality": g.quality, **(
+                    {"twin": tried[i].held, "twin_slip_mm": tried[i].slip_mm} if i < len(tried) else {})})
                 for i, (g, pi) in enumerate(zip(grasps, p, strict=True))]
 
     def _plan(self, frame: RgbdFrame, view, rng: np.random.Generator) -> PlanResult:

@@ -6,7 +6,8 @@ jumps by more than ``edge_m``) are one rigid object, of a typical density (``den
 friction. The object under the grasp is free; the others are static, so the fingers can hit them. The same
 floating gripper and the same trial as the dataset's labels (:class:`pipelines.picking.trials.GraspTrials`) then
 try the grasp as planned and moved copies of it (±``jitter_m`` across the table, ±``jitter_rad`` in yaw): the
-score is the fraction that hold. Nothing here reads the simulated world the grasp will be executed in.
+score is the fraction that hold, and how far the object slid in the pads while they held it
+(:class:`TwinCheck`). Nothing here reads the simulated world the grasp will be executed in.
 """
 
 from __future__ import annotations
@@ -14,12 +15,14 @@ from __future__ import annotations
 import math
 import zlib
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import cv2
 import mujoco
 import numpy as np
 
 from pipelines.picking.planners.ranet import ON_OBJECT_M
+from ranet.calibrator import TWIN_SLIP_CAP_MM as SLIP_CAP_MM
 from scenes.camera import RgbdFrame, deproject_image
 from scenes.objects import CONTACT_SOLIMP, CONTACT_SOLREF, FREE_JOINT_DAMPING, MASS_RANGE
 from scenes.scene import TABLE_TOP_Z, Scene, add_environment
@@ -212,20 +215,48 @@ def twin_rng(depth: np.ndarray, index: int = 0) -> np.random.Generator:
     return np.random.default_rng([zlib.crc32(np.ascontiguousarray(depth, dtype=np.float32).tobytes()), index])
 
 
-def twin_score(frame: RgbdFrame, depth: np.ndarray, grasp, rng: np.random.Generator,
-               cfg: TwinConfig = TwinConfig()) -> float:
-    """The fraction of the grasp's trials on the twin that hold: as planned, then ``cfg.copies`` moved copies
-    (their offsets drawn from ``rng``)."""
-    from pipelines.picking.trials import GraspTrials, TrialTiming, jitter
+class TwinCheck(NamedTuple):
+    """A grasp's trials on the twin: the fraction that held, and how far the object slid in the pads on average
+    (from the end of the close to the end of the hold, over the trials that closed; each at most
+    :data:`SLIP_CAP_MM`). Among grasps that all hold, the one whose object slides more holds by less."""
+
+    held: float
+    slip_mm: float
+
+
+NOT_CHECKED = TwinCheck(0.0, SLIP_CAP_MM)  # no object under the grasp
+
+
+def twin_check(frame: RgbdFrame, depth: np.ndarray, grasp, rng: np.random.Generator,
+               cfg: TwinConfig = TwinConfig()) -> TwinCheck:
+    """The grasp's trials on the twin of ``depth``: as planned, then ``cfg.copies`` moved copies (their offsets
+    drawn from ``rng``)."""
+    from pipelines.picking.trials import GraspTrials, TrialTiming
 
     built = build_twin(frame, depth, float(grasp.image["u"]), float(grasp.image["v"]), cfg)
     if built is None:
-        return 0.0
+        return NOT_CHECKED
     scene, target = built
-    trials = GraspTrials(scene, TrialTiming(lift_s=cfg.lift_s, hold_s=cfg.hold_s))
-    held = 0
+    return check_trials(GraspTrials(scene, TrialTiming(lift_s=cfg.lift_s, hold_s=cfg.hold_s)), target, grasp, rng, cfg)
+
+
+def check_trials(trials, target: int, grasp, rng: np.random.Generator, cfg: TwinConfig = TwinConfig()) -> TwinCheck:
+    """The twin check's trials of ``grasp`` on the body ``target`` of any settled scene (``trials``: its
+    :class:`~pipelines.picking.trials.GraspTrials`, timed as ``cfg``'s)."""
+    from pipelines.picking.trials import jitter
+
+    held, slips = 0, []
     for k in range(1 + cfg.copies):
         p, yaw = (np.asarray(grasp.position, dtype=float), float(grasp.yaw)) if k == 0 else \
             jitter(grasp, rng, cfg.jitter_m, cfg.jitter_rad)
-        held += trials.trial(p, yaw, float(grasp.width_m), target).success
-    return held / (1 + cfg.copies)
+        res = trials.trial(p, yaw, float(grasp.width_m), target)
+        held += res.success
+        if res.slip_m is not None:
+            slips.append(min(1000.0 * res.slip_m, SLIP_CAP_MM))
+    return TwinCheck(held / (1 + cfg.copies), float(np.mean(slips)) if slips else SLIP_CAP_MM)
+
+
+def twin_score(frame: RgbdFrame, depth: np.ndarray, grasp, rng: np.random.Generator,
+               cfg: TwinConfig = TwinConfig()) -> float:
+    """The fraction of the grasp's trials on the twin that hold (:func:`twin_check`'s ``held``)."""
+    return twin_check(frame, depth, grasp, rng, cfg).held

@@ -7,7 +7,16 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from pipelines.picking.planners.twin import TWIN_TARGET, TwinConfig, build_twin, twin_config, twin_rng, twin_score
+from pipelines.picking.planners.twin import (
+    NOT_CHECKED,
+    TWIN_TARGET,
+    TwinConfig,
+    build_twin,
+    twin_check,
+    twin_config,
+    twin_rng,
+    twin_score,
+)
 from scenes.camera import Camera, project
 from scenes.objects import GeomPart, ObjectSpec
 from scenes.scene import CAMERA_NAME, IMAGE_SIZE, build_scene
@@ -70,6 +79,10 @@ def test_a_grasp_across_the_bar_holds_on_its_twin_and_one_off_the_objects_or_too
     assert twin_score(frame, frame.depth, narrow, np.random.default_rng(0), cfg) == 0.0
     table = SimpleNamespace(**{**vars(g), "image": {"u": 2.0, "v": 2.0}})  # the image's corner: the table
     assert twin_score(frame, frame.depth, table, np.random.default_rng(0), cfg) == 0.0
+    # the slip: the bar held across its middle barely moves in the pads; nothing under the grasp is the worst slip
+    held, slip_mm = twin_check(frame, frame.depth, g, np.random.default_rng(0), cfg)
+    assert held == 1.0 and 0.0 < slip_mm < 2.0
+    assert twin_check(frame, frame.depth, table, np.random.default_rng(0), cfg) == NOT_CHECKED == (0.0, 30.0)
     # same depth image, same moved copies
     a, b = twin_rng(frame.depth, 1).random(3), twin_rng(frame.depth.copy(), 1).random(3)
     assert np.array_equal(a, b) and not np.array_equal(a, twin_rng(frame.depth, 0).random(3))
