@@ -216,15 +216,16 @@ def twin_rng(depth: np.ndarray, index: int = 0) -> np.random.Generator:
 
 
 class TwinCheck(NamedTuple):
-    """A grasp's trials on the twin: the fraction that held, and how far the object slid in the pads on average
-    (from the end of the close to the end of the hold, over the trials that closed; each at most
-    :data:`SLIP_CAP_MM`). Among grasps that all hold, the one whose object slides more holds by less."""
+    """A grasp's trials on the twin: the fraction that held, and how far the object moved in the TCP's frame on
+    average, from the end of the close to the end of the hold (over the trials that got to the close; each at most
+    :data:`SLIP_CAP_MM`, which one whose pads closed on nothing reaches as the gripper rises). Among grasps that all
+    hold, the one whose object slides more in the pads holds by less."""
 
     held: float
     slip_mm: float
 
 
-NOT_CHECKED = TwinCheck(0.0, SLIP_CAP_MM)  # no object under the grasp
+NOT_CHECKED = TwinCheck(0.0, SLIP_CAP_MM)  # no object under the grasp: nothing held, the most slip
 
 
 def twin_check(frame: RgbdFrame, depth: np.ndarray, grasp, rng: np.random.Generator,
