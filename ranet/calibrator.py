@@ -63,7 +63,7 @@ FEATURES = {
     # and how far its object slid in the pads over those trials, log(1 + mm) (the cap for an untried candidate)
     "twin_slip": lambda r: math.log1p(float(r["twin_slip_mm"])),
 }
-TWIN_FEATURES = ("twin", "twin_slip")  # the features that need the twin check
+TWIN_FEATURES = {"twin": "twin", "twin_slip": "twin_slip_mm"}  # the features that need the twin check -> their key
 TWIN_SLIP_CAP_MM = 30.0
 """[mm] a twin trial's slip counts at most this (an object that fell out slid its whole way); a check whose trials all
 ended before the close (each collided), and a candidate not tried, slip this much."""

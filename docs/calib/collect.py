@@ -149,7 +149,7 @@ def _rows(paths, twin_paths=()):
     lines have it, ``twin_slip_mm``)."""
     rows = [json.loads(line) for p in paths for line in open(p) if line.strip()]
     if twin_paths:
-        twin = {(t["seed"], t["attempt"]): {k: t[k] for k in TWIN_KEYS if k in t}
+        twin = {(t["seed"], t["attempt"]): {k: t[k] for k in TWIN_FEATURES.values() if k in t}
                 for p in twin_paths for t in map(json.loads, open(p))}
         missing = [(r["seed"], r["attempt"]) for r in rows if (r["seed"], r["attempt"]) not in twin]
         if missing:
@@ -161,15 +161,9 @@ def _rows(paths, twin_paths=()):
     return rows
 
 
-TWIN_KEYS = ("twin", "twin_slip_mm")  # what docs/twin/score.py's lines add to an attempt's row
-
-
 def _features(rows):
     """The calibrator's features these rows have: the twin's only where their twin checks are joined."""
-    return [f for f in FEATURES if f not in TWIN_FEATURES or (rows and all(k in rows[0] for k in _TWIN_NEEDS[f]))]
-
-
-_TWIN_NEEDS = {"twin": ("twin",), "twin_slip": ("twin_slip_mm",)}
+    return [f for f in FEATURES if f not in TWIN_FEATURES or (rows and TWIN_FEATURES[f] in rows[0])]
 
 
 def _paths(spec):
