@@ -208,7 +208,9 @@ def fit_calibrator(rows: Sequence[Mapping], features: Sequence[str], l2: float =
                       None if twin is None else dict(twin), twin_checked)
 
 
-def _twin_record(check) -> dict:
+def twin_record(check) -> dict:
+    """A twin check (``(held, slip_mm)``, as :class:`pipelines.picking.planners.twin.TwinCheck`) as the record keys
+    the twin features read: what the planner logs, ``docs/twin/score.py`` writes and :func:`plan_records` gives."""
     held, slip_mm = check
     return {"twin": float(held), "twin_slip_mm": float(slip_mm)}
 
@@ -237,5 +239,5 @@ def plan_records(qualities: Sequence[float], judge: Sequence[float] | None, grid
                     "runner_up": float(runner), "network_quality": float(network_quality[i]),
                     "width_m": float(width_m[i]), "failures_before": fails, "previous_failed": last_failed,
                     **({} if geometry is None else {k: float(geometry[i][k]) for k in GEOMETRY_KEYS}),
-                    **({} if twin is None else _twin_record(twin[i] if i < len(twin) else untried))})
+                    **({} if twin is None else twin_record(twin[i] if i < len(twin) else untried))})
     return out

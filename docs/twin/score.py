@@ -26,6 +26,7 @@ def main() -> None:
 
     from pipelines.common.files import write_json_atomic
     from pipelines.picking.planners.twin import TwinConfig, twin_check, twin_rng
+    from ranet.calibrator import twin_record
     from ranet.provenance import provenance
 
     p = argparse.ArgumentParser()
@@ -67,8 +68,7 @@ def main() -> None:
                 g = SimpleNamespace(position=np.array([x, y, zz]), yaw=yaw, width_m=width,
                                     image={"u": u, "v": v, "angle": ang})
                 c = twin_check(frame, z["depth"][i], g, twin_rng(z["depth"][i]), cfg)
-                out.write(json.dumps({"seed": seed, "attempt": i, "twin": c.held, "twin_slip_mm": c.slip_mm,
-                                      "quality": float(q),
+                out.write(json.dumps({"seed": seed, "attempt": i, **twin_record(c), "quality": float(q),
                                       "success": bool(z["success"][i]),
                                       "cpu_s": time.process_time() - t0}) + "\n")
             out.flush()

@@ -84,7 +84,7 @@ class RanetPlanner:
         ``depth``: ``frame``'s, filled; ``outcomes``: whether the round's earlier attempts held."""
         if not grasps:
             return grasps
-        from ranet.calibrator import logit, plan_records
+        from ranet.calibrator import logit, plan_records, twin_record
 
         keys = image_grasps(grasps)
         judge = None
@@ -105,8 +105,8 @@ class RanetPlanner:
         p = self.calibrator.probabilities(plan_records([g.quality for g in grasps], judge, [q == 0.0 for q in nq],
                                                        nq, [g.width_m for g in grasps], outcomes, geometry, twin))
         tried = twin or []
-        return [replace(g, quality=float(pi), image={**g.image, "critic_quality": g.quality, **(
-                    {"twin": tried[i].held, "twin_slip_mm": tried[i].slip_mm} if i < len(tried) else {})})
+        return [replace(g, quality=float(pi), image={**g.image, "critic_quality": g.quality,
+                                                     **(twin_record(tried[i]) if i < len(tried) else {})})
                 for i, (g, pi) in enumerate(zip(grasps, p, strict=True))]
 
     def _plan(self, frame: RgbdFrame, view, rng: np.random.Generator) -> PlanResult:
