@@ -295,6 +295,15 @@ class ArmController:
         if (self._grip_target - ctrl) * (width - ctrl) > 0:  # the fingers are already past the command
             self.data.ctrl[self._grip] = width  # ramp from where they are (e.g. release a grasp at once)
 
+    def teleport_gripper(self, width_m: float) -> None:
+        """Put the fingers at opening ``width_m`` [m] at rest and command that opening (no physics step)."""
+        w = float(np.clip(width_m, 0.0, GRIPPER_MAX_WIDTH_M))
+        self.data.qpos[self._finger_qadr] = w / 2
+        self.data.qvel[self._finger_vadr] = 0.0
+        self.data.ctrl[self._grip] = w
+        self._grip_target = w
+        mujoco.mj_forward(self.model, self.data)
+
     def gripper_width(self) -> float:
         """Current opening between the pads [m]."""
         return float(np.sum(self.data.qpos[self._finger_qadr]))

@@ -11,6 +11,15 @@ of the depth image could give. Nothing of this runs in a planner.
 
 Round 14 keeps each check's slip (how far the object slid in the pads) too, and ``--calibrator`` gives a calibrator
 fitted on the twin's checks the true state's in their place.
+
+Round 15: ``run --hand arm`` makes the same checks with the arm itself (the twin's ``ArmTrials``: the loop's IK,
+straight descent, close, lift and hold, from the pre-grasp pose) on the true state, and records whether the grasp as
+planned held (``true_nominal``: does the trial reproduce the loop's outcome?). ``hands`` compares, on the same
+attempts, the check of each hand on the true state and on the depth image's twin (``docs/twin/score.py --hand arm
+--seeds-of CEILING.jsonl`` scores the twin's):
+
+    python docs/twin/ceiling.py run seen|heldout OUT.jsonl --hand arm
+    python docs/twin/ceiling.py hands OUT.json NAME=FLOATING_TRUE.jsonl,ARM_TRUE.jsonl,ARM_TWIN.jsonl ...
 """
 
 import argparse
@@ -40,14 +49,15 @@ def run(a) -> None:
     from collect import SEEN_HOUSEHOLD, run_traced
 
     from pipelines.picking.config import RoundConfig
-    from pipelines.picking.planners.twin import NOT_CHECKED, TwinConfig, check_trials
+    from pipelines.picking.planners.twin import NOT_CHECKED, ArmTrials, TwinConfig, check_trials
     from pipelines.picking.round import Round
     from pipelines.picking.trials import GraspTrials, TrialTiming, render_observation
     from robot.floating import load_floating_gripper_spec
     from scenes.scene import build_scene
 
     torch.set_num_threads(1)
-    cfg = TwinConfig()
+    cfg = TwinConfig(hand=a.hand)
+    arm = a.hand == "arm"
     families = "held-out" if a.set == "heldout" else SEEN_HOUSEHOLD
     seeds = sorted({r["seed"] for r in _rows(a.set) if not r["success"]})
     done = {json.loads(line)["seed"] for line in open(a.out)} if os.path.exists(a.out) else set()
@@ -60,7 +70,7 @@ def run(a) -> None:
             def traced(chosen, t=None, execute=execute, rows=rows, rnd=rnd, seed=seed):
                 g, s = chosen.grasp, rnd.scene
                 copy = build_scene("clutter", 0, objects=[o.spec for o in s.objects],
-                                   base_spec=load_floating_gripper_spec, settle_s=0.0)
+                                   base_spec=None if arm else load_floating_gripper_spec, settle_s=0.0)
                 for real, o in zip(s.objects, copy.objects, strict=True):  # the true state, at rest
                     copy.data.qpos[o.qpos_adr:o.qpos_adr + 7] = s.data.qpos[real.qpos_adr:real.qpos_adr + 7]
                 copy.data.qvel[:] = 0.0
@@ -68,13 +78,17 @@ def run(a) -> None:
                 seg = render_observation(copy).segmentation
                 u, v = int(round(g.image["u"])), int(round(g.image["v"]))
                 body = int(seg[v, u]) if 0 <= v < seg.shape[0] and 0 <= u < seg.shape[1] else -1
-                check = NOT_CHECKED
+                check, nominal = NOT_CHECKED, False
                 if body > 0:
-                    trials = GraspTrials(copy, TrialTiming(lift_s=cfg.lift_s, hold_s=cfg.hold_s))
+                    trials = ArmTrials(copy) if arm else GraspTrials(copy, TrialTiming(lift_s=cfg.lift_s,
+                                                                                      hold_s=cfg.hold_s))
+                    if arm:
+                        nominal = trials.trial(g.position, g.yaw, g.width_m, body).success
                     check = check_trials(trials, body, g, np.random.default_rng(len(rows)), cfg)
                 res = execute(chosen, t)
                 rows.append({"seed": seed, "attempt": len(rows), "true_twin": check.held,
-                             "true_slip_mm": check.slip_mm, "success": not res.reason, "diagnosis": res.diagnosis})
+                             "true_slip_mm": check.slip_mm, **({"true_nominal": bool(nominal)} if arm else {}),
+                             "success": not res.reason, "diagnosis": res.diagnosis})
                 return res
 
             run_traced(rnd, traced)
@@ -134,16 +148,62 @@ def summary(a) -> None:
     print(json.dumps(result, indent=1))
 
 
+def hands(a) -> None:
+    """The check of each hand on the true state and on the twin, on the attempts all three files have (the
+    floating gripper's on the twin: ``docs/twin/rows``): AUC (held; slip, less is better) with its 95 % interval over
+    rounds, how many misses held in all 7 trials, and how often the arm's trial as planned ends as the loop did."""
+    import numpy as np
+    from collect import _round_bootstrap
+
+    from pipelines.common.files import write_json_atomic
+    from ranet.provenance import provenance
+    from ranet.ranking import rank_auc
+
+    def load(path):
+        return {(r["seed"], r["attempt"]): r for r in map(json.loads, open(path))}
+
+    result = {}
+    for spec in a.files:
+        name, paths = spec.split("=", 1)
+        true_f, true_a, twin_a = map(load, paths.split(","))
+        twin_f = load(os.path.join(ROOT, ROWS[name][1]))
+        keys = sorted(set(true_f) & set(true_a) & set(twin_a))
+        ok = np.array([twin_f[k]["success"] for k in keys])
+        if any(d[k]["success"] != twin_f[k]["success"] for d in (true_f, true_a, twin_a) for k in keys):
+            sys.exit(f"{name}: the files disagree on an attempt's outcome: not the same rounds")
+        checks = {"floating gripper, twin": [(twin_f[k]["twin"], twin_f[k]["twin_slip_mm"]) for k in keys],
+                  "arm, twin": [(twin_a[k]["twin"], twin_a[k]["twin_slip_mm"]) for k in keys],
+                  "floating gripper, true state": [(true_f[k]["true_twin"], true_f[k]["true_slip_mm"]) for k in keys],
+                  "arm, true state": [(true_a[k]["true_twin"], true_a[k]["true_slip_mm"]) for k in keys]}
+        rows = [{"seed": k[0]} for k in keys]
+        out = {"rounds": len({k[0] for k in keys}), "attempts": len(keys), "failures": int((~ok).sum()), "checks": {}}
+        for label, c in checks.items():
+            held, slip = np.array(c).T
+            out["checks"][label] = {
+                "held": rank_auc(held, ok), "held_ci": _round_bootstrap(rows, held, ok),
+                "slip": rank_auc(-slip, ok), "slip_ci": _round_bootstrap(rows, -slip, ok),
+                "misses_all_held": int(((held == 1) & ~ok).sum()), "successes_all_held": int(((held == 1) & ok).sum())}
+        out["arm_nominal_as_loop"] = float(np.mean([true_a[k]["true_nominal"] == true_a[k]["success"] for k in keys]))
+        out["files"] = [os.path.relpath(p, ROOT) for p in paths.split(",")]
+        result[name] = out
+    write_json_atomic(a.out, {"runs": result, "provenance": provenance()})
+    print(json.dumps(result, indent=1))
+
+
 if __name__ == "__main__":
     p = argparse.ArgumentParser()
     sub = p.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run")
     r.add_argument("set", choices=tuple(ROWS))
     r.add_argument("out")
+    r.add_argument("--hand", choices=("floating", "arm"), default="floating")
+    h = sub.add_parser("hands")
+    h.add_argument("out")
+    h.add_argument("files", nargs="+")
     s = sub.add_parser("summary")
     s.add_argument("out")
     s.add_argument("files", nargs="+")
     s.add_argument("--calibrator", default="", help="also the AUC of this calibrator (with the twin's features) on "
                                                     "the twin's checks and on the true state's")
     a = p.parse_args()
-    {"run": run, "summary": summary}[a.cmd](a)
+    {"run": run, "summary": summary, "hands": hands}[a.cmd](a)

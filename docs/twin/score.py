@@ -6,6 +6,7 @@ with the twin's check: the share of its trials that held (``twin``) and how far 
 (``twin_slip_mm``). Resumable (rounds already in ``OUT`` are skipped); ``--part K/N`` for N processes.
 
     python docs/twin/score.py DIR OUT.jsonl [--part 0/2] [--tile-px 2] [--edge-m 0.015] [--copies 6]
+                              [--hand floating|arm] [--seeds-of CEILING.jsonl]
 """
 
 import argparse
@@ -38,12 +39,15 @@ def main() -> None:
     p.add_argument("--density", type=float, default=TwinConfig.density)
     p.add_argument("--copies", type=int, default=TwinConfig.copies)
     p.add_argument("--columns", choices=("hull", "box"), default=TwinConfig.columns)
+    p.add_argument("--hand", choices=("floating", "arm"), default=TwinConfig.hand)
+    p.add_argument("--seeds-of", default="", help="only the rounds (seeds) this JSON-lines file has")
     p.add_argument("--limit", type=int, default=0)
     a = p.parse_args()
-    cfg = TwinConfig(tile_px=a.tile_px, edge_m=a.edge_m, density=a.density, copies=a.copies, columns=a.columns)
+    cfg = TwinConfig(tile_px=a.tile_px, edge_m=a.edge_m, density=a.density, copies=a.copies, columns=a.columns,
+                     hand=a.hand)
     settings = a.out + ".settings.json"  # what docs/calib/collect.py fit records in a calibrator
     if os.path.exists(settings):
-        if json.load(open(settings))["twin"] != asdict(cfg):
+        if {**asdict(TwinConfig()), **json.load(open(settings))["twin"]} != asdict(cfg):  # (older: no ``hand``)
             sys.exit(f"{a.out} was scored with other twin settings ({settings}); use another OUT")
     else:
         write_json_atomic(settings, {"twin": asdict(cfg), "provenance": provenance()})
@@ -52,6 +56,9 @@ def main() -> None:
         done = {json.loads(line)["seed"] for line in open(a.out) if line.strip()}
     k, n = map(int, a.part.split("/"))
     files = sorted(glob.glob(os.path.join(a.dir, "*.npz")))
+    if a.seeds_of:
+        keep = {json.loads(line)["seed"] for line in open(a.seeds_of) if line.strip()}
+        files = [f for f in files if int(os.path.basename(f).split(".")[0]) in keep]
     files = [f for i, f in enumerate(files) if i % n == k]
     if a.limit:
         files = files[:a.limit]

@@ -119,7 +119,8 @@ class GraspExecutor:
         return GraspExecutor(scene, arm, self.ik, self.speed_fraction)
 
     # -- planning ----------------------------------------------------------------------------------------
-    def _ik(self, g: GraspPose, q_obs: np.ndarray, t: dict | None):
+    def ik_motion(self, g: GraspPose, q_obs: np.ndarray, t: dict | None = None):
+        """The pre-grasp, grasp and lift joints of ``g`` (IK from ``q_obs``), or None if one has no solution."""
         t0 = time.perf_counter()
         pre, yaw = self.ik.solve_top_down(g.position + [0, 0, PRE_GRASP_HEIGHT_M], g.yaw, q_init=q_obs)
         quat = top_down_quat(yaw)
@@ -161,7 +162,7 @@ class GraspExecutor:
             if skip is not None and skip(g):
                 reject(REPEATED)
                 continue
-            qs = self._ik(g, q_obs, t)
+            qs = self.ik_motion(g, q_obs, t)
             if qs is None:
                 reject(Failure.UNREACHABLE.value)
                 continue
@@ -205,7 +206,7 @@ class GraspExecutor:
         t["sim"] += time.perf_counter() - t0
         return bool(res.ok)
 
-    def _move_straight(self, q_target, t: dict) -> bool:
+    def move_straight(self, q_target, t: dict) -> bool:
         """Move the tcp along the straight line to its pose at ``q_target`` (the vertical descent and lift that
         the observed collision check sweeps and the dataset's floating gripper makes); a joint-space move if a
         knot of the line has no IK solution."""
@@ -240,7 +241,7 @@ class GraspExecutor:
         try:
             self.gripper(self.arm.move_gripper, t, mo.grasp.width_m, GRIPPER_PREOPEN_S)
             ok = self._move(mo.q_pre, t)
-            ok = ok and self._move_straight(mo.q_grasp, t)
+            ok = ok and self.move_straight(mo.q_grasp, t)
             contacts.phase = CLOSE
             heights = {o.body_name: float(data.xpos[o.body_id][2]) for o in self.scene.objects}
             xy1 = data.xpos[target.body_id][:2].copy() if target is not None else None
@@ -249,7 +250,7 @@ class GraspExecutor:
                 self.gripper(self.arm.close_gripper, t)
                 held_closed = target is not None and target.body_id in self.arm.pad_contacts()
                 xy2 = data.xpos[target.body_id][:2].copy() if target is not None else None
-                ok = self._move_straight(mo.q_lift, t)
+                ok = self.move_straight(mo.q_lift, t)
             if ok:
                 self.gripper(self.arm.hold, t, HOLD_S)
         finally:

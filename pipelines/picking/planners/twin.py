@@ -28,7 +28,11 @@ from scenes.objects import CONTACT_SOLIMP, CONTACT_SOLREF, FREE_JOINT_DAMPING, M
 from scenes.scene import TABLE_TOP_Z, Scene, add_environment
 
 TWIN_TARGET = "twin_target"
-_COLUMN_BIT = 2  # contype of the columns: they touch the gripper only (the free one's slab stands on the table)
+_COLUMN_BIT = {"floating": 2, "arm": 4}
+"""contype of the columns: they touch the hand only (the free one's slab stands on the table). The hand's geoms
+(contype 2) get it in their conaffinity; with the floating gripper's bit 2 its two fingers also touch each other,
+which only matters once they closed on nothing (rounds 13-14's checks were made so); the arm needs a bit of its own,
+or its links would collide with each other."""
 
 
 @dataclass(frozen=True)
@@ -44,6 +48,10 @@ class TwinConfig:
     hold_s: float = 0.3
     jitter_m: float = 0.002
     jitter_rad: float = math.radians(3.0)
+    hand: str = "floating"  # "floating": the dataset's floating gripper; "arm": the arm itself (ArmTrials)
+
+
+HANDS = ("floating", "arm")
 
 
 def twin_config(settings, where: str = "calibrator") -> TwinConfig:
@@ -59,12 +67,13 @@ def twin_config(settings, where: str = "calibrator") -> TwinConfig:
     if unknown:
         raise PickingError(f"{where}: unknown twin setting(s) {', '.join(unknown)}; valid: {', '.join(names)}")
     cfg = TwinConfig(**settings)
-    numbers = [getattr(cfg, f) for f in names if f != "columns"]
+    numbers = [getattr(cfg, f) for f in names if f not in ("columns", "hand")]
     ints = isinstance(cfg.tile_px, int) and isinstance(cfg.copies, int)
-    if (cfg.columns not in ("hull", "box") or not ints or not all(isinstance(x, int | float) for x in numbers)
+    if (cfg.columns not in ("hull", "box") or cfg.hand not in HANDS or not ints
+            or not all(isinstance(x, int | float) for x in numbers)
             or isinstance(cfg.tile_px, bool) or cfg.tile_px < 1 or cfg.copies < 0 or not cfg.density > 0):
-        raise PickingError(f"{where}: bad twin settings {settings} (columns hull or box, tile_px >= 1 and copies >= 0 "
-                           "integers, density > 0, the others numbers)")
+        raise PickingError(f"{where}: bad twin settings {settings} (columns hull or box, hand floating or arm, "
+                           "tile_px >= 1 and copies >= 0 integers, density > 0, the others numbers)")
     return cfg
 
 
@@ -149,6 +158,7 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
     """The twin scene of ``depth`` (filled) with the object under image point (u, v) free, and that object's body id;
     ``None`` when no object is under it."""
     from robot.floating import load_floating_gripper_spec
+    from robot.model import load_arm_spec
 
     pts = deproject_image(depth, frame.K, frame.T_world_cam)
     heights = pts[..., 2]
@@ -164,10 +174,11 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
         target = int(np.bincount(vals).argmax())
     m_per_px = depth.astype(np.float64) / float(frame.K[0, 0])
 
-    spec = load_floating_gripper_spec()
-    for g in spec.geoms:  # the gripper's colliding geoms also touch the columns
+    spec = load_arm_spec() if cfg.hand == "arm" else load_floating_gripper_spec()
+    bit = _COLUMN_BIT[cfg.hand]
+    for g in spec.geoms:  # the gripper's (and the arm's) colliding geoms also touch the columns
         if g.contype or g.conaffinity:
-            g.conaffinity = g.conaffinity | _COLUMN_BIT
+            g.conaffinity = g.conaffinity | bit
     add_environment(spec)
     geom = {"condim": 4, "friction": [cfg.friction, 0.005, 0.0001], "solref": list(CONTACT_SOLREF),
             "solimp": list(CONTACT_SOLIMP)}
@@ -176,7 +187,7 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
     xy, half, h = _columns(pts, heights, others, m_per_px, cfg.tile_px)
     for k in range(len(h)):
         spec.worldbody.add_geom(name=f"twin_static{k}", type=box, size=[half[k], half[k], h[k] / 2],
-                                pos=[xy[k, 0], xy[k, 1], TABLE_TOP_Z + h[k] / 2], contype=_COLUMN_BIT,
+                                pos=[xy[k, 0], xy[k, 1], TABLE_TOP_Z + h[k] / 2], contype=bit,
                                 conaffinity=0, **geom)
     xy, half, h = _columns(pts, heights, labels == target, m_per_px, cfg.tile_px)
     if len(h) == 0:
@@ -190,7 +201,7 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
         for k in range(len(h)):
             body.add_geom(name=f"twin_column{k}", type=box, size=[half[k], half[k], h[k] / 2],
                           pos=[xy[k, 0] - centre[0], xy[k, 1] - centre[1], h[k] / 2],
-                          mass=mass * vol[k] / vol.sum(), contype=_COLUMN_BIT, conaffinity=0, **geom)
+                          mass=mass * vol[k] / vol.sum(), contype=bit, conaffinity=0, **geom)
     else:
         tiles = _hull_tiles(pts, heights, labels == target, m_per_px, cfg.tile_px)
         total = sum(w for _, w in tiles)
@@ -198,7 +209,7 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
             local = verts - (centre[0], centre[1], TABLE_TOP_Z)
             spec.add_mesh(name=f"twin_tile{k}", uservert=local.ravel().tolist())
             body.add_geom(name=f"twin_column{k}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"twin_tile{k}",
-                          mass=mass * w / total, contype=_COLUMN_BIT, conaffinity=0, **geom)
+                          mass=mass * w / total, contype=bit, conaffinity=0, **geom)
     lo, hi = (xy - half[:, None]).min(axis=0) - centre, (xy + half[:, None]).max(axis=0) - centre
     slab_half = 0.0005
     body.add_geom(name="twin_slab", type=box, size=[*(0.5 * (hi - lo)), slab_half],
@@ -238,7 +249,78 @@ def twin_check(frame: RgbdFrame, depth: np.ndarray, grasp, rng: np.random.Genera
     if built is None:
         return NOT_CHECKED
     scene, target = built
-    return check_trials(GraspTrials(scene, TrialTiming(lift_s=cfg.lift_s, hold_s=cfg.hold_s)), target, grasp, rng, cfg)
+    trials = ArmTrials(scene) if cfg.hand == "arm" else GraspTrials(scene, TrialTiming(lift_s=cfg.lift_s,
+                                                                                       hold_s=cfg.hold_s))
+    return check_trials(trials, target, grasp, rng, cfg)
+
+
+_IK = []  # one IK solver per process (it builds its own model of the arm)
+
+
+class ArmTrials:
+    """Grasp trials with the arm itself, as the closed loop moves it: the pre-grasp, grasp and lift joints by the
+    loop's IK from the observation pose, then from the pre-grasp pose (the gripper open to the grasp's width) the
+    loop's straight descent, close until the fingers stop, straight lift and hold, at the loop's speed
+    (:class:`~pipelines.picking.execute.GraspExecutor`'s motions). Same :meth:`trial` as
+    :class:`~pipelines.picking.trials.GraspTrials`, on a scene built on the arm's spec; the twin's timings
+    (``lift_s``, ``hold_s``) are the arm's own here."""
+
+    def __init__(self, scene: Scene, speed_fraction: float = 0.6, q_obs=None):
+        from pipelines.picking.execute import GraspExecutor
+        from pipelines.picking.round import OBSERVE_Q
+        from robot.controller import ArmController
+        from robot.ik import IKSolver
+
+        if not _IK:
+            _IK.append(IKSolver())
+        self.m, self.d = scene.model, scene.data
+        self.arm = ArmController(self.m, self.d)
+        self.executor = GraspExecutor(scene, self.arm, _IK[0], speed_fraction)
+        self.q_obs = np.asarray(OBSERVE_Q if q_obs is None else q_obs, dtype=float)
+        self.arm.set_q(self.q_obs)
+        self._spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        self._state0 = np.empty(mujoco.mj_stateSize(self.m, self._spec))
+        mujoco.mj_getState(self.m, self.d, self._state0, self._spec)
+        self.trials = 0
+
+    def trial(self, position, yaw: float, opening_m: float, target_body: int):
+        from pipelines.picking.execute import HOLD_S, new_timings
+        from pipelines.picking.planners.base import GraspPose
+        from pipelines.picking.protocol import Failure, lift_verdict
+        from pipelines.picking.trials import TrialResult
+        from robot.errors import RobotError
+
+        m, d, arm, ex = self.m, self.d, self.arm, self.executor
+        self.trials += 1
+        mujoco.mj_setState(m, d, self._state0, self._spec)
+        d.warning.number[:] = 0  # arm.stable() reads the warnings of this trial only
+        qs = ex.ik_motion(GraspPose(np.asarray(position, dtype=float), float(yaw), float(opening_m), 0.0), self.q_obs)
+        if qs is None:
+            return TrialResult(False, Failure.UNREACHABLE, 0.0)
+        q_pre, q_grasp, q_lift = qs
+        arm.set_q(q_pre)
+        arm.teleport_gripper(opening_m)
+        z0 = float(d.xpos[target_body][2])
+        t = new_timings()
+        try:
+            ok = ex.move_straight(q_grasp, t) and arm.stable()
+            if ok:
+                arm.close_gripper()
+                in_pads = self._in_tcp_frame(target_body)
+                ok = arm.stable() and ex.move_straight(q_lift, t) and arm.hold(HOLD_S)
+        except RobotError:  # the state blew up (a knot of the lift out of the joints' range)
+            ok = False
+        if not ok or not arm.stable():
+            return TrialResult(False, Failure.UNSTABLE, 0.0)
+        rise = float(d.xpos[target_body][2]) - z0
+        slip = float(np.linalg.norm(self._in_tcp_frame(target_body) - in_pads))
+        verdict = lift_verdict(target_body in arm.pad_contacts(), rise)
+        return TrialResult(not verdict, verdict, rise, slip)
+
+    def _in_tcp_frame(self, body: int) -> np.ndarray:
+        """The body's origin in the TCP's frame [m]."""
+        p, R = self.arm.tcp_pose()
+        return R.T @ (self.d.xpos[body] - p)
 
 
 def check_trials(trials, target: int, grasp, rng: np.random.Generator, cfg: TwinConfig = TwinConfig()) -> TwinCheck:

@@ -10,6 +10,7 @@ import pytest
 from pipelines.picking.planners.twin import (
     NOT_CHECKED,
     TWIN_TARGET,
+    ArmTrials,
     TwinConfig,
     build_twin,
     twin_check,
@@ -95,7 +96,8 @@ def test_bad_twin_settings_name_the_file_and_the_valid_ones():
     assert twin_config({"copies": 2}).copies == 2
     with pytest.raises(PickingError, match=r"cal.json: unknown twin setting\(s\) colour; valid: tile_px"):
         twin_config({"colour": 1}, "cal.json")
-    for bad in ({"columns": "spheres"}, {"copies": "two"}, {"tile_px": 0}, {"density": None}):
+    assert twin_config({"hand": "arm"}).hand == "arm"
+    for bad in ({"columns": "spheres"}, {"copies": "two"}, {"tile_px": 0}, {"density": None}, {"hand": "claw"}):
         with pytest.raises(PickingError, match="cal.json: bad twin settings"):
             twin_config(bad, "cal.json")
 
@@ -115,3 +117,35 @@ def test_the_twins_mass_sits_where_its_volume_is():
     for columns in ("hull", "box"):
         twin, target = build_twin(frame, frame.depth, u, v, TwinConfig(columns=columns))
         assert np.linalg.norm(twin.data.xipos[target][:2] - true_com[:2]) < 0.005, columns
+
+
+def test_the_arm_itself_grasps_the_bar_on_its_twin_and_on_the_true_scene_as_the_floating_gripper_does():
+    import mujoco
+
+    scene, frame = _two_bars()
+    body = scene.objects[0].body_id
+    g = _across(scene, frame, body)
+    cfg = TwinConfig(copies=1, hand="arm")
+    twin, target = build_twin(frame, frame.depth, g.image["u"], g.image["v"], cfg)
+    trials = ArmTrials(twin)
+    mujoco.mj_collision(twin.model, twin.data)  # the arm at the observation pose touches nothing, not even itself
+    pairs = {frozenset((twin.model.geom(c.geom1).name, twin.model.geom(c.geom2).name))
+             for c in twin.data.contact[:twin.data.ncon]}
+    assert pairs == {frozenset(("table_top", "twin_slab"))}
+    res = trials.trial(g.position, g.yaw, g.width_m, target)
+    assert res.success and res.rise_m > 0.1 and res.slip_m < 0.002
+    assert not trials.trial(g.position, g.yaw, 0.015, target).success  # the fingers land on the bar's top
+    held, slip_mm = twin_check(frame, frame.depth, g, np.random.default_rng(0), cfg)
+    assert held == 1.0 and slip_mm < 2.0
+    # the same trial on the true scene (built on the arm's spec): the bar rises in the pads; every trial starts over
+    true = ArmTrials(scene)
+    z0 = scene.data.xpos[body][2]
+    for _ in range(2):
+        res = true.trial(g.position, g.yaw, g.width_m, body)
+        assert res.success and res.slip_m < 0.002
+    beside = true.trial(g.position + np.array([0.0, 0.0, 0.05]), g.yaw, g.width_m, body)  # pads above the bar
+    assert not beside.success and beside.reason == "missed"
+    true.trial(g.position, g.yaw, g.width_m, body)
+    mujoco.mj_setState(scene.model, scene.data, true._state0, true._spec)
+    mujoco.mj_forward(scene.model, scene.data)
+    assert scene.data.xpos[body][2] == pytest.approx(z0)
