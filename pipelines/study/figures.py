@@ -626,6 +626,56 @@ def twin_slip_ceiling(root: str) -> str:
     return "\n".join(_ceiling_table(root, TWIN_SLIP_CEILING_SCORES)[1]) + "\n"
 
 
+TWIN_DENSITY = "docs/twin/density.json"
+TWIN_DENSITY_SCORE = "docs/twin/score_density.json"
+TWIN_DENSITY_SCORES = (("quality", "the choosing critic's P"),
+                       ("twin, then quality", "the lighter twin's check, ties broken by the critic's P"),
+                       ("twin slip", "the lighter twin's slip alone (less is better)"),
+                       ("calibrated", "calibrator 2's features on the lighter twin (fitted on the seen rows)"),
+                       ("calibrated", "round 14's calibrator 2 (600 kg/m^3), for comparison",
+                        "docs/twin/score_slip_judges.json"))
+"""Round 15: the twin's density chosen on the seen rows, and every score with the lighter twin's checks (``docs/twin/
+run.sh choose score-density``)."""
+
+
+def twin_density(root: str) -> str:
+    """The seen rows' cross-validated AUC at each density of :data:`TWIN_DENSITY`, then every score of
+    :data:`TWIN_DENSITY_SCORES` (:func:`_score_table`)."""
+    d = _load(root, TWIN_DENSITY)
+    cv = d["cv_auc_by_density"]
+    rows = ["| the twin's density [kg/m^3] | " + " | ".join(f"{k}{' (chosen)' if int(k) == d['chosen'] else ''}"
+                                                         for k in cv) + " |",
+            "|---|" + "---|" * len(cv),
+            "| calibrator 2's features: 5-fold cross-validated AUC on the seen rows | "
+            + " | ".join(f"{v:.3f}" for v in cv.values()) + " |"]
+    return "\n".join(rows) + "\n\n" + _score_table(root, TWIN_DENSITY_SCORE, TWIN_DENSITY_SCORES, _with_ci,
+                                                   "AUC [95 % CI]")
+
+
+TWIN_HANDS = "docs/twin/hands.json"
+"""Round 15: the check with either hand, on the true state and on the twin (``docs/twin/run.sh hands``)."""
+
+
+def twin_hands(root: str) -> str:
+    """Per check of :data:`TWIN_HANDS` and set of rounds with a miss: the AUC of its held share and of its slip,
+    with their 95 % intervals over rounds, and the misses that held in all 7 trials."""
+    runs = _load(root, TWIN_HANDS)["runs"]
+    names = {"seen": "seen", "heldout": "held-out"}
+    head = " | ".join(f"{names.get(n, n)} ({r['rounds']} rounds with a miss, {r['attempts']} attempts, "
+                      f"{r['failures']} misses): held / slip / misses held in all 7" for n, r in runs.items())
+    rows = [f"| check | {head} |", "|---|" + "---|" * len(runs)]
+    for label in next(iter(runs.values()))["checks"]:
+        cells = []
+        for r in runs.values():
+            c = r["checks"][label]
+            cells.append(f"{c['held']:.3f} [{c['held_ci'][0]:.2f}, {c['held_ci'][1]:.2f}] / {c['slip']:.3f} "
+                         f"[{c['slip_ci'][0]:.2f}, {c['slip_ci'][1]:.2f}] / {c['misses_all_held']}")
+        rows.append(f"| {label} | " + " | ".join(cells) + " |")
+    rows.append("| the arm's trial as planned, on the true state, ends as the loop's grasp did | "
+                + " | ".join(f"{100 * r['arm_nominal_as_loop']:.0f} %" for r in runs.values()) + " |")
+    return "\n".join(rows) + "\n"
+
+
 BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
                                            "per-family": per_family, "engine": engine, "engine3": engine3,
                                            "critic": critic, "line": line, "depth": depth,
@@ -634,7 +684,8 @@ BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite"
                                            "default-planner": default_planner, "robust-critic": robust_critic,
                                            "calibrator": calibrator, "calibrator-loop": calibrator_loop,
                                            "twin": twin, "twin-ceiling": twin_ceiling,
-                                           "twin-slip": twin_slip, "twin-slip-ceiling": twin_slip_ceiling}
+                                           "twin-slip": twin_slip, "twin-slip-ceiling": twin_slip_ceiling,
+                                           "twin-density": twin_density, "twin-hands": twin_hands}
 
 
 def render(text: str, root: str = ROOT) -> str:
