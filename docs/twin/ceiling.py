@@ -42,53 +42,55 @@ def _rows(name):
     return [json.loads(line) for p in sorted(glob.glob(os.path.join(ROOT, stem + ".part*.jsonl"))) for line in open(p)]
 
 
-def run(a) -> None:
+def true_copy(scene, arm: bool):
+    """A scene of ``scene``'s objects at their true poses, at rest, built on the arm's spec (``arm``) or on the
+    floating gripper's."""
     import mujoco
-    import numpy as np
+
+    from robot.floating import load_floating_gripper_spec
+    from scenes.scene import build_scene
+
+    copy = build_scene("clutter", 0, objects=[o.spec for o in scene.objects],
+                       base_spec=None if arm else load_floating_gripper_spec, settle_s=0.0)
+    for real, o in zip(scene.objects, copy.objects, strict=True):
+        copy.data.qpos[o.qpos_adr:o.qpos_adr + 7] = scene.data.qpos[real.qpos_adr:real.qpos_adr + 7]
+    copy.data.qvel[:] = 0.0
+    mujoco.mj_forward(copy.model, copy.data)
+    return copy
+
+
+def under_grasp(frame, grasp) -> int:
+    """The body id the segmentation of ``frame`` shows under the grasp's image point (<= 0: none)."""
+    seg = frame.segmentation
+    u, v = int(round(grasp.image["u"])), int(round(grasp.image["v"]))
+    return int(seg[v, u]) if 0 <= v < seg.shape[0] and 0 <= u < seg.shape[1] else -1
+
+
+def each_attempt(name: str, out_path: str, check) -> None:
+    """Re-run the rounds of ``name``'s rows with a miss (the same seeds, planner and rule: the same attempts) and,
+    before each executed grasp, ``check(round, grasp, index)`` gives fields of its line; one JSON line per attempt,
+    with its outcome, written per round (resumable: rounds already in ``out_path`` are skipped)."""
     import torch
     from collect import SEEN_HOUSEHOLD, run_traced
 
     from pipelines.picking.config import RoundConfig
-    from pipelines.picking.planners.twin import NOT_CHECKED, ArmTrials, TwinConfig, check_trials
     from pipelines.picking.round import Round
-    from pipelines.picking.trials import GraspTrials, TrialTiming, render_observation
-    from robot.floating import load_floating_gripper_spec
-    from scenes.scene import build_scene
 
     torch.set_num_threads(1)
-    cfg = TwinConfig(hand=a.hand)
-    arm = a.hand == "arm"
-    families = "held-out" if a.set == "heldout" else SEEN_HOUSEHOLD
-    seeds = sorted({r["seed"] for r in _rows(a.set) if not r["success"]})
-    done = {json.loads(line)["seed"] for line in open(a.out)} if os.path.exists(a.out) else set()
-    with open(a.out, "a") as out:
+    families = "held-out" if name == "heldout" else SEEN_HOUSEHOLD
+    seeds = sorted({r["seed"] for r in _rows(name) if not r["success"]})
+    done = {json.loads(line)["seed"] for line in open(out_path)} if os.path.exists(out_path) else set()
+    with open(out_path, "a") as out:
         for seed in (s for s in seeds if s not in done):
             rnd = Round(RoundConfig(scene="pile", planner="ranet-dense", seed=seed, families=families,
                                     collision_check="observed", calibrator="none"))
             execute, rows = rnd.executor.execute, []
 
             def traced(chosen, t=None, execute=execute, rows=rows, rnd=rnd, seed=seed):
-                g, s = chosen.grasp, rnd.scene
-                copy = build_scene("clutter", 0, objects=[o.spec for o in s.objects],
-                                   base_spec=None if arm else load_floating_gripper_spec, settle_s=0.0)
-                for real, o in zip(s.objects, copy.objects, strict=True):  # the true state, at rest
-                    copy.data.qpos[o.qpos_adr:o.qpos_adr + 7] = s.data.qpos[real.qpos_adr:real.qpos_adr + 7]
-                copy.data.qvel[:] = 0.0
-                mujoco.mj_forward(copy.model, copy.data)
-                seg = render_observation(copy).segmentation
-                u, v = int(round(g.image["u"])), int(round(g.image["v"]))
-                body = int(seg[v, u]) if 0 <= v < seg.shape[0] and 0 <= u < seg.shape[1] else -1
-                check, nominal = NOT_CHECKED, False
-                if body > 0:
-                    trials = ArmTrials(copy) if arm else GraspTrials(copy, TrialTiming(lift_s=cfg.lift_s,
-                                                                                      hold_s=cfg.hold_s))
-                    if arm:
-                        nominal = trials.trial(g.position, g.yaw, g.width_m, body).success
-                    check = check_trials(trials, body, g, np.random.default_rng(len(rows)), cfg)
+                fields = check(rnd, chosen.grasp, len(rows))
                 res = execute(chosen, t)
-                rows.append({"seed": seed, "attempt": len(rows), "true_twin": check.held,
-                             "true_slip_mm": check.slip_mm, **({"true_nominal": bool(nominal)} if arm else {}),
-                             "success": not res.reason, "diagnosis": res.diagnosis})
+                rows.append({"seed": seed, "attempt": len(rows), **fields, "success": not res.reason,
+                             "diagnosis": res.diagnosis})
                 return res
 
             run_traced(rnd, traced)
@@ -96,6 +98,30 @@ def run(a) -> None:
                 out.write(json.dumps(r) + "\n")
             out.flush()
             print(seed, len(rows), flush=True)
+
+
+def run(a) -> None:
+    import numpy as np
+
+    from pipelines.picking.planners.twin import NOT_CHECKED, ArmTrials, TwinConfig, check_trials
+    from pipelines.picking.trials import GraspTrials, TrialTiming, render_observation
+
+    cfg = TwinConfig(hand=a.hand)
+    arm = a.hand == "arm"
+
+    def check(rnd, g, index):
+        copy = true_copy(rnd.scene, arm)
+        body = under_grasp(render_observation(copy), g)
+        result, nominal = NOT_CHECKED, False
+        if body > 0:
+            trials = ArmTrials(copy) if arm else GraspTrials(copy, TrialTiming(lift_s=cfg.lift_s, hold_s=cfg.hold_s))
+            if arm:
+                nominal = trials.trial(g.position, g.yaw, g.width_m, body).success
+            result = check_trials(trials, body, g, np.random.default_rng(index), cfg)
+        return {"true_twin": result.held, "true_slip_mm": result.slip_mm,
+                **({"true_nominal": bool(nominal)} if arm else {})}
+
+    each_attempt(a.set, a.out, check)
 
 
 def summary(a) -> None:
