@@ -7,7 +7,8 @@ friction. The object under the grasp is free; the others are static, so the fing
 floating gripper and the same trial as the dataset's labels (:class:`pipelines.picking.trials.GraspTrials`) then
 try the grasp as planned and moved copies of it (±``jitter_m`` across the table, ±``jitter_rad`` in yaw): the
 score is the fraction that hold, and how far the object slid in the pads while they held it
-(:class:`TwinCheck`). Nothing here reads the simulated world the grasp will be executed in.
+(:class:`TwinCheck`). With ``hand="arm"`` the arm itself makes the trials, as the loop would (:class:`ArmTrials`).
+Nothing here reads the simulated world the grasp will be executed in.
 """
 
 from __future__ import annotations
