@@ -112,12 +112,11 @@ def run(a) -> None:
     def check(rnd, g, index):
         copy = true_copy(rnd.scene, arm)
         body = under_grasp(render_observation(copy), g)
-        result, nominal = NOT_CHECKED, False
+        result, each = NOT_CHECKED, []
         if body > 0:
             trials = ArmTrials(copy) if arm else GraspTrials(copy, TrialTiming(lift_s=cfg.lift_s, hold_s=cfg.hold_s))
-            if arm:
-                nominal = trials.trial(g.position, g.yaw, g.width_m, body).success
-            result = check_trials(trials, body, g, np.random.default_rng(index), cfg)
+            result = check_trials(trials, body, g, np.random.default_rng(index), cfg, each)
+        nominal = bool(each) and each[0].success  # the grasp as planned
         return {"true_twin": result.held, "true_slip_mm": result.slip_mm,
                 **({"true_nominal": bool(nominal)} if arm else {})}
 

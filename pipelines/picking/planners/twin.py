@@ -13,6 +13,7 @@ Nothing here reads the simulated world the grasp will be executed in.
 
 from __future__ import annotations
 
+import functools
 import math
 import zlib
 from dataclasses import dataclass
@@ -255,7 +256,12 @@ def twin_check(frame: RgbdFrame, depth: np.ndarray, grasp, rng: np.random.Genera
     return check_trials(trials, target, grasp, rng, cfg)
 
 
-_IK = []  # one IK solver per process (it builds its own model of the arm)
+@functools.cache
+def _ik_solver():
+    """One IK solver per process (it builds its own model of the arm)."""
+    from robot.ik import IKSolver
+
+    return IKSolver()
 
 
 class ArmTrials:
@@ -270,13 +276,10 @@ class ArmTrials:
         from pipelines.picking.execute import GraspExecutor
         from pipelines.picking.round import OBSERVE_Q
         from robot.controller import ArmController
-        from robot.ik import IKSolver
 
-        if not _IK:
-            _IK.append(IKSolver())
         self.m, self.d = scene.model, scene.data
         self.arm = ArmController(self.m, self.d)
-        self.executor = GraspExecutor(scene, self.arm, _IK[0], speed_fraction)
+        self.executor = GraspExecutor(scene, self.arm, _ik_solver(), speed_fraction)
         self.q_obs = np.asarray(OBSERVE_Q if q_obs is None else q_obs, dtype=float)
         self.arm.set_q(self.q_obs)
         self._spec = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -324,9 +327,11 @@ class ArmTrials:
         return R.T @ (self.d.xpos[body] - p)
 
 
-def check_trials(trials, target: int, grasp, rng: np.random.Generator, cfg: TwinConfig = TwinConfig()) -> TwinCheck:
+def check_trials(trials, target: int, grasp, rng: np.random.Generator, cfg: TwinConfig = TwinConfig(),
+                 results: list | None = None) -> TwinCheck:
     """The twin check's trials of ``grasp`` on the body ``target`` of any settled scene (``trials``: its
-    :class:`~pipelines.picking.trials.GraspTrials`, timed as ``cfg``'s)."""
+    :class:`~pipelines.picking.trials.GraspTrials`, timed as ``cfg``'s, or :class:`ArmTrials`); each trial's
+    ``TrialResult`` is appended to ``results`` if given (the first: the grasp as planned)."""
     from pipelines.picking.trials import jitter
 
     held, slips = 0, []
@@ -334,6 +339,8 @@ def check_trials(trials, target: int, grasp, rng: np.random.Generator, cfg: Twin
         p, yaw = (np.asarray(grasp.position, dtype=float), float(grasp.yaw)) if k == 0 else \
             jitter(grasp, rng, cfg.jitter_m, cfg.jitter_rad)
         res = trials.trial(p, yaw, float(grasp.width_m), target)
+        if results is not None:
+            results.append(res)
         held += res.success
         if res.slip_m is not None:
             slips.append(min(1000.0 * res.slip_m, SLIP_CAP_MM))
