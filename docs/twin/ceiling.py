@@ -118,7 +118,7 @@ def run(a) -> None:
             result = check_trials(trials, body, g, np.random.default_rng(index), cfg, each)
         nominal = bool(each) and each[0].success  # the grasp as planned
         return {"true_twin": result.held, "true_slip_mm": result.slip_mm,
-                **({"true_nominal": bool(nominal)} if arm else {})}
+                **({"true_nominal": nominal} if arm else {})}
 
     each_attempt(a.set, a.out, check)
 
@@ -216,12 +216,14 @@ def hands(a) -> None:
 
 
 if __name__ == "__main__":
+    from pipelines.picking.planners.twin import HANDS, TwinConfig
+
     p = argparse.ArgumentParser()
     sub = p.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run")
     r.add_argument("set", choices=tuple(ROWS))
     r.add_argument("out")
-    r.add_argument("--hand", choices=("floating", "arm"), default="floating")
+    r.add_argument("--hand", choices=HANDS, default=TwinConfig.hand)
     h = sub.add_parser("hands")
     h.add_argument("out")
     h.add_argument("files", nargs="+")

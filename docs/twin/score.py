@@ -26,7 +26,7 @@ def main() -> None:
     import numpy as np
 
     from pipelines.common.files import write_json_atomic
-    from pipelines.picking.planners.twin import TwinConfig, twin_check, twin_rng
+    from pipelines.picking.planners.twin import HANDS, TwinConfig, twin_check, twin_rng
     from ranet.calibrator import twin_record
     from ranet.provenance import provenance
 
@@ -39,7 +39,7 @@ def main() -> None:
     p.add_argument("--density", type=float, default=TwinConfig.density)
     p.add_argument("--copies", type=int, default=TwinConfig.copies)
     p.add_argument("--columns", choices=("hull", "box"), default=TwinConfig.columns)
-    p.add_argument("--hand", choices=("floating", "arm"), default=TwinConfig.hand)
+    p.add_argument("--hand", choices=HANDS, default=TwinConfig.hand)
     p.add_argument("--seeds-of", default="", help="only the rounds (seeds) this JSON-lines file has")
     p.add_argument("--limit", type=int, default=0)
     a = p.parse_args()
