@@ -21,6 +21,9 @@ Examples::
     # how robust the default planner's own choices are: each re-tried 5 times moved up to 2 mm / 3 deg
     python -m pipelines.make_dataset --out data/robust --scenes 300 --checkpoint ranet/weights/ranet_rgbd.safetensors \
         --critic ranet/weights/critic.safetensors --mine-planner ranet-dense --mine-top 16 --repeats 5 --states 4
+    # the loop's own outcomes as labels: the arm makes every trial, not the floating gripper
+    python -m pipelines.make_dataset --out data/arm --scenes 100 --checkpoint ranet/weights/ranet_rgbd.safetensors \
+        --mine-planner ranet-dense --mine-top 16 --states 4 --trial-hand arm --workers 2
     # the trials as they were before sleeping islands and early verdicts (python -m pipelines.bench_trials)
     python -m pipelines.make_dataset --out data/exact --scenes 100 --trial-physics exact --workers 2
 
@@ -37,7 +40,13 @@ from collections.abc import Sequence
 
 from pipelines._cli import ArgumentParser, Progress, run_cli
 from pipelines.dataset import DatasetConfig, make_dataset, stereo_like_depth
-from pipelines.dataset.generate import DEFAULT_RANDOMIZE, MINE_PLANNERS, RANDOMIZE_PARTS, parse_count_range
+from pipelines.dataset.generate import (
+    DEFAULT_RANDOMIZE,
+    MINE_PLANNERS,
+    RANDOMIZE_PARTS,
+    TRIAL_HANDS,
+    parse_count_range,
+)
 from pipelines.picking.trials import TRIAL_PHYSICS
 
 __all__ = ["DatasetConfig", "build_parser", "main", "make_dataset", "stereo_like_depth"]
@@ -90,6 +99,9 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--trial-lift-s", type=float, default=0.25,
                    help="seconds a trial takes for its 15 cm lift (default 0.25, the labels so far); 0.75 lifts "
                    "like the arm (pipelines.picking.trials.ARM_LIFT_S)")
+    p.add_argument("--trial-hand", default="floating", choices=TRIAL_HANDS,
+                   help="who makes the trials: floating (default), the floating gripper; arm, the arm itself as the "
+                   "loop moves it (its IK, straight descent, close, lift and hold; about 2.5x the CPU)")
     return p
 
 
@@ -106,7 +118,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         randomize=not a.no_randomize, centres=a.centres, angles=a.angles, states=a.states,
                         checkpoint=a.checkpoint, mine_top=a.mine_top, randomize_parts=a.randomize_parts,
                         trial_physics=a.trial_physics, critic=a.critic,
-                        trial_lift_s=a.trial_lift_s, repeats=a.repeats, mine_planner=a.mine_planner)
+                        trial_lift_s=a.trial_lift_s, repeats=a.repeats, mine_planner=a.mine_planner,
+                        trial_hand=a.trial_hand)
     with Progress("scenes", unit="scene") as bar:
         r = make_dataset(cfg, on_scene=lambda info, done: bar.advance(done, grasps=info["grasps"]),
                          on_start=bar.on_start)

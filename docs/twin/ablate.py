@@ -28,10 +28,10 @@ def _set_mass(m, body: int, mass: float) -> None:
 
 def main(name: str, out_path: str) -> None:
     import numpy as np
-    from ceiling import each_attempt, true_copy, under_grasp
+    from ceiling import each_attempt, under_grasp
 
     from pipelines.picking.planners.twin import ArmTrials, TwinConfig, build_twin, check_trials, twin_rng
-    from pipelines.picking.trials import render_observation
+    from pipelines.picking.trials import copy_scene, render_observation
 
     cfg = TwinConfig(hand="arm")
 
@@ -39,11 +39,11 @@ def main(name: str, out_path: str) -> None:
         return {"held": c.held, "slip": c.slip_mm}
 
     def check(rnd, g, index):
-        frame = render_observation(true_copy(rnd.scene, True))
+        frame = render_observation(copy_scene(rnd.scene, True))
         body = under_grasp(frame, g)
         if body <= 0:
             return {}
-        still = true_copy(rnd.scene, True)
+        still = copy_scene(rnd.scene, True)
         m = still.model
         for o in still.objects:
             if o.body_id != body:
@@ -55,7 +55,7 @@ def main(name: str, out_path: str) -> None:
         if built is not None:
             twin, target = built
             r["twin_mass"] = float(twin.model.body_mass[target])
-            light = true_copy(rnd.scene, True)
+            light = copy_scene(rnd.scene, True)
             _set_mass(light.model, body, r["twin_mass"])
             r["twinmass"] = record(check_trials(ArmTrials(light), body, g, np.random.default_rng(index), cfg))
             _set_mass(twin.model, target, r["true_mass"])

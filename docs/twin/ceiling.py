@@ -42,23 +42,6 @@ def _rows(name):
     return [json.loads(line) for p in sorted(glob.glob(os.path.join(ROOT, stem + ".part*.jsonl"))) for line in open(p)]
 
 
-def true_copy(scene, arm: bool):
-    """A scene of ``scene``'s objects at their true poses, at rest, built on the arm's spec (``arm``) or on the
-    floating gripper's."""
-    import mujoco
-
-    from robot.floating import load_floating_gripper_spec
-    from scenes.scene import build_scene
-
-    copy = build_scene("clutter", 0, objects=[o.spec for o in scene.objects],
-                       base_spec=None if arm else load_floating_gripper_spec, settle_s=0.0)
-    for real, o in zip(scene.objects, copy.objects, strict=True):
-        copy.data.qpos[o.qpos_adr:o.qpos_adr + 7] = scene.data.qpos[real.qpos_adr:real.qpos_adr + 7]
-    copy.data.qvel[:] = 0.0
-    mujoco.mj_forward(copy.model, copy.data)
-    return copy
-
-
 def under_grasp(frame, grasp) -> int:
     """The body id the segmentation of ``frame`` shows under the grasp's image point (<= 0: none)."""
     seg = frame.segmentation
@@ -104,13 +87,13 @@ def run(a) -> None:
     import numpy as np
 
     from pipelines.picking.planners.twin import NOT_CHECKED, ArmTrials, TwinConfig, check_trials
-    from pipelines.picking.trials import GraspTrials, TrialTiming, render_observation
+    from pipelines.picking.trials import GraspTrials, TrialTiming, copy_scene, render_observation
 
     cfg = TwinConfig(hand=a.hand)
     arm = a.hand == "arm"
 
     def check(rnd, g, index):
-        copy = true_copy(rnd.scene, arm)
+        copy = copy_scene(rnd.scene, arm)
         body = under_grasp(render_observation(copy), g)
         result, each = NOT_CHECKED, []
         if body > 0:

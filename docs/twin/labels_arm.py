@@ -24,7 +24,6 @@ sys.path.insert(0, os.path.join(ROOT, "docs", "twin"))
 
 def main() -> None:
     import numpy as np
-    from ceiling import true_copy
     from collect import SEEN_HOUSEHOLD
 
     from pipelines.common.files import write_json_atomic
@@ -45,12 +44,10 @@ def main() -> None:
         cands = sample_candidates(render_observation(scene), scene, rng)
         cands = [cands[i] for i in rng.choice(len(cands), size=min(a.per_scene, len(cands)), replace=False)]
         floating = GraspTrials(scene)
-        copy = true_copy(scene, arm=True)
-        arm = ArmTrials(copy)
-        body_in_copy = {o.body_id: c.body_id for o, c in zip(scene.objects, copy.objects, strict=True)}
+        arm = ArmTrials.on_objects_of(scene)
         for c in cands:
             f = floating.trial(c.position, c.yaw, c.opening_m, c.body)
-            r = arm.trial(c.position, c.yaw, c.opening_m, body_in_copy[c.body])
+            r = arm.trial(c.position, c.yaw, c.opening_m, c.body)
             rows.append({"scene": a.seed + k, "floating": bool(f.success), "floating_reason": str(f.reason),
                          "arm": bool(r.success), "arm_reason": str(r.reason)})
         print(k, len(rows), flush=True)

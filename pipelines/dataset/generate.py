@@ -33,6 +33,10 @@ RANDOMIZE_PARTS = ("lights", "table", "camera", "intrinsics")
 intensities, headlight), ``table`` (colour and texture), ``camera`` (pose: ±4 mm, up to 1.5°), ``intrinsics``
 (vertical field of view ±``FOVY_JITTER_DEG``; the frame's K follows). Object colours are drawn per object always."""
 DEFAULT_RANDOMIZE = "lights,table,camera"
+TRIAL_HANDS = ("floating", "arm")
+"""--trial-hand: ``floating``, the floating gripper of :class:`pipelines.picking.trials.GraspTrials` (the labels so
+far); ``arm``, the arm itself as the loop moves it (:meth:`pipelines.picking.planners.twin.ArmTrials.on_objects_of`:
+about 2.5x the CPU of a trial; ``docs/twin/labels_arm.json``: the two agree on 72 % of sampled candidates)."""
 MINE_PLANNERS = ("ranet", "ranet-dense")  # --mine-planner: the network's candidates as ranet or ranet-dense ranks them
 REPEAT_JITTER_M = 0.002  # [m] a repeat's TCP moved up to this along x and y ...
 REPEAT_JITTER_RAD = math.radians(3.0)  # ... and its yaw up to this (docs/judge/replay.py perturb's copies)
@@ -65,6 +69,9 @@ class DatasetConfig:
     repeats: int = 0  # with checkpoint: each network candidate also tried this many times moved (REPEAT_JITTER_*),
     # the held count written to _held_fraction.txt (how robust the grasp is, not only whether it held once)
     mine_planner: str = "ranet"  # with checkpoint: whose candidates are mined (MINE_PLANNERS)
+    trial_hand: str = "floating"  # TRIAL_HANDS: who makes the trials, the floating gripper or the arm itself (the
+    # loop's IK, straight descent, close, lift and hold on a copy of the scene's objects; trial_physics and
+    # trial_lift_s are the floating gripper's)
 
     def __post_init__(self):
         if self.scenes < 1:
@@ -103,6 +110,8 @@ class DatasetConfig:
             raise DatasetError(f"--repeats must be an integer >= 0, got {self.repeats!r}")
         if self.repeats and self.checkpoint is None:
             raise DatasetError("--repeats re-tries the network's candidates: it needs --checkpoint")
+        if self.trial_hand not in TRIAL_HANDS:
+            raise DatasetError(f"unknown --trial-hand {self.trial_hand!r}; valid: {', '.join(TRIAL_HANDS)}")
         if self.mine_planner not in MINE_PLANNERS:
             raise DatasetError(f"unknown --mine-planner {self.mine_planner!r}; valid: {', '.join(MINE_PLANNERS)}")
         if self.states < 1 or self.mine_top < 1:
@@ -275,7 +284,12 @@ def _label_states(cfg: DatasetConfig, scene, index: int, rng: np.random.Generato
     states = []
     timing = TrialTiming(lift_s=float(cfg.trial_lift_s))
     for k in range(cfg.states):
-        trials = GraspTrials(scene, timing, physics=cfg.trial_physics)
+        if cfg.trial_hand == "arm":
+            from pipelines.picking.planners.twin import ArmTrials
+
+            trials = ArmTrials.on_objects_of(scene)  # a copy of this state's objects: scene is not stepped
+        else:
+            trials = GraspTrials(scene, timing, physics=cfg.trial_physics)
         st = _label_state(cfg, scene, trials, rng, np.random.default_rng([cfg.seed, index, 1] + ([k] if k else [])),
                           os.path.join(cfg.out, f"{name}_{k}"), planner, camera,
                           np.random.default_rng([cfg.seed, index, 2, k]))
@@ -450,7 +464,7 @@ def _make_dataset(cfg: DatasetConfig, out: str, on_scene, on_start) -> dict:
         defaults = {"min_objects": None, "scene_types": "clutter", "families": None,  # indexes older than them
                     "states": 1, "checkpoint": None, "mine_top": 8, "randomize_parts": DEFAULT_RANDOMIZE,
                     "trial_physics": "exact", "critic": None, "trial_lift_s": 0.25, "repeats": 0,
-                    "mine_planner": "ranet"}
+                    "mine_planner": "ranet", "trial_hand": "floating"}
         for key in ("seed", "objects_per_scene", "objects_dir", "object_scale", "randomize", *defaults):
             if key not in old and key not in defaults:
                 continue

@@ -282,7 +282,7 @@ COMMANDS: dict[str, Command] = {
          _F("--critic", "in_file"),
          _F("--randomize", "text", "lights", "camera,intrinsics"), _F("--trial-physics", "choice", "fast", "exact"),
          _F("--trial-lift-s", "float"), _F("--repeats", "cost"),
-         _F("--mine-planner", "choice", "ranet", "ranet-dense"))),
+         _F("--mine-planner", "choice", "ranet", "ranet-dense"), _F("--trial-hand", "choice", "floating", "arm"))),
     "train": Command("pipelines.train", lambda s, d: [
         "--dataset", s.path("jacquard"), "--out", os.path.join(d.out, "run"), "--epochs", "1", "--batch-size", "2",
         "--base-width", "8", "--size", "32", "--max-train-images", "2", "--no-progress", "--precision", "fp32"],

@@ -90,6 +90,19 @@ def build_trial_scene(rng: np.random.Generator, n_objects: int, objects=None, ob
                        families=families)
 
 
+def copy_scene(scene: Scene, arm: bool) -> Scene:
+    """A scene of ``scene``'s objects at their current poses, at rest, built on the arm's spec (``arm``) or on the
+    floating gripper's; its ``objects`` are in ``scene``'s order (parked ones parked where they are)."""
+    copy = build_scene("clutter", 0, objects=[o.spec for o in scene.objects],
+                       base_spec=None if arm else load_floating_gripper_spec, settle_s=0.0)
+    for real, o in zip(scene.objects, copy.objects, strict=True):
+        copy.data.qpos[o.qpos_adr:o.qpos_adr + 7] = scene.data.qpos[real.qpos_adr:real.qpos_adr + 7]
+        o.removed = real.removed
+    copy.data.qvel[:] = 0.0
+    mujoco.mj_forward(copy.model, copy.data)
+    return copy
+
+
 TRIAL_PHYSICS = ("exact", "fast")
 """How a trial is simulated. ``exact``: every body every step, each trial to its end (the closed loop's physics
 and the reference). ``fast``: MuJoCo's sleeping islands (bodies at rest skip collision and the solver until an
@@ -196,10 +209,17 @@ class GraspTrials:
     def robust_trial(self, c: Candidate, rng: np.random.Generator, jitter_m: float = 0.0015,
                      jitter_rad: float = math.radians(3.0)) -> bool:
         """A candidate is kept only if it holds at its nominal pose and at a randomly jittered one."""
-        if not self.trial(c.position, c.yaw, c.opening_m, c.body).success:
-            return False
-        pos, yaw = jitter(c, rng, jitter_m, jitter_rad)
-        return self.trial(pos, yaw, c.opening_m, c.body).success
+        return robust_trial(self, c, rng, jitter_m, jitter_rad)
+
+
+def robust_trial(trials, c: Candidate, rng: np.random.Generator, jitter_m: float = 0.0015,
+                 jitter_rad: float = math.radians(3.0)) -> bool:
+    """Whether ``c`` holds at its nominal pose and at one jittered from ``rng`` (the dataset's rule for a positive),
+    tried by ``trials`` (:class:`GraspTrials` or the arm's :class:`~pipelines.picking.planners.twin.ArmTrials`)."""
+    if not trials.trial(c.position, c.yaw, c.opening_m, c.body).success:
+        return False
+    pos, yaw = jitter(c, rng, jitter_m, jitter_rad)
+    return trials.trial(pos, yaw, c.opening_m, c.body).success
 
 
 def jitter(c: Candidate, rng: np.random.Generator, jitter_m: float = 0.0015,

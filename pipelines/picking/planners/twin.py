@@ -285,9 +285,42 @@ class ArmTrials:
         self._spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self._state0 = np.empty(mujoco.mj_stateSize(self.m, self._spec))
         mujoco.mj_getState(self.m, self.d, self._state0, self._spec)
+        self._time0 = float(self.d.time)
         self.trials = 0
+        self.steps = 0  # physics steps run by the trials (as GraspTrials counts them)
+        self._body: dict[int, int] | None = None  # with on_objects_of: the source scene's body ids -> this scene's
+
+    @classmethod
+    def on_objects_of(cls, scene: Scene, **kwargs) -> ArmTrials:
+        """The arm's trials on a scene built on the arm's spec that holds ``scene``'s objects at their current
+        poses (:func:`~pipelines.picking.trials.copy_scene`: e.g. a dataset's scene, built with the floating
+        gripper); :meth:`trial` then takes ``scene``'s body ids, and ``scene`` itself is never stepped."""
+        from pipelines.picking.trials import copy_scene
+
+        copy = copy_scene(scene, arm=True)
+        trials = cls(copy, **kwargs)
+        trials._body = {o.body_id: c.body_id for o, c in zip(scene.objects, copy.objects, strict=True)}
+        return trials
+
+    def reset(self) -> None:
+        """Back to the state the trials start from (each trial starts there anyway)."""
+        mujoco.mj_setState(self.m, self.d, self._state0, self._spec)
+        mujoco.mj_forward(self.m, self.d)
+
+    def robust_trial(self, c, rng: np.random.Generator) -> bool:
+        """:func:`pipelines.picking.trials.robust_trial` with the arm (the dataset's rule for a positive)."""
+        from pipelines.picking.trials import robust_trial
+
+        return robust_trial(self, c, rng)
 
     def trial(self, position, yaw: float, opening_m: float, target_body: int):
+        try:
+            return self._trial(position, yaw, opening_m,
+                               target_body if self._body is None else self._body[target_body])
+        finally:
+            self.steps += int(round((self.d.time - self._time0) / self.m.opt.timestep))  # each starts at _time0
+
+    def _trial(self, position, yaw: float, opening_m: float, target_body: int):
         from pipelines.picking.execute import HOLD_S, new_timings
         from pipelines.picking.planners.base import GraspPose
         from pipelines.picking.protocol import Failure, lift_verdict
