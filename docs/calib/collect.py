@@ -36,6 +36,19 @@ JUDGES = {"robust": "ranet/weights/candidates/critic_robust.safetensors",
 SEEN_HOUSEHOLD = "bottle,bowl,vase,can,polygon,letter,plate,blob,card,coin,composite,shell"
 
 
+def _judge_spec(text: str) -> dict[str, str]:
+    """``NAME=CRITIC,...`` -> {NAME: CRITIC} (paths relative to the repository)."""
+    out = {}
+    for part in _paths(text):
+        name, sep, path = part.partition("=")
+        if not sep or not name or not path:
+            raise argparse.ArgumentTypeError(f"expected NAME=CRITIC, got {part!r}")
+        out[name] = path
+    if not out:
+        raise argparse.ArgumentTypeError("no judge given")
+    return out
+
+
 def collect(a) -> None:
     import numpy as np
     import torch
@@ -49,7 +62,7 @@ def collect(a) -> None:
 
     torch.set_num_threads(1)  # one process per core (as evaluate's workers)
     families = SEEN_HOUSEHOLD if a.families == "seen-household" else a.families
-    judges = {n: Critic(os.path.join(ROOT, p)) for n, p in JUDGES.items()}
+    judges = {n: Critic(os.path.join(ROOT, p)) for n, p in a.judges.items()}
     done = set()
     if os.path.exists(a.out):
         done = {json.loads(line)["seed"] for line in open(a.out) if line.strip()}
@@ -79,7 +92,7 @@ def collect(a) -> None:
                        "convincing": int((q >= CONVINCING_P).sum()), "rank": rank,
                        "runner_up": float(np.delete(q, rank).max()) if rank >= 0 and len(q) > 1 else 0.0,
                        "grid_in_plan": any(c.image.get("network_quality", 1.0) == 0.0 for c in cands),
-                       "width_m": float(g.width_m), "z": float(g.position[2]),
+                       "width_m": float(g.width_m), "z": float(g.position[2]), "image": [float(x) for x in key],
                        **grasp_geometry(seen["frame"], seen["depth"], [key])[0]}
                 for name, j in judges.items():
                     row[name] = float(j.score(seen["depth"], [key], seen["rgb"])[0])
@@ -225,7 +238,7 @@ def fit(a) -> None:
         s = cv_auc(_with_judge(rows0, judge), forced, a.l2)
         path.append({"judge": judge, "features": forced, "cv_auc": s, "forced": True})
         best = (judge, forced, s)
-    for judge in [] if forced else [*JUDGES, "+".join(JUDGES)]:
+    for judge in [] if forced else [*a.judges, "+".join(a.judges)]:
         rows = _with_judge(rows0, judge)
         chosen, score = [], 0.5
         while True:
@@ -241,7 +254,7 @@ def fit(a) -> None:
     judge, chosen, score = best
     rows = _with_judge(rows0, judge)
     weights = os.path.dirname(os.path.abspath(a.out))  # the judge's path is relative to the calibrator's folder
-    cal = fit_calibrator(rows, chosen, a.l2, judge=",".join(os.path.relpath(os.path.join(ROOT, JUDGES[j]), weights)
+    cal = fit_calibrator(rows, chosen, a.l2, judge=",".join(os.path.relpath(os.path.join(ROOT, a.judges[j]), weights)
                                                             for j in judge.split("+")) if "judge" in chosen else None,
                          twin=_twin_settings(a.twin) if set(chosen) & set(TWIN_FEATURES) else None)
     write_json_atomic(a.out, {**cal.to_json(), "cv_auc": score, "judge_name": judge, "l2": a.l2,
@@ -250,6 +263,40 @@ def fit(a) -> None:
                               "attempts": len(rows), "failures": sum(not r["success"] for r in rows),
                               "provenance": provenance()})
     print(json.dumps(cal.to_json(), indent=1))
+
+
+def judge(a) -> None:
+    """Add each ``--judges`` critic's P of the executed grasps to rows collected with ``--store`` (their depth
+    images as the robot saw them, and each row's image grasp): a critic trained after the rounds were collected
+    judges the same attempts. Writes the rows again, atomically, with those fields set."""
+    import numpy as np
+    import torch
+
+    from ranet.critic import Critic
+
+    torch.set_num_threads(1)
+    critics = {n: Critic(os.path.join(ROOT, p)) for n, p in a.judges.items()}
+    for path in a.files:
+        rows = [json.loads(line) for line in open(path) if line.strip()]
+        by_seed = {}
+        for r in rows:
+            by_seed.setdefault(r["seed"], []).append(r)
+        for seed, rs in by_seed.items():
+            depth = np.load(os.path.join(a.store, f"{seed}.npz"))["depth"]
+            if len(depth) != len(rs):
+                sys.exit(f"{a.store}/{seed}.npz holds {len(depth)} attempts, {path} {len(rs)}")
+            for r, d in zip(rs, depth, strict=True):
+                if "image" not in r:
+                    sys.exit(f"{path}: rows without their image grasp (collected before round 16)")
+                for n, c in critics.items():
+                    if c.cfg.rgb:
+                        sys.exit(f"the judge {n} reads colour, which --store does not keep")
+                    r[n] = float(c.score(d, [r["image"]])[0])
+        tmp = path + ".tmp"
+        with open(tmp, "w") as out:
+            out.writelines(json.dumps(r) + "\n" for r in rows)
+        os.replace(tmp, path)
+        print(path, len(rows), flush=True)
 
 
 def _round_bootstrap(rows, z, ok, n=2000):
@@ -290,7 +337,8 @@ def score(a) -> None:
         features = _features(rows)
         ok = np.array([r["success"] for r in rows])
         grid = np.array([r["grid"] for r in rows])
-        scores = {"quality": logit([r["quality"] for r in rows]), **{j: logit([r[j] for r in rows]) for j in JUDGES},
+        scores = {"quality": logit([r["quality"] for r in rows]),
+                  **{j: logit([r[j] for r in rows]) for j in a.judges if j in rows[0]},
                   "calibrated": cal.logits(rows)}
         scores["quality + robust"] = (scores["quality"] + scores["robust"]) / 2
         if twin:
@@ -335,8 +383,8 @@ if __name__ == "__main__":
                                                "the twin check becomes a feature")
     f.add_argument("--exclude", default="", help="features to leave out of the selection (comma-separated)")
     f.add_argument("--features", default="", help="fit exactly these features (comma-separated): no selection")
-    f.add_argument("--judge", default="+".join(JUDGES), choices=[*JUDGES, "+".join(JUDGES)],
-                   help="the judge of --features")
+    f.add_argument("--judge", default=None, help="the judge of --features: one of --judges or all of them "
+                                                 "joined by + (default)")
     s = sub.add_parser("score")
     s.add_argument("out")
     s.add_argument("calibrator")
@@ -344,5 +392,16 @@ if __name__ == "__main__":
                                             "checks of the same attempts)")
     s.add_argument("--ci", action="store_true", help="also each AUC's 95 %% interval over all attempts, by "
                                                      "resampling whole rounds")
+    j = sub.add_parser("judge")
+    j.add_argument("store", help="the --store folder of the rows' rounds")
+    j.add_argument("files", nargs="+")
+    for sp in (c, f, s, j):
+        sp.add_argument("--judges", type=_judge_spec, default=JUDGES, metavar="NAME=CRITIC,...",
+                        help="the judge critics (default: " + ",".join(f"{n}={p}" for n, p in JUDGES.items()) + ")")
     a = p.parse_args()
-    {"collect": collect, "fit": fit, "score": score}[a.cmd](a)
+    if a.cmd == "fit":
+        joined = "+".join(a.judges)
+        a.judge = a.judge or joined
+        if a.judge not in [*a.judges, joined]:
+            p.error(f"--judge {a.judge!r}: choose one of {', '.join([*a.judges, joined])}")
+    {"collect": collect, "fit": fit, "score": score, "judge": judge}[a.cmd](a)
