@@ -8,9 +8,9 @@
 # Usage: bash docs/armlabels/run.sh <step> [workers]     steps: mine train collect judge score
 #   mine:    arm-labelled scenes of the seen and random families (pile, packed, clutter, 3-8 objects, 4 states),
 #            seeds 1400000... -> data/critic_arm1 (resumable; SCENES scenes)
-#   train:   the shipped critic fine-tuned on them (object-wise validation AUC chooses the epoch) -> runs/arm/c1
-#   collect: the default loop's executed attempts: seen pile (seeds 3000000...), held-out pile (2000000..., and
-#            2000300...), 300 rounds each, a process per part, observations to data/armlabels/<set>
+#   train:   the shipped critic fine-tuned on them (the AUC on an object-wise fifth chooses the epoch) -> runs/arm/c1
+#   collect: the default loop's executed attempts: held-out pile (seeds 2000000..., and 2000300...), seen pile
+#            (3000000...), 300 rounds each, a process per part, observations to data/armlabels/<set>
 #            -> docs/armlabels/rows/<set>.part<k>.jsonl (resumable)
 #   judge:   the arm critic's P of every stored attempt (the field "arm" of the same rows)
 #   score:   the AUC of each P, with its 95 % interval over rounds, on seen, held-out and both held-out sets
@@ -22,9 +22,9 @@ W=${2:-2}
 PY=${PY:-.venv/bin/python}
 NET=ranet/weights/ranet_rgbd.safetensors
 ROWS=docs/armlabels/rows
-ARM=${ARM:-runs/arm/c1/critic.safetensors}
+ARM=${ARM:-ranet/weights/candidates/critic_arm.safetensors}  # train writes runs/arm/c1: the same bytes
 JUDGES="robust=ranet/weights/candidates/critic_robust.safetensors,c7=ranet/weights/candidates/critic_c7.safetensors"
-SETS="seen:seen-household:3000000 heldout:held-out:2000000 heldoutB:held-out:2000300"
+SETS="heldout:held-out:2000000 heldoutB:held-out:2000300 seen:seen-household:3000000"
 case $STEP in
   mine)
     exec $PY -m pipelines.make_dataset --out data/critic_arm1 --scenes "${SCENES:-400}" --seed 1400000 \
@@ -33,7 +33,7 @@ case $STEP in
         --mine-planner ranet-dense --checkpoint $NET --critic ranet/weights/critic.safetensors --trial-hand arm ;;
   train)
     exec $PY -m pipelines.train_critic --dataset data/critic_arm1 --init ranet/weights/critic.safetensors \
-        --epochs "${EPOCHS:-6}" --lr "${LR:-1e-3}" --out runs/arm/c1 ;;
+        --epochs "${EPOCHS:-6}" --lr "${LR:-5e-4}" --val-fraction 0.2 --threads 1 --out runs/arm/c1 ;;
   collect)
     mkdir -p $ROWS
     for set in $SETS; do

@@ -676,6 +676,20 @@ def twin_hands(root: str) -> str:
     return "\n".join(rows) + "\n"
 
 
+ARM_LABELS_SCORE = "docs/armlabels/score.json"
+ARM_LABELS_SCORES = (("quality", "the choosing critic's P (the shipped critic)"),
+                     ("robust", "the robust critic as a judge"), ("c7", "critic 7 as a judge"),
+                     ("arm", "the arm critic as a judge (the shipped critic fine-tuned on the arm's own labels)"),
+                     ("calibrated", "round 12's calibrator (fitted on round 12's seen rows)"))
+"""Round 16: the executed attempts of the default loop judged by a critic trained on the arm's own trials, beside the
+shipped critic and the other judges (``docs/armlabels/run.sh score``)."""
+
+
+def arm_labels(root: str) -> str:
+    """Every score of :data:`ARM_LABELS_SCORES` on the rows of :data:`ARM_LABELS_SCORE` (:func:`_score_table`)."""
+    return _score_table(root, ARM_LABELS_SCORE, ARM_LABELS_SCORES, _with_ci, "AUC [95 % CI]")
+
+
 BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
                                            "per-family": per_family, "engine": engine, "engine3": engine3,
                                            "critic": critic, "line": line, "depth": depth,
@@ -685,7 +699,8 @@ BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite"
                                            "calibrator": calibrator, "calibrator-loop": calibrator_loop,
                                            "twin": twin, "twin-ceiling": twin_ceiling,
                                            "twin-slip": twin_slip, "twin-slip-ceiling": twin_slip_ceiling,
-                                           "twin-density": twin_density, "twin-hands": twin_hands}
+                                           "twin-density": twin_density, "twin-hands": twin_hands,
+                                           "arm-labels": arm_labels}
 
 
 def render(text: str, root: str = ROOT) -> str:
