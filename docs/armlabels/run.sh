@@ -5,19 +5,23 @@
 # judges the loop's executed attempts, collected on this machine with their observations (--store), beside the
 # shipped critic's and the other judges'. Datasets and observations in data/ (never committed), runs in runs/arm/,
 # committed rows and figures in docs/armlabels/.
-# Usage: bash docs/armlabels/run.sh <step> [workers]     steps: mine train collect judge score
+# Usage: bash docs/armlabels/run.sh <step> [workers]     steps: mine train collect judge score fit
+# (the committed rows were collected with workers 1: each set is one file, part0)
 #   mine:    arm-labelled scenes of the seen and random families (pile, packed, clutter, 3-8 objects, 4 states),
 #            seeds 1400000... -> data/critic_arm1 (resumable; SCENES scenes)
 #   train:   the shipped critic fine-tuned on them (the AUC on an object-wise fifth chooses the epoch) -> runs/arm/c1
 #   collect: the default loop's executed attempts: held-out pile (seeds 2000000..., and 2000300...), seen pile
 #            (3000000...), 300 rounds each, a process per part, observations to data/armlabels/<set>
-#            -> docs/armlabels/rows/<set>.part<k>.jsonl (resumable)
-#   judge:   the arm critic's P of every stored attempt (the field "arm" of the same rows)
+#            -> docs/armlabels/rows/<set>.part<k>.jsonl (resumable); the arm critic judges them as they are made
+#   judge:   the arm critic's P of every stored attempt again, offline (the field "arm" of the same rows): for a
+#            critic trained after the rows were collected (ARM=...); it gives the online judge's P to the bit
 #   score:   the AUC of each P, with its 95 % interval over rounds, on seen, held-out and both held-out sets
 #            -> docs/armlabels/score.json
+#   fit:     a calibrator selected again on the seen rows (5-fold cross-validation over rounds) with the arm critic
+#            among its judges -> docs/armlabels/fit.json, and its AUCs on the same sets -> docs/armlabels/score_fit.json
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-STEP=${1:?step: mine train collect judge score}
+STEP=${1:?step: mine train collect judge score fit}
 W=${2:-2}
 PY=${PY:-.venv/bin/python}
 NET=ranet/weights/ranet_rgbd.safetensors
@@ -40,7 +44,7 @@ case $STEP in
       IFS=: read -r name fam first <<< "$set"
       for k in $(seq 0 $((W - 1))); do
         $PY docs/calib/collect.py collect $ROWS/$name.part$k.jsonl --families $fam --first $first \
-            --rounds "${ROUNDS:-300}" --part $k/$W --store data/armlabels/$name --judges "$JUDGES" &
+            --rounds "${ROUNDS:-300}" --part $k/$W --store data/armlabels/$name --judges "$JUDGES,arm=$ARM" &
       done
       wait
     done ;;
@@ -50,11 +54,16 @@ case $STEP in
       $PY docs/calib/collect.py judge data/armlabels/$name $ROWS/$name.part*.jsonl --judges "arm=$ARM" &
     done
     wait ;;
-  score)
-    exec $PY docs/calib/collect.py score docs/armlabels/score.json ranet/weights/candidates/calibrator_seen.json \
+  score|fit)
+    CAL=ranet/weights/candidates/calibrator_seen.json OUT=docs/armlabels/score.json
+    if [ "$STEP" = fit ]; then
+      $PY docs/calib/collect.py fit docs/armlabels/fit.json $ROWS/seen.part*.jsonl --judges "$JUDGES,arm=$ARM"
+      CAL=docs/armlabels/fit.json OUT=docs/armlabels/score_fit.json
+    fi
+    exec $PY docs/calib/collect.py score $OUT $CAL \
         --ci --judges "$JUDGES,arm=$ARM" "seen=$(ls $ROWS/seen.part*.jsonl | paste -sd,)" \
         "held-out=$(ls $ROWS/heldout.part*.jsonl | paste -sd,)" \
         "held-out B=$(ls $ROWS/heldoutB.part*.jsonl | paste -sd,)" \
         "both held-out sets=$(ls $ROWS/heldout.part*.jsonl $ROWS/heldoutB.part*.jsonl | paste -sd,)" ;;
-  *) echo "unknown step $STEP; choose one of mine train collect judge score" >&2; exit 2 ;;
+  *) echo "unknown step $STEP; choose one of mine train collect judge score fit" >&2; exit 2 ;;
 esac

@@ -680,9 +680,12 @@ ARM_LABELS_SCORE = "docs/armlabels/score.json"
 ARM_LABELS_SCORES = (("quality", "the choosing critic's P (the shipped critic)"),
                      ("robust", "the robust critic as a judge"), ("c7", "critic 7 as a judge"),
                      ("arm", "the arm critic as a judge (the shipped critic fine-tuned on the arm's own labels)"),
-                     ("calibrated", "round 12's calibrator (fitted on round 12's seen rows)"))
+                     ("quality + robust", "the mean logit of the critic's P and the robust critic's"),
+                     ("calibrated", "round 12's calibrator (fitted on round 12's seen rows)"),
+                     ("calibrated", "a calibrator selected again on these seen rows, the arm critic among its judges",
+                      "docs/armlabels/score_fit.json"))
 """Round 16: the executed attempts of the default loop judged by a critic trained on the arm's own trials, beside the
-shipped critic and the other judges (``docs/armlabels/run.sh score``)."""
+shipped critic and the other judges (``docs/armlabels/run.sh score``, and ``fit`` for the last row)."""
 
 
 def arm_labels(root: str) -> str:
