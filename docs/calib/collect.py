@@ -276,6 +276,9 @@ def judge(a) -> None:
 
     torch.set_num_threads(1)
     critics = {n: Critic(os.path.join(ROOT, p)) for n, p in a.judges.items()}
+    for n, c in critics.items():
+        if c.cfg.rgb:
+            sys.exit(f"the judge {n} reads colour, which --store does not keep")
     for path in a.files:
         rows = [json.loads(line) for line in open(path) if line.strip()]
         by_seed = {}
@@ -289,8 +292,6 @@ def judge(a) -> None:
                 if "image" not in r:
                     sys.exit(f"{path}: rows without their image grasp (collected before round 16)")
                 for n, c in critics.items():
-                    if c.cfg.rgb:
-                        sys.exit(f"the judge {n} reads colour, which --store does not keep")
                     r[n] = float(c.score(d, [r["image"]])[0])
         tmp = path + ".tmp"
         with open(tmp, "w") as out:
