@@ -137,19 +137,60 @@ class Camera:
         self._renderer = mujoco.Renderer(model, self.height, self.width)
         self._option = observation_option()  # never the Panda meshes of a display model (robot.visual)
         self.K = intrinsics_from_fovy(float(model.cam_fovy[self.cam_id]), self.width, self.height)
+        self._view, self.fixed_pose = self.cam_id, None  # fixed_pose: an orbit camera's optical pose
+
+    @classmethod
+    def orbit(cls, model, azimuth: float, elevation: float, distance: float, lookat, width: int,
+              height: int) -> Camera:
+        """A renderer at a free camera's pose (MuJoCo's ``mjvCamera``: azimuth and elevation [deg], distance [m],
+        look-at point [m]) with the model's free-camera field of view: e.g. where a wrist camera would look from."""
+        import mujoco
+
+        from scenes.scene import view_camera_pose
+
+        cam = cls.__new__(cls)
+        cam.model, cam.name, cam.cam_id = model, "orbit", -1
+        cam.width, cam.height = int(width), int(height)
+        if cam.width > model.vis.global_.offwidth or cam.height > model.vis.global_.offheight:
+            raise SceneError(f"render size {cam.width}x{cam.height} exceeds the model's offscreen buffer "
+                             f"{model.vis.global_.offwidth}x{model.vis.global_.offheight}")
+        from robot.visual import observation_option
+
+        cam._renderer = mujoco.Renderer(model, cam.height, cam.width)
+        cam._option = observation_option()
+        cam.K = intrinsics_from_fovy(float(model.vis.global_.fovy), cam.width, cam.height)
+        view = mujoco.MjvCamera()
+        view.type = mujoco.mjtCamera.mjCAMERA_FREE
+        view.azimuth, view.elevation, view.distance = float(azimuth), float(elevation), float(distance)
+        view.lookat[:] = np.asarray(lookat, dtype=float)
+        pos, quat = view_camera_pose(azimuth, elevation, distance, lookat)
+        R = np.zeros(9)
+        mujoco.mju_quat2Mat(R, np.asarray(quat, dtype=float))
+        T = np.eye(4)
+        T[:3, :3] = R.reshape(3, 3) @ _MJ_TO_OPTICAL
+        T[:3, 3] = pos
+        cam._view, cam.fixed_pose = view, T
+        return cam
 
     def render(self, data, segmentation: bool = False) -> RgbdFrame:
         r = self._renderer
-        r.update_scene(data, camera=self.cam_id, scene_option=self._option)
+        r.update_scene(data, camera=self._view, scene_option=self._option)
         rgb = r.render().copy()
-        r.enable_depth_rendering()
-        r.update_scene(data, camera=self.cam_id, scene_option=self._option)
-        depth = r.render().astype(np.float32).copy()
-        r.disable_depth_rendering()
+        depth = self.render_depth(data)
         seg = None
         if segmentation:
             seg = self.render_segmentation(data)
-        return RgbdFrame(rgb, depth, self.K.copy(), camera_pose(self.model, data, self.cam_id), seg)
+        pose = camera_pose(self.model, data, self.cam_id) if self.fixed_pose is None else self.fixed_pose.copy()
+        return RgbdFrame(rgb, depth, self.K.copy(), pose, seg)
+
+    def render_depth(self, data) -> np.ndarray:
+        """Metric z-depth (float32 HxW) alone."""
+        r = self._renderer
+        r.enable_depth_rendering()
+        r.update_scene(data, camera=self._view, scene_option=self._option)
+        depth = r.render().astype(np.float32).copy()
+        r.disable_depth_rendering()
+        return depth
 
     def render_segmentation(self, data) -> np.ndarray:
         """Body id per pixel (int32 HxW); -1 where no geom was hit."""
@@ -157,7 +198,7 @@ class Camera:
 
         r = self._renderer
         r.enable_segmentation_rendering()
-        r.update_scene(data, camera=self.cam_id, scene_option=self._option)
+        r.update_scene(data, camera=self._view, scene_option=self._option)
         seg = r.render()
         r.disable_segmentation_rendering()
         geom_ids = seg[..., 0].astype(np.int64)

@@ -156,14 +156,18 @@ def _store(path, stored) -> None:
     os.replace(tmp, path)
 
 
-def _rows(paths, twin_paths=()):
+def _rows(paths, twin_paths=(), twin_rounds=False):
     """The rows of ``paths``, each with ``previous_failed`` (the round's attempt before it failed) and, with
     ``twin_paths`` (``docs/twin/score.py``'s lines of the same attempts), its twin check (``twin`` and, where the
-    lines have it, ``twin_slip_mm``)."""
+    lines have it, ``twin_slip_mm``); with ``twin_rounds``, only the rounds the twin lines have (every attempt of
+    those rounds must be there)."""
     rows = [json.loads(line) for p in paths for line in open(p) if line.strip()]
     if twin_paths:
         twin = {(t["seed"], t["attempt"]): {k: t[k] for k in TWIN_FEATURES.values() if k in t}
                 for p in twin_paths for t in map(json.loads, open(p))}
+        if twin_rounds:
+            seeds = {s for s, _ in twin}
+            rows = [r for r in rows if r["seed"] in seeds]
         missing = [(r["seed"], r["attempt"]) for r in rows if (r["seed"], r["attempt"]) not in twin]
         if missing:
             sys.exit(f"{len(missing)} attempts have no twin check in {', '.join(twin_paths)}, e.g. {missing[0]}")
@@ -226,7 +230,7 @@ def fit(a) -> None:
     from pipelines.common.files import write_json_atomic
     from ranet.calibrator import fit_calibrator
 
-    rows0 = _rows(a.files, _paths(a.twin))
+    rows0 = _rows(a.files, _paths(a.twin), a.twin_rounds)
     features = [f for f in _features(rows0) if f not in _paths(a.exclude)]
     forced = _paths(a.features)
     if set(forced) - set(features):
@@ -334,7 +338,7 @@ def score(a) -> None:
         names, paths = spec.split("=", 1)
         files = _paths(paths)
         name, _, twin = names.partition("+")
-        rows = _with_judge(_rows(files, _paths(twin)), d.get("judge_name") or "robust")
+        rows = _with_judge(_rows(files, _paths(twin), a.twin_rounds), d.get("judge_name") or "robust")
         features = _features(rows)
         ok = np.array([r["success"] for r in rows])
         grid = np.array([r["grid"] for r in rows])
@@ -396,6 +400,9 @@ if __name__ == "__main__":
     j = sub.add_parser("judge")
     j.add_argument("store", help="the --store folder of the rows' rounds")
     j.add_argument("files", nargs="+")
+    for sp in (f, s):
+        sp.add_argument("--twin-rounds", action="store_true", help="only the rounds the twin files have (e.g. "
+                                                                   "checks of the first 200 of 300 rounds)")
     for sp in (c, f, s, j):
         sp.add_argument("--judges", type=_judge_spec, default=JUDGES, metavar="NAME=CRITIC,...",
                         help="the judge critics (default: " + ",".join(f"{n}={p}" for n, p in JUDGES.items()) + ")")

@@ -152,13 +152,77 @@ def _hull_tiles(points: np.ndarray, heights: np.ndarray, mask: np.ndarray, m_per
             foot = top.copy()
             foot[:, 2] = TABLE_TOP_Z
             h = heights[v0:v0 + tile, u0:u0 + tile][core] - TABLE_TOP_Z
-            out.append((np.vstack([top, foot]), float((h * m_per_px[v0:v0 + tile, u0:u0 + tile][core] ** 2).sum())))
+            out.append((np.vstack([top, foot]), float((h * m_per_px[v0:v0 + tile, u0:u0 + tile][core] ** 2).sum()),
+                        points[v0:v0 + tile, u0:u0 + tile][core][:, :2].mean(axis=0), float(np.median(h))))
     return out
 
 
-def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: TwinConfig = TwinConfig()):
+class View(NamedTuple):
+    """Another depth image of the same moment from another pose (what a wrist camera sees when the arm looks again):
+    z-depth [m] (H, W), its intrinsics and optical pose, and where it saw the scene itself (False: unknown, e.g. the
+    arm in front of it; nothing is carved through those pixels)."""
+
+    depth: np.ndarray
+    K: np.ndarray
+    T_world_cam: np.ndarray
+    known: np.ndarray
+
+
+CARVE_STEP_M = 0.002  # [m] the levels at which a column is tested
+CARVE_MARGIN_M = 0.003  # [m] a level is empty where a view saw this much past it
+SHELL_M = 0.004  # [m] the material kept under every surface the overhead camera saw
+
+
+def carve(xy: np.ndarray, top: np.ndarray, views, step: float = CARVE_STEP_M, margin: float = CARVE_MARGIN_M,
+          shell: float = SHELL_M) -> list[list[tuple[float, float]]]:
+    """Space carving of the twin's columns: per column at ``xy`` (N, 2) with its top ``top`` (N,) [m above the
+    table], the runs of material (lo, hi) [m above the table], lowest first. A level of a column is empty where a
+    view's ray passed it before it hit a surface (the view's depth there exceeds the level's by ``margin``); the
+    levels within ``shell`` of the top stay, as does everything no view saw past, except a sliver on the table under a
+    gap (no thicker than ``margin``: the table itself). Without views: one run, the whole column."""
+    xy, top = np.asarray(xy, dtype=float).reshape(-1, 2), np.asarray(top, dtype=float).reshape(-1)
+    if not views or len(top) == 0:
+        return [[(0.0, float(h))] for h in top]
+    levels = int(math.ceil(float(top.max()) / step))
+    z = (np.arange(levels) + 0.5) * step
+    inside = z[None, :] < top[:, None]
+    pts = np.concatenate([np.broadcast_to(xy[:, None, :], (len(top), levels, 2)),
+                          np.broadcast_to(TABLE_TOP_Z + z[None, :, None], (len(top), levels, 1))], axis=2)
+    free = np.zeros(inside.shape, dtype=bool)
+    for view in views:
+        T = np.linalg.inv(view.T_world_cam)
+        pc = pts @ T[:3, :3].T + T[:3, 3]
+        zc = pc[..., 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = np.rint(pc[..., 0] / zc * view.K[0, 0] + view.K[0, 2])
+            v = np.rint(pc[..., 1] / zc * view.K[1, 1] + view.K[1, 2])
+        H, W = view.depth.shape
+        ok = (zc > 0) & (u >= 0) & (u < W) & (v >= 0) & (v < H)
+        ui, vi = np.where(ok, u, 0).astype(np.int64), np.where(ok, v, 0).astype(np.int64)
+        free |= ok & view.known[vi, ui] & (view.depth[vi, ui] > zc + margin)
+    solid = inside & (~free | (z[None, :] > top[:, None] - shell))
+    runs = []
+    for k in range(len(top)):
+        col, out, start = solid[k], [], None
+        for i in range(levels + 1):
+            if i < levels and col[i] and start is None:
+                start = i
+            elif (i == levels or not col[i]) and start is not None:
+                out.append((0.0 if start == 0 else start * step, min(i * step, float(top[k]))))
+                start = None
+        if len(out) > 1 and out[0][1] <= margin:  # a sliver on the table under a gap: the table itself, seen
+            out = out[1:]                            # within the margin
+        if out:
+            out[-1] = (out[-1][0], float(top[k]))
+        runs.append(out or [(0.0, float(top[k]))])
+    return runs
+
+
+def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: TwinConfig = TwinConfig(),
+               views=()):
     """The twin scene of ``depth`` (filled) with the object under image point (u, v) free, and that object's body id;
-    ``None`` when no object is under it."""
+    ``None`` when no object is under it. With ``views`` (:class:`View`: other looks at the same moment), every column
+    keeps only the material those views did not see through (:func:`carve`)."""
     from robot.floating import load_floating_gripper_spec
     from robot.model import load_arm_spec
 
@@ -187,31 +251,54 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
     box = mujoco.mjtGeom.mjGEOM_BOX
     others = (labels > 0) & (labels != target)
     xy, half, h = _columns(pts, heights, others, m_per_px, cfg.tile_px)
-    for k in range(len(h)):
-        spec.worldbody.add_geom(name=f"twin_static{k}", type=box, size=[half[k], half[k], h[k] / 2],
-                                pos=[xy[k, 0], xy[k, 1], TABLE_TOP_Z + h[k] / 2], contype=bit,
-                                conaffinity=0, **geom)
+    n = 0
+    for k, runs in enumerate(carve(xy, h, views)):
+        for lo, hi in runs:
+            spec.worldbody.add_geom(name=f"twin_static{n}", type=box, size=[half[k], half[k], (hi - lo) / 2],
+                                    pos=[xy[k, 0], xy[k, 1], TABLE_TOP_Z + (lo + hi) / 2], contype=bit,
+                                    conaffinity=0, **geom)
+            n += 1
     xy, half, h = _columns(pts, heights, labels == target, m_per_px, cfg.tile_px)
     if len(h) == 0:
         return None
-    vol = (2 * half) ** 2 * h
+    col_runs = carve(xy, h, views)
+    vol = (2 * half) ** 2 * np.array([sum(hi - lo for lo, hi in runs) for runs in col_runs])
     mass = float(np.clip(cfg.density * vol.sum(), *MASS_RANGE))
     centre = (xy * vol[:, None]).sum(axis=0) / vol.sum()
     body = spec.worldbody.add_body(name=TWIN_TARGET, pos=[centre[0], centre[1], TABLE_TOP_Z])
     body.add_freejoint(name=f"{TWIN_TARGET}_joint").damping = [FREE_JOINT_DAMPING, 0.0, 0.0]
     if cfg.columns == "box":
-        for k in range(len(h)):
-            body.add_geom(name=f"twin_column{k}", type=box, size=[half[k], half[k], h[k] / 2],
-                          pos=[xy[k, 0] - centre[0], xy[k, 1] - centre[1], h[k] / 2],
-                          mass=mass * vol[k] / vol.sum(), contype=bit, conaffinity=0, **geom)
+        n = 0
+        for k, runs in enumerate(col_runs):
+            for lo, hi in runs:
+                body.add_geom(name=f"twin_column{n}", type=box, size=[half[k], half[k], (hi - lo) / 2],
+                              pos=[xy[k, 0] - centre[0], xy[k, 1] - centre[1], (lo + hi) / 2],
+                              mass=mass * (2 * half[k]) ** 2 * (hi - lo) / vol.sum(), contype=bit, conaffinity=0,
+                              **geom)
+                n += 1
     else:
         tiles = _hull_tiles(pts, heights, labels == target, m_per_px, cfg.tile_px)
-        total = sum(w for _, w in tiles)
-        for k, (verts, w) in enumerate(tiles):  # the mass where the volume is (a tool's head outweighs its handle)
-            local = verts - (centre[0], centre[1], TABLE_TOP_Z)
-            spec.add_mesh(name=f"twin_tile{k}", uservert=local.ravel().tolist())
-            body.add_geom(name=f"twin_column{k}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"twin_tile{k}",
-                          mass=mass * w / total, contype=bit, conaffinity=0, **geom)
+        tile_runs = carve(np.array([t[2] for t in tiles]).reshape(-1, 2), np.array([t[3] for t in tiles]), views)
+        pieces = []  # (vertices in the body's frame or None, box (centre, half sizes) or None, volume)
+        for (verts, w, c, top), runs in zip(tiles, tile_runs, strict=True):
+            area = w / top if top > 0 else 0.0  # the tile's footprint [m^2]
+            foot = verts.copy()
+            foot[len(foot) // 2:, 2] = min(TABLE_TOP_Z + runs[-1][0], float(verts[:len(verts) // 2, 2].min()) - 5e-4)
+            pieces.append((foot - (centre[0], centre[1], TABLE_TOP_Z), None, w * (top - runs[-1][0]) / top if top > 0
+                           else w))
+            side = math.sqrt(area) / 2
+            for lo, hi in runs[:-1]:  # what stays under a carved gap: a box of the tile's footprint
+                pieces.append((None, ([c[0] - centre[0], c[1] - centre[1], (lo + hi) / 2],
+                                      [side, side, (hi - lo) / 2]), area * (hi - lo)))
+        total = sum(p[2] for p in pieces)
+        for k, (local, boxed, w) in enumerate(pieces):  # the mass where the volume is (a tool's head outweighs
+            if local is not None:                       # its handle)
+                spec.add_mesh(name=f"twin_tile{k}", uservert=local.ravel().tolist())
+                body.add_geom(name=f"twin_column{k}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"twin_tile{k}",
+                              mass=mass * w / total, contype=bit, conaffinity=0, **geom)
+            else:
+                body.add_geom(name=f"twin_column{k}", type=box, pos=boxed[0], size=boxed[1],
+                              mass=mass * w / total, contype=bit, conaffinity=0, **geom)
     lo, hi = (xy - half[:, None]).min(axis=0) - centre, (xy + half[:, None]).max(axis=0) - centre
     slab_half = 0.0005
     body.add_geom(name="twin_slab", type=box, size=[*(0.5 * (hi - lo)), slab_half],
@@ -242,12 +329,12 @@ NOT_CHECKED = TwinCheck(0.0, SLIP_CAP_MM)  # no object under the grasp: nothing 
 
 
 def twin_check(frame: RgbdFrame, depth: np.ndarray, grasp, rng: np.random.Generator,
-               cfg: TwinConfig = TwinConfig()) -> TwinCheck:
-    """The grasp's trials on the twin of ``depth``: as planned, then ``cfg.copies`` moved copies (their offsets
-    drawn from ``rng``)."""
+               cfg: TwinConfig = TwinConfig(), views=()) -> TwinCheck:
+    """The grasp's trials on the twin of ``depth`` (carved by ``views``, if any: :func:`build_twin`): as planned,
+    then ``cfg.copies`` moved copies (their offsets drawn from ``rng``)."""
     from pipelines.picking.trials import GraspTrials, TrialTiming
 
-    built = build_twin(frame, depth, float(grasp.image["u"]), float(grasp.image["v"]), cfg)
+    built = build_twin(frame, depth, float(grasp.image["u"]), float(grasp.image["v"]), cfg, views)
     if built is None:
         return NOT_CHECKED
     scene, target = built

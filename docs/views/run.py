@@ -1,0 +1,124 @@
+r"""Issue 25, round 17: the twin carved by more looks at the same moment (a wrist camera's, as VGN's robot takes).
+
+Round 15 found that the twin's picture of the hidden objects is what limits it: every column of the overhead depth
+image is taken as solid down to the table. Here, before each executed grasp of round 16's rounds (the default loop,
+``docs/armlabels/rows``: the same seeds, planner and rule, so the same attempts), the scene is also seen from
+:data:`VIEWS` (free cameras around the workspace, looking down at 45 degrees, 320 px; the arm's pixels count as
+unknown), and the twin of the loop's own depth image is carved by them (:func:`pipelines.picking.planners.twin.carve`:
+what a view saw through is empty). Then the twin check runs as round 14's (the floating gripper, 7 trials, the same
+seeds of the moved copies). One JSON line per attempt (``twin``, ``twin_slip_mm``, the outcome), as
+``docs/twin/score.py`` writes, so ``docs/calib/collect.py fit|score --twin`` read them. Resumable per round.
+
+    python docs/views/run.py SET OUT.jsonl [--part K/N] [--rounds N] [--views 0]    # SET: heldout heldoutB seen
+
+``--views 0`` gives the plain (round 14) twin of the same attempts, for comparison.
+"""
+
+import argparse
+import json
+import os
+import sys
+import time
+from dataclasses import asdict
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..")
+sys.path.insert(0, ROOT)
+sys.path.insert(0, os.path.join(ROOT, "docs", "calib"))
+
+SETS = {"heldout": "held-out", "heldoutB": "held-out", "seen": "seen-household"}
+LOOKAT = (0.5, 0.0, 0.03)  # [m] the workspace centre, a little above the table
+VIEWS = [(azimuth, -45.0, 0.7) for azimuth in (45.0, 135.0, 225.0, 315.0)]
+"""(azimuth [deg], elevation [deg], distance [m]) of each extra look, around :data:`LOOKAT`; declared before any
+check was scored."""
+VIEW_PX = 320
+
+
+def main() -> None:
+    import mujoco
+    import numpy as np
+    import torch
+    from collect import SEEN_HOUSEHOLD, run_traced
+
+    from pipelines.common.files import write_json_atomic
+    from pipelines.picking.config import RoundConfig
+    from pipelines.picking.planners.base import fill_depth_or_raise
+    from pipelines.picking.planners.twin import TwinConfig, View, twin_check, twin_rng
+    from pipelines.picking.round import Round
+    from ranet.calibrator import twin_record
+    from ranet.provenance import provenance
+    from scenes.camera import Camera
+
+    p = argparse.ArgumentParser()
+    p.add_argument("set", choices=tuple(SETS))
+    p.add_argument("out")
+    p.add_argument("--part", default="0/1")
+    p.add_argument("--rounds", type=int, default=0, help="only the first ROUNDS rounds of the set (0: all)")
+    p.add_argument("--views", type=int, default=len(VIEWS), help=f"how many of the {len(VIEWS)} views (0: none)")
+    a = p.parse_args()
+    torch.set_num_threads(1)
+    cfg, views = TwinConfig(), VIEWS[:a.views]
+    settings = a.out + ".settings.json"
+    meta = {"twin": asdict(cfg), "views": views, "lookat": LOOKAT, "view_px": VIEW_PX}
+    if os.path.exists(settings):
+        if {k: json.load(open(settings)).get(k) for k in meta} != json.loads(json.dumps(meta)):
+            sys.exit(f"{a.out} was made with other settings ({settings}); use another OUT")
+    else:
+        write_json_atomic(settings, {**meta, "provenance": provenance()})
+    committed = {}
+    for line in open(os.path.join(ROOT, "docs", "armlabels", "rows", f"{a.set}.part0.jsonl")):
+        r = json.loads(line)
+        committed[(r["seed"], r["attempt"])] = r["success"]
+    families = SEEN_HOUSEHOLD if SETS[a.set] == "seen-household" else SETS[a.set]
+    done = {json.loads(line)["seed"] for line in open(a.out) if line.strip()} if os.path.exists(a.out) else set()
+    k, n = map(int, a.part.split("/"))
+    seeds = sorted({s for s, _ in committed})[:a.rounds or None]
+    seeds = [s for i, s in enumerate(seeds) if i % n == k and s not in done]
+    with open(a.out, "a") as out:
+        for seed in seeds:
+            rnd = Round(RoundConfig(scene="pile", planner="ranet-dense", seed=seed, families=families,
+                                    collision_check="observed", calibrator="none"))
+            plan, execute = rnd.planner.plan, rnd.executor.execute
+            seen, rows = {}, []
+            model = rnd.scene.model
+            cams = [Camera.orbit(model, az, el, dist, LOOKAT, VIEW_PX, VIEW_PX) for az, el, dist in views]
+            table = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "table")
+
+            def planned(frame, view, rng, plan=plan, seen=seen):
+                res = plan(frame, view, rng)
+                seen["depth"], seen["frame"] = fill_depth_or_raise(frame.depth), frame
+                return res
+
+            def traced(chosen, t=None, execute=execute, seen=seen, rows=rows, seed=seed, cams=cams, table=table,
+                       rnd=rnd):
+                t0, w0 = time.process_time(), time.perf_counter()
+                scene = rnd.scene
+                bodies = [o.body_id for o in scene.objects] + [table]
+                looks = []
+                for c in cams:  # the true scene at this moment, seen from elsewhere
+                    depth = c.render_depth(scene.data)
+                    known = np.isin(c.render_segmentation(scene.data), bodies)
+                    looks.append(View(depth, c.K, c.fixed_pose, known))
+                views_s = time.process_time() - t0
+                check = twin_check(seen["frame"], seen["depth"], chosen.grasp, twin_rng(seen["depth"]), cfg, looks)
+                res = execute(chosen, t)
+                rows.append({"seed": seed, "attempt": len(rows), **twin_record(check),
+                             "quality": float(chosen.grasp.quality), "success": not res.reason,
+                             "cpu_s": time.process_time() - t0, "views_cpu_s": views_s,
+                             "wall_s": time.perf_counter() - w0})
+                return res
+
+            run_traced(rnd, traced, planned)
+            for c in cams:
+                c.close()
+            same = all(committed.get((r["seed"], r["attempt"])) == r["success"] for r in rows)
+            if not same or len(rows) != sum(1 for s, _ in committed if s == seed):
+                sys.exit(f"round {seed}: the attempts differ from docs/armlabels/rows/{a.set}: not the same rounds")
+            for r in rows:
+                out.write(json.dumps(r) + "\n")
+            out.flush()
+            print(seed, len(rows), sum(r["success"] for r in rows), flush=True)
+
+
+if __name__ == "__main__":
+    main()
