@@ -190,7 +190,11 @@ def _paths(spec):
 
 def _twin_settings(spec):
     """The twin's settings that scored the files of ``spec`` (``docs/twin/score.py`` writes them beside each)."""
-    found = {json.dumps(json.load(open(p + ".settings.json"))["twin"], sort_keys=True) for p in _paths(spec)}
+    def settings(p):  # a twin carved by more looks (docs/views/run.py) keeps them: the loop cannot run that one
+        d = json.load(open(p + ".settings.json"))
+        return {**d["twin"], **({"views": d["views"]} if d.get("views") else {})}
+
+    found = {json.dumps(settings(p), sort_keys=True) for p in _paths(spec)}
     if len(found) != 1:
         sys.exit(f"the twin files {spec} were scored with different settings: {sorted(found)}")
     return json.loads(found.pop())

@@ -8,7 +8,7 @@
 #   run:   the carved twin's check of every executed attempt of the first ROUNDS (200) rounds of held-out, held-out B
 #          and seen (docs/views/run.py: re-runs each round, the same attempts; resumable)
 #   plain: the plain twin's check of the same attempts (docs/twin/score.py on round 16's stored observations in
-#          data/armlabels/<set> for held-out B and seen; held-out was not stored: docs/views/run.py --views 0)
+#          data/armlabels/<set> for held-out B and seen; held-out's were not stored: docs/views/run.py --views 0)
 #   fit:   on the seen rows only, for each twin: round 14's calibrator 2 (both judges, the previous grasp, the twin, the
 #          slip) and 3 (the critic's P, the twin, the slip) -> docs/views/fit_<twin>_<judges|physical>.json. These four
 #          were declared before any held-out check was scored.
@@ -34,7 +34,8 @@ case $STEP in
     $PY docs/twin/score.py data/armlabels/seen $V/rows_plain/seen.jsonl --seeds-of $V/rows_plain/.seen_seeds.jsonl &
     wait
     rm -f $V/rows_plain/.seen_seeds.jsonl
-    $PY $V/run.py heldout $V/rows_plain/heldout.jsonl --rounds "$R" --views 0 ;;
+    for k in 0 1; do $PY $V/run.py heldout $V/rows_plain/heldout.part$k.jsonl --rounds "$R" --views 0 --part $k/2 & done
+    wait ;;
   fit)
     for twin in carved plain; do
       T=$([ $twin = carved ] && ls $V/rows/seen*.jsonl | paste -sd, || echo $V/rows_plain/seen.jsonl)
@@ -47,11 +48,10 @@ case $STEP in
     for twin in carved plain; do
       D=$([ $twin = carved ] && echo $V/rows || echo $V/rows_plain)
       S=$(ls $D/seen*.jsonl | paste -sd,)
-      SETS=("seen+$S=$CALIB/seen.part0.jsonl" "held-out B+$D/heldoutB.jsonl=$CALIB/heldoutB.part0.jsonl")
-      if [ -f $D/heldout.jsonl ]; then
-        SETS+=("held-out+$D/heldout.jsonl=$CALIB/heldout.part0.jsonl"
-               "both held-out sets+$D/heldout.jsonl,$D/heldoutB.jsonl=$CALIB/heldout.part0.jsonl,$CALIB/heldoutB.part0.jsonl")
-      fi
+      A=$(ls $D/heldout.jsonl $D/heldout.part*.jsonl 2> /dev/null | paste -sd, || true)
+      SETS=("seen+$S=$CALIB/seen.part0.jsonl" "held-out+$A=$CALIB/heldout.part0.jsonl"
+            "held-out B+$D/heldoutB.jsonl=$CALIB/heldoutB.part0.jsonl"
+            "both held-out sets+$A,$D/heldoutB.jsonl=$CALIB/heldout.part0.jsonl,$CALIB/heldoutB.part0.jsonl")
       for c in judges physical; do
         $PY docs/calib/collect.py score $V/score_${twin}_$c.json $V/fit_${twin}_$c.json --ci --twin-rounds "${SETS[@]}"
       done

@@ -693,6 +693,28 @@ def arm_labels(root: str) -> str:
     return _score_table(root, ARM_LABELS_SCORE, ARM_LABELS_SCORES, _with_ci, "AUC [95 % CI]")
 
 
+VIEWS_SCORE = "docs/views/score_carved_judges.json"
+VIEWS_SCORES = (("quality", "the choosing critic's P"),
+                ("twin, then quality", "the plain twin's check, ties broken by the critic's P",
+                 "docs/views/score_plain_judges.json"),
+                ("twin, then quality", "the carved twin's check, ties broken by the critic's P"),
+                ("twin slip", "the plain twin's slip alone (less is better)", "docs/views/score_plain_judges.json"),
+                ("twin slip", "the carved twin's slip alone (less is better)"),
+                ("calibrated", "calibrator 2's features (both judges, the previous grasp, the twin, the slip) on the "
+                               "plain twin", "docs/views/score_plain_judges.json"),
+                ("calibrated", "calibrator 2's features on the carved twin"),
+                ("calibrated", "calibrator 3's features (the critic's P, the twin, the slip) on the plain twin",
+                 "docs/views/score_plain_physical.json"),
+                ("calibrated", "calibrator 3's features on the carved twin", "docs/views/score_carved_physical.json"))
+"""Round 17: the twin of the overhead depth image against the twin carved by four more looks at the same moment, on
+the same executed attempts, each calibrator fitted on the seen rows (``docs/views/run.sh fit score``)."""
+
+
+def twin_views(root: str) -> str:
+    """Every score of :data:`VIEWS_SCORES` on the rows of :data:`VIEWS_SCORE` (:func:`_score_table`)."""
+    return _score_table(root, VIEWS_SCORE, VIEWS_SCORES, _with_ci, "AUC [95 % CI]")
+
+
 BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
                                            "per-family": per_family, "engine": engine, "engine3": engine3,
                                            "critic": critic, "line": line, "depth": depth,
@@ -703,7 +725,7 @@ BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite"
                                            "twin": twin, "twin-ceiling": twin_ceiling,
                                            "twin-slip": twin_slip, "twin-slip-ceiling": twin_slip_ceiling,
                                            "twin-density": twin_density, "twin-hands": twin_hands,
-                                           "arm-labels": arm_labels}
+                                           "arm-labels": arm_labels, "twin-views": twin_views}
 
 
 def render(text: str, root: str = ROOT) -> str:

@@ -65,6 +65,9 @@ def twin_config(settings, where: str = "calibrator") -> TwinConfig:
 
     names = [f.name for f in fields(TwinConfig)]
     settings = dict(settings or {})
+    if "views" in settings:
+        raise PickingError(f"{where}: its twin was carved by more looks at the scene (docs/views), which the loop does "
+                           "not take; score it with docs/calib/collect.py score")
     unknown = sorted(set(settings) - set(names))
     if unknown:
         raise PickingError(f"{where}: unknown twin setting(s) {', '.join(unknown)}; valid: {', '.join(names)}")

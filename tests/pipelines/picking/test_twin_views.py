@@ -97,3 +97,14 @@ def test_the_carved_twin_renders_the_overhead_depth_and_weighs_less():
     (solid_kg, solid_z), (carved_kg, carved_z) = volumes
     assert carved_kg < 0.75 * solid_kg  # the twin weighs what is left of its volume (600 kg/m^3)
     assert carved_z > solid_z + 0.005  # and its centre of mass rises towards the top, where the material is
+
+
+def test_a_calibrator_whose_twin_was_carved_by_views_is_refused_by_the_loop():
+    import pytest
+
+    from pipelines.picking.errors import PickingError
+    from pipelines.picking.planners.twin import twin_config
+
+    with pytest.raises(PickingError, match=r"cal\.json: its twin was carved by more looks"):
+        twin_config({"copies": 6, "views": [[45.0, -45.0, 0.7]]}, "cal.json")
+    assert twin_config({"copies": 2}, "cal.json").copies == 2
