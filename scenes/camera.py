@@ -121,13 +121,16 @@ class Camera:
     """Offscreen RGB-D renderer for one MuJoCo camera (EGL; set ``MUJOCO_GL=egl`` before importing mujoco)."""
 
     def __init__(self, model, name: str, width: int, height: int):
+        self.cam_id = camera_id(model, name)
+        self._open(model, name, width, height, float(model.cam_fovy[self.cam_id]))
+        self._view, self.fixed_pose = self.cam_id, None  # fixed_pose: an orbit camera's optical pose
+
+    def _open(self, model, name: str, width: int, height: int, fovy_deg: float) -> None:
         import mujoco
 
         from robot.visual import observation_option
 
-        self.model = model
-        self.name = name
-        self.cam_id = camera_id(model, name)
+        self.model, self.name = model, name
         self.width, self.height = int(width), int(height)
         if self.width > model.vis.global_.offwidth or self.height > model.vis.global_.offheight:
             raise SceneError(
@@ -136,8 +139,7 @@ class Camera:
             )
         self._renderer = mujoco.Renderer(model, self.height, self.width)
         self._option = observation_option()  # never the Panda meshes of a display model (robot.visual)
-        self.K = intrinsics_from_fovy(float(model.cam_fovy[self.cam_id]), self.width, self.height)
-        self._view, self.fixed_pose = self.cam_id, None  # fixed_pose: an orbit camera's optical pose
+        self.K = intrinsics_from_fovy(fovy_deg, self.width, self.height)
 
     @classmethod
     def orbit(cls, model, azimuth: float, elevation: float, distance: float, lookat, width: int,
@@ -149,16 +151,8 @@ class Camera:
         from scenes.scene import view_camera_pose
 
         cam = cls.__new__(cls)
-        cam.model, cam.name, cam.cam_id = model, "orbit", -1
-        cam.width, cam.height = int(width), int(height)
-        if cam.width > model.vis.global_.offwidth or cam.height > model.vis.global_.offheight:
-            raise SceneError(f"render size {cam.width}x{cam.height} exceeds the model's offscreen buffer "
-                             f"{model.vis.global_.offwidth}x{model.vis.global_.offheight}")
-        from robot.visual import observation_option
-
-        cam._renderer = mujoco.Renderer(model, cam.height, cam.width)
-        cam._option = observation_option()
-        cam.K = intrinsics_from_fovy(float(model.vis.global_.fovy), cam.width, cam.height)
+        cam.cam_id = -1
+        cam._open(model, "orbit", width, height, float(model.vis.global_.fovy))
         view = mujoco.MjvCamera()
         view.type = mujoco.mjtCamera.mjCAMERA_FREE
         view.azimuth, view.elevation, view.distance = float(azimuth), float(elevation), float(distance)
