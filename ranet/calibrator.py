@@ -62,9 +62,16 @@ FEATURES = {
     "twin": lambda r: float(r["twin"]),
     # and how far its object slid in the pads over those trials, log(1 + mm) (the cap for an untried candidate)
     "twin_slip": lambda r: math.log1p(float(r["twin_slip_mm"])),
+    # how far the descent and the closing fingers pushed its object before it was held, log(1 + mm), and how far it
+    # turned in the pads in the lift and hold, log(1 + degrees) (round 18; the caps for an untried candidate)
+    "twin_push": lambda r: math.log1p(float(r["twin_push_mm"])),
+    "twin_turn": lambda r: math.log1p(float(r["twin_turn_deg"])),
 }
-TWIN_FEATURES = {"twin": "twin", "twin_slip": "twin_slip_mm"}  # the features that need the twin check -> their key
+TWIN_FEATURES = {"twin": "twin", "twin_slip": "twin_slip_mm", "twin_push": "twin_push_mm",
+                 "twin_turn": "twin_turn_deg"}  # the features that need the twin check -> their key
 TWIN_SLIP_CAP_MM = 30.0
+TWIN_PUSH_CAP_MM = 30.0
+TWIN_TURN_CAP_DEG = 90.0
 """[mm] a twin trial's slip counts at most this (an object that fell out slid its whole way); a check whose trials all
 ended before the close (each collided), and a candidate not tried, slip this much."""
 
@@ -209,10 +216,13 @@ def fit_calibrator(rows: Sequence[Mapping], features: Sequence[str], l2: float =
 
 
 def twin_record(check) -> dict:
-    """A twin check (``(held, slip_mm)``, as :class:`pipelines.picking.planners.twin.TwinCheck`) as the record keys
-    the twin features read: what the planner logs, ``docs/twin/score.py`` writes and :func:`plan_records` gives."""
-    held, slip_mm = check
-    return {"twin": float(held), "twin_slip_mm": float(slip_mm)}
+    """A twin check (``(held, slip_mm[, push_mm, turn_deg])``, as :class:`pipelines.picking.planners.twin.TwinCheck`)
+    as the record keys the twin features read: what the planner logs, ``docs/twin/score.py`` writes and
+    :func:`plan_records` gives (a pair, as rounds 13-17 stored them, has no push and turn)."""
+    out = {"twin": float(check[0]), "twin_slip_mm": float(check[1])}
+    if len(check) > 2:
+        out.update(twin_push_mm=float(check[2]), twin_turn_deg=float(check[3]))
+    return out
 
 
 def plan_records(qualities: Sequence[float], judge: Sequence[float] | None, grid: Sequence[bool],
@@ -222,12 +232,12 @@ def plan_records(qualities: Sequence[float], judge: Sequence[float] | None, grid
     """The calibrator's records of one plan's candidates, in the plan's order (best first by the critic): the
     plan-level features (how many candidates, how many convincing), each one's runner-up (the best P of the
     others) and rank, the round so far (``outcomes``: whether each earlier attempt held) and, with ``geometry``,
-    each one's object under it (:data:`GEOMETRY_KEYS`) and, with ``twin`` (``(held, slip_mm)`` pairs, as
+    each one's object under it (:data:`GEOMETRY_KEYS`) and, with ``twin`` (each a
     :class:`pipelines.picking.planners.twin.TwinCheck`), its twin check (the first ``len(twin)`` candidates; the
-    others were not tried: held 0, slip :data:`TWIN_SLIP_CAP_MM`), as ``docs/calib/collect.py`` records them for the
-    executed one."""
+    others were not tried: held 0, slip, push and turn at their caps), as ``docs/calib/collect.py`` records them for
+    the executed one."""
     fails, last_failed = sum(not o for o in outcomes), bool(outcomes) and not outcomes[-1]
-    untried = (0.0, TWIN_SLIP_CAP_MM)
+    untried = (0.0, TWIN_SLIP_CAP_MM, TWIN_PUSH_CAP_MM, TWIN_TURN_CAP_DEG)
     q = np.asarray(qualities, dtype=np.float64)
     n, conv = len(q), int((q >= CONVINCING_P).sum())
     top2 = np.sort(q)[::-1][:2] if n else q

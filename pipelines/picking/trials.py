@@ -58,6 +58,20 @@ class TrialResult:
     slip_m: float | None = None  # [m] how far the target moved in the TCP's frame from the end of the close to the
     # end of the hold (a margin: a grasp that holds while its object slides in the pads barely holds); None when the
     # trial ended before the close did
+    push_m: float | None = None  # [m] how far the target moved from the trial's start to the end of the close (the
+    # descent and the closing fingers pushed it); None as slip_m
+    turn_rad: float | None = None  # [rad] how far the target turned in the TCP's frame from the end of the close to
+    # the end of the hold (it pivots in the pads); None as slip_m
+
+
+def body_rotation(d, body: int, R_tcp: np.ndarray) -> np.ndarray:
+    """The body's orientation in a TCP frame of orientation ``R_tcp`` (3, 3)."""
+    return R_tcp.T @ d.xmat[body].reshape(3, 3)
+
+
+def turn_angle(R0: np.ndarray, R1: np.ndarray) -> float:
+    """[rad] the angle of the rotation from ``R0`` to ``R1``."""
+    return float(np.arccos(np.clip((np.trace(R0.T @ R1) - 1.0) / 2.0, -1.0, 1.0)))
 
 
 ARM_LIFT_S = 0.75  # [s] the arm's straight 15 cm lift at the loop's speed (GraspExecutor, speed_fraction 0.6)
@@ -167,6 +181,7 @@ class GraspTrials:
         self.trials += 1
         self.reset()
         z0 = float(d.xpos[target_body][2])
+        p0 = d.xpos[target_body].copy()
         top = pos + (0.0, 0.0, tm.pre_height_m)
         g.teleport(top, yaw, opening_m)
         n = self._steps(tm.descend_s)
@@ -178,7 +193,8 @@ class GraspTrials:
         self._run(g.openings(opening_m - GRIPPER_SPEED_M_S * np.arange(1, n + 1) * m.opt.timestep), [g.grip])
         if fast and g.opening() < EMPTY_OPENING_M:
             return TrialResult(False, Failure.MISSED, 0.0)  # closed on nothing
-        in_pads = self._in_tcp_frame(target_body)
+        in_pads, R_pads = self._in_tcp_frame(target_body), self._tcp_rotation(target_body)
+        push = float(np.linalg.norm(d.xpos[target_body] - p0))
         n = self._steps(tm.lift_s)
         lift = g.joint_targets_along(pos, np.array([0.0, 0.0, tm.lift_m]), _smooth(np.arange(1, n + 1) / n), yaw)
         half = n // 2 + 1 if fast else n
@@ -193,18 +209,23 @@ class GraspTrials:
             return TrialResult(False, Failure.UNSTABLE, 0.0)
         rise = float(d.xpos[target_body][2]) - z0
         slip = float(np.linalg.norm(self._in_tcp_frame(target_body) - in_pads))
+        turn = turn_angle(R_pads, self._tcp_rotation(target_body))
         held = g.touching()
         # Unlike the loop, which counts whatever object it lifted, a trial labels its candidate for the target
         # under it: another object between the pads is no label for that image position.
         if held and target_body not in held:
-            return TrialResult(False, Failure.WRONG_OBJECT, rise, slip)
+            return TrialResult(False, Failure.WRONG_OBJECT, rise, slip, push, turn)
         verdict = lift_verdict(target_body in held, rise, tm.success_rise_m)
-        return TrialResult(not verdict, verdict, rise, slip)
+        return TrialResult(not verdict, verdict, rise, slip, push, turn)
 
     def _in_tcp_frame(self, body: int) -> np.ndarray:
         """The body's origin in the gripper's TCP frame [m]."""
         d, tcp = self.d, self.gripper.tcp
         return d.site_xmat[tcp].reshape(3, 3).T @ (d.xpos[body] - d.site_xpos[tcp])
+
+    def _tcp_rotation(self, body: int) -> np.ndarray:
+        """The body's orientation in the gripper's TCP frame."""
+        return body_rotation(self.d, body, self.d.site_xmat[self.gripper.tcp].reshape(3, 3))
 
     def robust_trial(self, c: Candidate, rng: np.random.Generator, jitter_m: float = 0.0015,
                      jitter_rad: float = math.radians(3.0)) -> bool:

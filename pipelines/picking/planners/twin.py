@@ -24,7 +24,9 @@ import mujoco
 import numpy as np
 
 from pipelines.picking.planners.ranet import ON_OBJECT_M
+from ranet.calibrator import TWIN_PUSH_CAP_MM as PUSH_CAP_MM
 from ranet.calibrator import TWIN_SLIP_CAP_MM as SLIP_CAP_MM
+from ranet.calibrator import TWIN_TURN_CAP_DEG as TURN_CAP_DEG
 from scenes.camera import RgbdFrame, deproject_image
 from scenes.objects import CONTACT_SOLIMP, CONTACT_SOLREF, FREE_JOINT_DAMPING, MASS_RANGE
 from scenes.scene import TABLE_TOP_Z, Scene, add_environment
@@ -322,13 +324,18 @@ class TwinCheck(NamedTuple):
     """A grasp's trials on the twin: the fraction that held, and how far the object moved in the TCP's frame on
     average, from the end of the close to the end of the hold (over the trials that got to the close; each at most
     :data:`SLIP_CAP_MM`, which one whose pads closed on nothing reaches as the gripper rises). Among grasps that all
-    hold, the one whose object slides more in the pads holds by less."""
+    hold, the one whose object slides more in the pads holds by less. Over the same trials (round 18): how far the
+    object moved from the trial's start to the end of the close (the descent and the closing fingers pushed it; at
+    most :data:`PUSH_CAP_MM`), and how far it turned in the pads from the end of the close to the end of the hold
+    (at most :data:`TURN_CAP_DEG`)."""
 
     held: float
     slip_mm: float
+    push_mm: float = PUSH_CAP_MM
+    turn_deg: float = TURN_CAP_DEG
 
 
-NOT_CHECKED = TwinCheck(0.0, SLIP_CAP_MM)  # no object under the grasp: nothing held, the most slip
+NOT_CHECKED = TwinCheck(0.0, SLIP_CAP_MM)  # no object under the grasp: nothing held, the most slip, push and turn
 
 
 def twin_check(frame: RgbdFrame, depth: np.ndarray, grasp, rng: np.random.Generator,
@@ -414,7 +421,7 @@ class ArmTrials:
         from pipelines.picking.execute import HOLD_S, new_timings
         from pipelines.picking.planners.base import GraspPose
         from pipelines.picking.protocol import Failure, lift_verdict
-        from pipelines.picking.trials import TrialResult
+        from pipelines.picking.trials import TrialResult, turn_angle
         from robot.errors import RobotError
 
         m, d, arm, ex = self.m, self.d, self.arm, self.executor
@@ -428,12 +435,14 @@ class ArmTrials:
         arm.set_q(q_pre)
         arm.teleport_gripper(opening_m)
         z0 = float(d.xpos[target_body][2])
+        p0 = d.xpos[target_body].copy()
         t = new_timings()
         try:
             ok = ex.move_straight(q_grasp, t) and arm.stable()
             if ok:
                 arm.close_gripper()
-                in_pads = self._in_tcp_frame(target_body)
+                in_pads, R_pads = self._in_tcp_frame(target_body), self._tcp_rotation(target_body)
+                push = float(np.linalg.norm(d.xpos[target_body] - p0))
                 ok = arm.stable() and ex.move_straight(q_lift, t) and arm.hold(HOLD_S)
         except RobotError:  # the state blew up (a knot of the lift out of the joints' range)
             ok = False
@@ -441,13 +450,20 @@ class ArmTrials:
             return TrialResult(False, Failure.UNSTABLE, 0.0)
         rise = float(d.xpos[target_body][2]) - z0
         slip = float(np.linalg.norm(self._in_tcp_frame(target_body) - in_pads))
+        turn = turn_angle(R_pads, self._tcp_rotation(target_body))
         verdict = lift_verdict(target_body in arm.pad_contacts(), rise)
-        return TrialResult(not verdict, verdict, rise, slip)
+        return TrialResult(not verdict, verdict, rise, slip, push, turn)
 
     def _in_tcp_frame(self, body: int) -> np.ndarray:
         """The body's origin in the TCP's frame [m]."""
         p, R = self.arm.tcp_pose()
         return R.T @ (self.d.xpos[body] - p)
+
+    def _tcp_rotation(self, body: int) -> np.ndarray:
+        """The body's orientation in the TCP's frame."""
+        from pipelines.picking.trials import body_rotation
+
+        return body_rotation(self.d, body, self.arm.tcp_pose()[1])
 
 
 def check_trials(trials, target: int, grasp, rng: np.random.Generator, cfg: TwinConfig = TwinConfig(),
@@ -457,7 +473,7 @@ def check_trials(trials, target: int, grasp, rng: np.random.Generator, cfg: Twin
     ``TrialResult`` is appended to ``results`` if given (the first: the grasp as planned)."""
     from pipelines.picking.trials import jitter
 
-    held, slips = 0, []
+    held, slips, pushes, turns = 0, [], [], []
     for k in range(1 + cfg.copies):
         p, yaw = (np.asarray(grasp.position, dtype=float), float(grasp.yaw)) if k == 0 else \
             jitter(grasp, rng, cfg.jitter_m, cfg.jitter_rad)
@@ -467,7 +483,11 @@ def check_trials(trials, target: int, grasp, rng: np.random.Generator, cfg: Twin
         held += res.success
         if res.slip_m is not None:
             slips.append(min(1000.0 * res.slip_m, SLIP_CAP_MM))
-    return TwinCheck(held / (1 + cfg.copies), float(np.mean(slips)) if slips else SLIP_CAP_MM)
+            pushes.append(min(1000.0 * res.push_m, PUSH_CAP_MM))
+            turns.append(min(math.degrees(res.turn_rad), TURN_CAP_DEG))
+    if not slips:
+        return TwinCheck(held / (1 + cfg.copies), SLIP_CAP_MM)
+    return TwinCheck(held / (1 + cfg.copies), float(np.mean(slips)), float(np.mean(pushes)), float(np.mean(turns)))
 
 
 def twin_score(frame: RgbdFrame, depth: np.ndarray, grasp, rng: np.random.Generator,

@@ -244,8 +244,9 @@ def test_a_calibrator_with_the_twin_check_tries_the_plans_best_candidates_on_the
     scene, frame, _ = _clutter_and_a_tiny_critic(tmp_path / "judge", 2)
     cal_path = tmp_path / "twin.json"
     cal_path.write_text(json.dumps({
-        "kind": "ranet-grasp-calibrator", "features": ["quality", "twin", "twin_slip"], "mean": [3.0, 0.9, 1.0],
-        "std": [1.0, 0.2, 0.5], "weights": [0.5, 1.5, -0.7], "bias": 3.0, "twin": {"copies": 1}, "twin_checked": 2}))
+        "kind": "ranet-grasp-calibrator", "features": ["quality", "twin", "twin_slip", "twin_push"],
+        "mean": [3.0, 0.9, 1.0, 1.5], "std": [1.0, 0.2, 0.5, 0.5], "weights": [0.5, 1.5, -0.7, -0.4], "bias": 3.0,
+        "twin": {"copies": 1}, "twin_checked": 2}))
     plain = make_planner("ranet-dense", round_cfg=RoundConfig(scene="clutter", calibrator="none")).plan(
         frame, scene, np.random.default_rng(0)).grasps
     got = make_planner("ranet-dense", round_cfg=RoundConfig(scene="clutter", calibrator=str(cal_path))).plan(
@@ -253,8 +254,9 @@ def test_a_calibrator_with_the_twin_check_tries_the_plans_best_candidates_on_the
     assert [g.image["u"] for g in got] == [g.image["u"] for g in plain] and len(got) > 2
     depth = fill_depth_or_raise(frame.depth)
     twin = [twin_check(frame, depth, g, twin_rng(depth, i), TwinConfig(copies=1)) for i, g in enumerate(plain[:2])]
-    assert [(g.image["twin"], g.image["twin_slip_mm"]) for g in got[:2]] == twin
-    assert all("twin" not in g.image and "twin_slip_mm" not in g.image for g in got[2:])
+    keys = ("twin", "twin_slip_mm", "twin_push_mm", "twin_turn_deg")
+    assert [tuple(g.image[k] for k in keys) for g in got[:2]] == twin
+    assert all(not set(keys) & set(g.image) for g in got[2:])
     expected = Calibrator.load(str(cal_path)).probabilities(plan_records(
         [g.quality for g in plain], None, [g.image["network_quality"] == 0.0 for g in plain],
         [g.image["network_quality"] for g in plain], [g.width_m for g in plain], (), None, twin))

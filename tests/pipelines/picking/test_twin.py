@@ -81,9 +81,17 @@ def test_a_grasp_across_the_bar_holds_on_its_twin_and_one_off_the_objects_or_too
     table = SimpleNamespace(**{**vars(g), "image": {"u": 2.0, "v": 2.0}})  # the image's corner: the table
     assert twin_score(frame, frame.depth, table, np.random.default_rng(0), cfg) == 0.0
     # the slip: the bar held across its middle barely moves in the pads; nothing under the grasp is the worst slip
-    held, slip_mm = twin_check(frame, frame.depth, g, np.random.default_rng(0), cfg)
-    assert held == 1.0 and 0.0 < slip_mm < 2.0
-    assert twin_check(frame, frame.depth, table, np.random.default_rng(0), cfg) == NOT_CHECKED == (0.0, 30.0)
+    check = twin_check(frame, frame.depth, g, np.random.default_rng(0), cfg)
+    assert check.held == 1.0 and 0.0 < check.slip_mm < 2.0
+    nothing = twin_check(frame, frame.depth, table, np.random.default_rng(0), cfg)
+    assert nothing == NOT_CHECKED == (0.0, 30.0, 30.0, 90.0)
+    # the push and the turn: a grasp 1 cm off the bar's centre along the closing direction is pushed further by the
+    # closing fingers before it is held than the centred one; neither turns the bar much in the pads
+    closing = np.array([math.cos(g.yaw), math.sin(g.yaw), 0.0])
+    off = twin_check(frame, frame.depth, SimpleNamespace(**{**vars(g), "position": g.position + 0.01 * closing}),
+                     np.random.default_rng(0), cfg)
+    assert 0.0 < check.push_mm < off.push_mm - 2.0 < 30.0
+    assert check.turn_deg < 5.0 and off.turn_deg < 10.0
     # same depth image, same moved copies
     a, b = twin_rng(frame.depth, 1).random(3), twin_rng(frame.depth.copy(), 1).random(3)
     assert np.array_equal(a, b) and not np.array_equal(a, twin_rng(frame.depth, 0).random(3))
@@ -135,8 +143,8 @@ def test_the_arm_itself_grasps_the_bar_on_its_twin_and_on_the_true_scene_as_the_
     res = trials.trial(g.position, g.yaw, g.width_m, target)
     assert res.success and res.rise_m > 0.1 and res.slip_m < 0.002
     assert not trials.trial(g.position, g.yaw, 0.015, target).success  # the fingers land on the bar's top
-    held, slip_mm = twin_check(frame, frame.depth, g, np.random.default_rng(0), cfg)
-    assert held == 1.0 and slip_mm < 2.0
+    check = twin_check(frame, frame.depth, g, np.random.default_rng(0), cfg)
+    assert check.held == 1.0 and check.slip_mm < 2.0
     # the same trial on the true scene (built on the arm's spec): the bar rises in the pads; every trial starts over
     true = ArmTrials(scene)
     z0 = scene.data.xpos[body][2]
