@@ -4,16 +4,22 @@
 # how far the descent and the closing fingers pushed the object before it was held (twin_push_mm) and how far it
 # turned in the pads during the lift and hold (twin_turn_deg). The trials' physics is unchanged: held and slip equal
 # docs/views/rows_plain's on every attempt. Rows in docs/push/rows, calibrators and figures in docs/push/.
-# Usage: bash docs/push/run.sh <step>     steps: run fit score
+# Then the same check on a twin whose other objects are free bodies that the target and the hand push
+# (TwinConfig(neighbours="free"); the round-15 ablation on the true state found static neighbours cost the arm's check
+# 0.06-0.12 of AUC): rows in docs/push/rows_free.
+# Usage: bash docs/push/run.sh <step>     steps: run store free fit score
 #   run:   seen and held-out B from round 16's stored observations (data/armlabels/<set>, docs/twin/score.py), held-out
 #          by re-running its rounds (docs/views/run.py --views 0: the same attempts)
+#   store: held-out's rounds again with their observations stored (data/armlabels/heldout; the rows must equal round 16's)
+#   free:  the free neighbours' twin check of the same attempts, from the stored observations -> docs/push/rows_free
 #   fit:   on the seen rows only: round 14's calibrator 2 (both judges, the previous grasp, the twin, the slip) and 3
-#          (the critic's P, the twin, the slip), each with the push and the turn added -> docs/push/fit_<judges|physical>.json.
-#          These two were declared before any held-out row was scored.
+#          (the critic's P, the twin, the slip), each with the push and the turn added -> docs/push/fit_<judges|physical>.json
+#          (declared before any held-out row was scored), and the same two on the free neighbours' twin ->
+#          docs/push/fit_free_<judges|physical>.json (declared before any free neighbours' row was scored).
 #   score: each one's AUC (95 % interval over rounds) on seen, held-out, held-out B and both -> docs/push/score_*.json
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-STEP=${1:?step: run fit score}
+STEP=${1:?step: run store free fit score}
 PY=${PY:-.venv/bin/python}
 R=${ROUNDS:-200}
 P=docs/push
@@ -27,18 +33,44 @@ case $STEP in
     wait
     for k in 0 1; do $PY docs/views/run.py heldout $P/rows/heldout.part$k.jsonl --rounds "$R" --views 0 --part $k/2 & done
     wait ;;
+  store)
+    mkdir -p runs/push
+    for k in 0 1; do
+      $PY docs/calib/collect.py collect runs/push/heldout_store.part$k.jsonl --families held-out --first 2000000 \
+          --rounds "$R" --part $k/2 --store data/armlabels/heldout &
+    done
+    wait
+    $PY docs/push/same_rows.py runs/push/heldout_store.part0.jsonl,runs/push/heldout_store.part1.jsonl \
+        $CALIB/heldout.part0.jsonl ;;
+  free)
+    mkdir -p $P/rows_free
+    for s in seen heldoutB; do
+      $PY docs/twin/score.py data/armlabels/$s $P/rows_free/$s.jsonl --neighbours free \
+          --seeds-of docs/views/rows_plain/$s.jsonl &
+    done
+    wait
+    for k in 0 1; do
+      $PY docs/twin/score.py data/armlabels/heldout $P/rows_free/heldout.part$k.jsonl --neighbours free --part $k/2 &
+    done
+    wait ;;
   fit)
-    $PY docs/calib/collect.py fit $P/fit_judges.json $CALIB/seen.part0.jsonl --twin $P/rows/seen.jsonl --twin-rounds \
-        --features judge,previous_failed,twin,twin_slip,twin_push,twin_turn --judge robust+c7
-    $PY docs/calib/collect.py fit $P/fit_physical.json $CALIB/seen.part0.jsonl --twin $P/rows/seen.jsonl --twin-rounds \
-        --features quality,twin,twin_slip,twin_push,twin_turn ;;
-  score)
-    A=$(ls $P/rows/heldout.part*.jsonl | paste -sd,)
-    SETS=("seen+$P/rows/seen.jsonl=$CALIB/seen.part0.jsonl" "held-out+$A=$CALIB/heldout.part0.jsonl"
-          "held-out B+$P/rows/heldoutB.jsonl=$CALIB/heldoutB.part0.jsonl"
-          "both held-out sets+$A,$P/rows/heldoutB.jsonl=$CALIB/heldout.part0.jsonl,$CALIB/heldoutB.part0.jsonl")
-    for c in judges physical; do
-      $PY docs/calib/collect.py score $P/score_$c.json $P/fit_$c.json --ci --twin-rounds "${SETS[@]}"
+    for t in "" free_; do
+      D=$P/rows$([ -n "$t" ] && echo _free || true)
+      $PY docs/calib/collect.py fit $P/fit_${t}judges.json $CALIB/seen.part0.jsonl --twin $D/seen.jsonl --twin-rounds \
+          --features judge,previous_failed,twin,twin_slip,twin_push,twin_turn --judge robust+c7
+      $PY docs/calib/collect.py fit $P/fit_${t}physical.json $CALIB/seen.part0.jsonl --twin $D/seen.jsonl \
+          --twin-rounds --features quality,twin,twin_slip,twin_push,twin_turn
     done ;;
-  *) echo "unknown step $STEP; choose one of run fit score" >&2; exit 2 ;;
+  score)
+    for t in "" free_; do
+      D=$P/rows$([ -n "$t" ] && echo _free || true)
+      A=$(ls $D/heldout.part*.jsonl | paste -sd,)
+      SETS=("seen+$D/seen.jsonl=$CALIB/seen.part0.jsonl" "held-out+$A=$CALIB/heldout.part0.jsonl"
+            "held-out B+$D/heldoutB.jsonl=$CALIB/heldoutB.part0.jsonl"
+            "both held-out sets+$A,$D/heldoutB.jsonl=$CALIB/heldout.part0.jsonl,$CALIB/heldoutB.part0.jsonl")
+      for c in judges physical; do
+        $PY docs/calib/collect.py score $P/score_${t}$c.json $P/fit_${t}$c.json --ci --twin-rounds "${SETS[@]}"
+      done
+    done ;;
+  *) echo "unknown step $STEP; choose one of run store free fit score" >&2; exit 2 ;;
 esac

@@ -6,7 +6,7 @@ with the twin's check: the share of its trials that held (``twin``) and how far 
 (``twin_slip_mm``). Resumable (rounds already in ``OUT`` are skipped); ``--part K/N`` for N processes.
 
     python docs/twin/score.py DIR OUT.jsonl [--part 0/2] [--tile-px 2] [--edge-m 0.015] [--copies 6]
-                              [--hand floating|arm] [--seeds-of CEILING.jsonl]
+                              [--hand floating|arm] [--neighbours static|free] [--seeds-of CEILING.jsonl]
 """
 
 import argparse
@@ -26,7 +26,7 @@ def main() -> None:
     import numpy as np
 
     from pipelines.common.files import write_json_atomic
-    from pipelines.picking.planners.twin import HANDS, TwinConfig, twin_check, twin_rng
+    from pipelines.picking.planners.twin import HANDS, NEIGHBOURS, TwinConfig, twin_check, twin_rng
     from ranet.calibrator import twin_record
     from ranet.provenance import provenance
 
@@ -40,11 +40,12 @@ def main() -> None:
     p.add_argument("--copies", type=int, default=TwinConfig.copies)
     p.add_argument("--columns", choices=("hull", "box"), default=TwinConfig.columns)
     p.add_argument("--hand", choices=HANDS, default=TwinConfig.hand)
+    p.add_argument("--neighbours", choices=NEIGHBOURS, default=TwinConfig.neighbours)
     p.add_argument("--seeds-of", default="", help="only the rounds (seeds) this JSON-lines file has")
     p.add_argument("--limit", type=int, default=0)
     a = p.parse_args()
     cfg = TwinConfig(tile_px=a.tile_px, edge_m=a.edge_m, density=a.density, copies=a.copies, columns=a.columns,
-                     hand=a.hand)
+                     hand=a.hand, neighbours=a.neighbours)
     settings = a.out + ".settings.json"  # what docs/calib/collect.py fit records in a calibrator
     if os.path.exists(settings):
         if {**asdict(TwinConfig()), **json.load(open(settings))["twin"]} != asdict(cfg):  # (older: no ``hand``)

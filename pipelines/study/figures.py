@@ -715,6 +715,27 @@ def twin_views(root: str) -> str:
     return _score_table(root, VIEWS_SCORE, VIEWS_SCORES, _with_ci, "AUC [95 % CI]")
 
 
+PUSH_SCORE = "docs/push/score_judges.json"
+PUSH_SCORES = (("quality", "the choosing critic's P"),
+               ("twin, then quality", "the twin's check, ties broken by the critic's P"),
+               ("twin slip", "the twin's slip alone (less is better)"),
+               ("twin push", "the twin's push alone: how far its object moved before it was held (less is better)"),
+               ("twin turn", "the twin's turn alone: how far its object turned in the pads (less is better)"),
+               ("calibrated", "calibrator 2's features (both judges, the previous grasp, the twin, the slip), round 17",
+                "docs/views/score_plain_judges.json"),
+               ("calibrated", "calibrator 2's features with the push and the turn"),
+               ("calibrated", "calibrator 3's features (the critic's P, the twin, the slip), round 17",
+                "docs/views/score_plain_physical.json"),
+               ("calibrated", "calibrator 3's features with the push and the turn", "docs/push/score_physical.json"))
+"""Round 18: how the twin's object moves in the same trials (pushed before it is held, turned in the pads), on round
+17's attempts, each calibrator fitted on the seen rows (``docs/push/run.sh fit score``)."""
+
+
+def twin_push(root: str) -> str:
+    """Every score of :data:`PUSH_SCORES` on the rows of :data:`PUSH_SCORE` (:func:`_score_table`)."""
+    return _score_table(root, PUSH_SCORE, PUSH_SCORES, _with_ci, "AUC [95 % CI]")
+
+
 BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
                                            "per-family": per_family, "engine": engine, "engine3": engine3,
                                            "critic": critic, "line": line, "depth": depth,
@@ -725,7 +746,8 @@ BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite"
                                            "twin": twin, "twin-ceiling": twin_ceiling,
                                            "twin-slip": twin_slip, "twin-slip-ceiling": twin_slip_ceiling,
                                            "twin-density": twin_density, "twin-hands": twin_hands,
-                                           "arm-labels": arm_labels, "twin-views": twin_views}
+                                           "arm-labels": arm_labels, "twin-views": twin_views,
+                                           "twin-push": twin_push}
 
 
 def render(text: str, root: str = ROOT) -> str:

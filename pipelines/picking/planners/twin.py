@@ -53,9 +53,14 @@ class TwinConfig:
     jitter_m: float = 0.002
     jitter_rad: float = math.radians(3.0)
     hand: str = "floating"  # "floating": the dataset's floating gripper; "arm": the arm itself (ArmTrials)
+    neighbours: str = "static"  # "static": the other objects are fixed columns only the hand touches; "free": each
+    # is a free body of box columns (of its volume's mass) that the target, the hand and the others push (round 18)
 
 
 HANDS = ("floating", "arm")
+NEIGHBOURS = ("static", "free")
+_OBJECT_BIT = 8
+"""With ``neighbours="free"``: the contype bit the twin's objects touch each other with."""
 
 
 def twin_config(settings, where: str = "calibrator") -> TwinConfig:
@@ -74,13 +79,14 @@ def twin_config(settings, where: str = "calibrator") -> TwinConfig:
     if unknown:
         raise PickingError(f"{where}: unknown twin setting(s) {', '.join(unknown)}; valid: {', '.join(names)}")
     cfg = TwinConfig(**settings)
-    numbers = [getattr(cfg, f) for f in names if f not in ("columns", "hand")]
+    numbers = [getattr(cfg, f) for f in names if f not in ("columns", "hand", "neighbours")]
     ints = isinstance(cfg.tile_px, int) and isinstance(cfg.copies, int)
-    if (cfg.columns not in ("hull", "box") or cfg.hand not in HANDS or not ints
+    if (cfg.columns not in ("hull", "box") or cfg.hand not in HANDS or cfg.neighbours not in NEIGHBOURS or not ints
             or not all(isinstance(x, int | float) for x in numbers)
             or isinstance(cfg.tile_px, bool) or cfg.tile_px < 1 or cfg.copies < 0 or not cfg.density > 0):
         raise PickingError(f"{where}: bad twin settings {settings} (columns hull or box, hand floating or arm, "
-                           "tile_px >= 1 and copies >= 0 integers, density > 0, the others numbers)")
+                           "neighbours static or free, tile_px >= 1 and copies >= 0 integers, density > 0, the others "
+                           "numbers)")
     return cfg
 
 
@@ -254,15 +260,43 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
     geom = {"condim": 4, "friction": [cfg.friction, 0.005, 0.0001], "solref": list(CONTACT_SOLREF),
             "solimp": list(CONTACT_SOLIMP)}
     box = mujoco.mjtGeom.mjGEOM_BOX
-    others = (labels > 0) & (labels != target)
-    xy, half, h = _columns(pts, heights, others, m_per_px, cfg.tile_px)
-    n = 0
-    for k, runs in enumerate(carve(xy, h, views)):
-        for lo, hi in runs:
-            spec.worldbody.add_geom(name=f"twin_static{n}", type=box, size=[half[k], half[k], (hi - lo) / 2],
-                                    pos=[xy[k, 0], xy[k, 1], TABLE_TOP_Z + (lo + hi) / 2], contype=bit,
-                                    conaffinity=0, **geom)
-            n += 1
+    free = cfg.neighbours == "free"
+    # the columns touch the hand (its conaffinity has ``bit``) and, with free neighbours, each other's objects
+    touch = {"contype": bit | _OBJECT_BIT, "conaffinity": _OBJECT_BIT} if free else {"contype": bit, "conaffinity": 0}
+    slab_touch = {"conaffinity": 0} if free else {}  # free: the slabs stand on the table, never on each other
+    slab_half = 0.0005
+    if free:
+        reach = np.ones((2 * cfg.tile_px + 1, 2 * cfg.tile_px + 1), np.uint8)
+        for lab in np.unique(labels[(labels > 0) & (labels != target)]):
+            # its pixels farther than a tile from any other object's, so that no column starts inside another's
+            near = cv2.dilate(((labels > 0) & (labels != lab)).astype(np.uint8), reach) > 0
+            xy, half, h = _columns(pts, heights, (labels == lab) & ~near, m_per_px, cfg.tile_px)
+            if len(h) == 0:
+                continue
+            col_runs = carve(xy, h, views)
+            vol = (2 * half) ** 2 * np.array([sum(hi - lo for lo, hi in runs) for runs in col_runs])
+            centre = (xy * vol[:, None]).sum(axis=0) / vol.sum()
+            mass = float(np.clip(cfg.density * vol.sum(), *MASS_RANGE))
+            body = spec.worldbody.add_body(name=f"twin_neighbour{lab}", pos=[centre[0], centre[1], TABLE_TOP_Z])
+            body.add_freejoint(name=f"twin_neighbour{lab}_joint").damping = [FREE_JOINT_DAMPING, 0.0, 0.0]
+            for k, runs in enumerate(col_runs):
+                for j, (lo, hi) in enumerate(runs):
+                    body.add_geom(name=f"twin_neighbour{lab}_{k}_{j}", type=box, size=[half[k], half[k], (hi - lo) / 2],
+                                  pos=[xy[k, 0] - centre[0], xy[k, 1] - centre[1], (lo + hi) / 2],
+                                  mass=mass * (2 * half[k]) ** 2 * (hi - lo) / vol.sum(), **touch, **geom)
+            lo_xy, hi_xy = (xy - half[:, None]).min(axis=0) - centre, (xy + half[:, None]).max(axis=0) - centre
+            body.add_geom(name=f"twin_neighbour{lab}_slab", type=box, size=[*(0.5 * (hi_xy - lo_xy)), slab_half],
+                          pos=[*(0.5 * (hi_xy + lo_xy)), slab_half], mass=1e-4, **slab_touch, **geom)
+    else:
+        others = (labels > 0) & (labels != target)
+        xy, half, h = _columns(pts, heights, others, m_per_px, cfg.tile_px)
+        n = 0
+        for k, runs in enumerate(carve(xy, h, views)):
+            for lo, hi in runs:
+                spec.worldbody.add_geom(name=f"twin_static{n}", type=box, size=[half[k], half[k], (hi - lo) / 2],
+                                        pos=[xy[k, 0], xy[k, 1], TABLE_TOP_Z + (lo + hi) / 2], contype=bit,
+                                        conaffinity=0, **geom)
+                n += 1
     xy, half, h = _columns(pts, heights, labels == target, m_per_px, cfg.tile_px)
     if len(h) == 0:
         return None
@@ -278,8 +312,7 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
             for lo, hi in runs:
                 body.add_geom(name=f"twin_column{n}", type=box, size=[half[k], half[k], (hi - lo) / 2],
                               pos=[xy[k, 0] - centre[0], xy[k, 1] - centre[1], (lo + hi) / 2],
-                              mass=mass * (2 * half[k]) ** 2 * (hi - lo) / vol.sum(), contype=bit, conaffinity=0,
-                              **geom)
+                              mass=mass * (2 * half[k]) ** 2 * (hi - lo) / vol.sum(), **touch, **geom)
                 n += 1
     else:
         tiles = _hull_tiles(pts, heights, labels == target, m_per_px, cfg.tile_px)
@@ -300,14 +333,13 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
             if local is not None:                       # its handle)
                 spec.add_mesh(name=f"twin_tile{k}", uservert=local.ravel().tolist())
                 body.add_geom(name=f"twin_column{k}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"twin_tile{k}",
-                              mass=mass * w / total, contype=bit, conaffinity=0, **geom)
+                              mass=mass * w / total, **touch, **geom)
             else:
                 body.add_geom(name=f"twin_column{k}", type=box, pos=boxed[0], size=boxed[1],
-                              mass=mass * w / total, contype=bit, conaffinity=0, **geom)
+                              mass=mass * w / total, **touch, **geom)
     lo, hi = (xy - half[:, None]).min(axis=0) - centre, (xy + half[:, None]).max(axis=0) - centre
-    slab_half = 0.0005
     body.add_geom(name="twin_slab", type=box, size=[*(0.5 * (hi - lo)), slab_half],
-                  pos=[*(0.5 * (hi + lo)), slab_half], mass=1e-4, **geom)  # stands on the table
+                  pos=[*(0.5 * (hi + lo)), slab_half], mass=1e-4, **slab_touch, **geom)  # stands on the table
     model = spec.compile()
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)

@@ -105,7 +105,9 @@ def test_bad_twin_settings_name_the_file_and_the_valid_ones():
     with pytest.raises(PickingError, match=r"cal.json: unknown twin setting\(s\) colour; valid: tile_px"):
         twin_config({"colour": 1}, "cal.json")
     assert twin_config({"hand": "arm"}).hand == "arm"
-    for bad in ({"columns": "spheres"}, {"copies": "two"}, {"tile_px": 0}, {"density": None}, {"hand": "claw"}):
+    assert twin_config({"neighbours": "free"}).neighbours == "free"
+    for bad in ({"columns": "spheres"}, {"copies": "two"}, {"tile_px": 0}, {"density": None}, {"hand": "claw"},
+                {"neighbours": "loose"}):
         with pytest.raises(PickingError, match="cal.json: bad twin settings"):
             twin_config(bad, "cal.json")
 
@@ -157,3 +159,35 @@ def test_the_arm_itself_grasps_the_bar_on_its_twin_and_on_the_true_scene_as_the_
     mujoco.mj_setState(scene.model, scene.data, true._state0, true._spec)
     mujoco.mj_forward(scene.model, scene.data)
     assert scene.data.xpos[body][2] == pytest.approx(z0)
+
+
+def test_free_neighbours_stand_still_until_the_target_pushes_them():
+    """``neighbours="free"``: the other box is a free body of its own that stays put at rest and is shoved along
+    when the target is driven into it; with static neighbours the target passes through the other's columns."""
+    import mujoco
+
+    scene, frame = _two_bars()
+    g = _across(scene, frame, scene.objects[0].body_id)
+    other = scene.data.xpos[scene.objects[1].body_id][:2]
+    moved = {}
+    for neighbours in ("static", "free"):
+        twin, target = build_twin(frame, frame.depth, g.image["u"], g.image["v"], TwinConfig(neighbours=neighbours))
+        m, d = twin.model, twin.data
+        bodies = [b for b in range(m.nbody) if m.body(b).name.startswith("twin_neighbour")]
+        assert len(bodies) == (neighbours == "free")
+        p0 = d.xpos.copy()
+        mujoco.mj_step(m, d, nstep=250)
+        assert np.abs(d.xpos - p0).max() < 5e-4, neighbours  # at rest, nothing moves
+        towards = other - d.xpos[target][:2]
+        dist = float(np.linalg.norm(towards))
+        adr = m.jnt_dofadr[m.body_jntadr[target]]
+        for _ in range(int(dist / 0.3 / m.opt.timestep)):  # drive the bar at 0.3 m/s to where the box stands
+            d.qvel[adr:adr + 2] = 0.3 * towards / dist
+            mujoco.mj_step(m, d)
+        assert np.linalg.norm(d.xpos[target][:2] - p0[target][:2]) > 0.8 * dist, neighbours
+        moved[neighbours] = [float(np.linalg.norm(d.xpos[b] - p0[b])) for b in bodies]
+    assert moved["static"] == [] and moved["free"][0] > 0.02
+    # the bar's grasp holds on either twin
+    for neighbours in ("static", "free"):
+        cfg = TwinConfig(copies=1, neighbours=neighbours)
+        assert twin_score(frame, frame.depth, g, np.random.default_rng(0), cfg) == 1.0
