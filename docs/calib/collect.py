@@ -356,10 +356,10 @@ def score(a) -> None:
             if "twin_slip_mm" in rows[0]:  # round 14: the slip in the pads, less is better
                 scores["twin slip"] = -np.log1p([r["twin_slip_mm"] for r in rows])
                 scores["twin, then slip"] = scores["twin"] + 1e-3 * scores["twin slip"] / 4
-            for key, name in (("twin_push_mm", "twin push"), ("twin_turn_deg", "twin turn")):  # round 18: less is
-                # better
+            for key, label in (("twin_push_mm", "twin push"), ("twin_turn_deg", "twin turn")):  # round 18: less
+                # is better
                 if key in rows[0]:
-                    scores[name] = -np.log1p([r[key] for r in rows])
+                    scores[label] = -np.log1p([r[key] for r in rows])
         if not twin and cal.needs_twin:
             del scores["calibrated"]
         x = feature_matrix(rows, features)
