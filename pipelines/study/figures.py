@@ -726,9 +726,17 @@ PUSH_SCORES = (("quality", "the choosing critic's P"),
                ("calibrated", "calibrator 2's features with the push and the turn"),
                ("calibrated", "calibrator 3's features (the critic's P, the twin, the slip), round 17",
                 "docs/views/score_plain_physical.json"),
-               ("calibrated", "calibrator 3's features with the push and the turn", "docs/push/score_physical.json"))
-"""Round 18: how the twin's object moves in the same trials (pushed before it is held, turned in the pads), on round
-17's attempts, each calibrator fitted on the seen rows (``docs/push/run.sh fit score``)."""
+               ("calibrated", "calibrator 3's features with the push and the turn", "docs/push/score_physical.json"),
+               ("twin, then quality", "free neighbours: the twin's check, ties broken by the critic's P",
+                "docs/push/score_free_judges.json"),
+               ("twin slip", "free neighbours: the twin's slip alone", "docs/push/score_free_judges.json"),
+               ("calibrated", "free neighbours: calibrator 2's features with the push and the turn",
+                "docs/push/score_free_judges.json"),
+               ("calibrated", "free neighbours: calibrator 3's features with the push and the turn",
+                "docs/push/score_free_physical.json"))
+"""Round 18: how the twin's object moves in the same trials (pushed before it is held, turned in the pads), and the
+twin whose other objects are free bodies, on round 17's attempts, each calibrator fitted on the seen rows
+(``docs/push/run.sh fit score``)."""
 
 
 def twin_push(root: str) -> str:
