@@ -10,14 +10,16 @@ import glob
 import os
 import sys
 import time
-from types import SimpleNamespace
 
 os.environ.setdefault("MUJOCO_GL", "egl")
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".."))
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..")
+sys.path.insert(0, ROOT)
+sys.path.insert(0, os.path.join(ROOT, "docs", "twin"))
 
 
 def main() -> None:
     import numpy as np
+    from score import stored_attempt
 
     from pipelines.common.files import write_json_atomic
     from pipelines.picking.planners.twin import TwinConfig, twin_check, twin_rng
@@ -37,13 +39,10 @@ def main() -> None:
         for i in range(len(z["success"])):
             if len(cpu["free"]) >= a.attempts:
                 break
-            x, y, zz, yaw, width, q, u, v, ang = z["grasp"][i]
-            frame = SimpleNamespace(K=z["K"][i], T_world_cam=z["T_world_cam"][i])
-            g = SimpleNamespace(position=np.array([x, y, zz]), yaw=yaw, width_m=width,
-                                image={"u": u, "v": v, "angle": ang})
+            frame, depth, g, _ = stored_attempt(z, i)
             for neighbours in ("static", "free"):
                 t0 = time.process_time()
-                twin_check(frame, z["depth"][i], g, twin_rng(z["depth"][i]), TwinConfig(neighbours=neighbours))
+                twin_check(frame, depth, g, twin_rng(depth), TwinConfig(neighbours=neighbours))
                 cpu[neighbours].append(time.process_time() - t0)
     out = {"attempts": len(cpu["free"]), "source": os.path.relpath(a.dir),
            **{f"{k}_cpu_s_mean": float(np.mean(v)) for k, v in cpu.items()},

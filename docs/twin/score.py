@@ -22,6 +22,17 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".."))
 
 
+def stored_attempt(z, i: int):
+    """The ``i``-th attempt of a stored round (``np.load`` of a ``--store`` file): (frame (K, T_world_cam), depth
+    image, executed grasp (position, yaw, width_m, image point), the critic's P)."""
+    import numpy as np
+
+    x, y, zz, yaw, width, q, u, v, ang = z["grasp"][i]
+    frame = SimpleNamespace(K=z["K"][i], T_world_cam=z["T_world_cam"][i])
+    g = SimpleNamespace(position=np.array([x, y, zz]), yaw=yaw, width_m=width, image={"u": u, "v": v, "angle": ang})
+    return frame, z["depth"][i], g, float(q)
+
+
 def main() -> None:
     import numpy as np
 
@@ -71,12 +82,9 @@ def main() -> None:
             z = np.load(f)
             for i in range(len(z["success"])):
                 t0 = time.process_time()
-                x, y, zz, yaw, width, q, u, v, ang = z["grasp"][i]
-                frame = SimpleNamespace(K=z["K"][i], T_world_cam=z["T_world_cam"][i])
-                g = SimpleNamespace(position=np.array([x, y, zz]), yaw=yaw, width_m=width,
-                                    image={"u": u, "v": v, "angle": ang})
-                c = twin_check(frame, z["depth"][i], g, twin_rng(z["depth"][i]), cfg)
-                out.write(json.dumps({"seed": seed, "attempt": i, **twin_record(c), "quality": float(q),
+                frame, depth, g, q = stored_attempt(z, i)
+                c = twin_check(frame, depth, g, twin_rng(depth), cfg)
+                out.write(json.dumps({"seed": seed, "attempt": i, **twin_record(c), "quality": q,
                                       "success": bool(z["success"][i]),
                                       "cpu_s": time.process_time() - t0}) + "\n")
             out.flush()
