@@ -7,7 +7,8 @@
 # Then the same check on a twin whose other objects are free bodies that the target and the hand push
 # (TwinConfig(neighbours="free"); the round-15 ablation on the true state found static neighbours cost the arm's check
 # 0.06-0.12 of AUC): rows in docs/push/rows_free.
-# Usage: bash docs/push/run.sh <step>     steps: run store free fit score
+# Round 18b: the same on all 300 rounds of each set (extend, fit300, score300).
+# Usage: bash docs/push/run.sh <step>     steps: run store free fit score extend fit300 score300
 #   run:   seen and held-out B from round 16's stored observations (data/armlabels/<set>, docs/twin/score.py), held-out
 #          by re-running its rounds (docs/views/run.py --views 0: the same attempts)
 #   store: held-out's rounds again with their observations stored (data/armlabels/heldout; the rows must equal round 16's)
@@ -17,9 +18,14 @@
 #          (declared before any held-out row was scored), and the same two on the free neighbours' twin ->
 #          docs/push/fit_free_<judges|physical>.json (declared before any free neighbours' row was scored).
 #   score: each one's AUC (95 % interval over rounds) on seen, held-out, held-out B and both -> docs/push/score_*.json
+#   extend:   the other 100 rounds of each set: held-out's observations stored (rounds 200-299; the rows must equal
+#             round 16's), then both twins' checks of them -> docs/push/rows*/<set>.extra*.jsonl
+#   fit300:   the same four calibrators fitted on all 300 seen rounds -> docs/push/fit300_[free_]<judges|physical>.json
+#             (declared before any of the extra rows was scored)
+#   score300: their AUCs on all 300 rounds of each set -> docs/push/score300_*.json
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-STEP=${1:?step: run store free fit score}
+STEP=${1:?step: run store free fit score extend fit300 score300}
 PY=${PY:-.venv/bin/python}
 R=${ROUNDS:-200}
 P=docs/push
@@ -72,5 +78,43 @@ case $STEP in
         $PY docs/calib/collect.py score $P/score_${t}$c.json $P/fit_${t}$c.json --ci --twin-rounds "${SETS[@]}"
       done
     done ;;
-  *) echo "unknown step $STEP; choose one of run store free fit score" >&2; exit 2 ;;
+  extend)
+    for k in 0 1; do
+      $PY docs/calib/collect.py collect runs/push/heldout_store.part$k.jsonl --families held-out --first 2000000 \
+          --rounds 300 --part $k/2 --store data/armlabels/heldout &
+    done
+    wait
+    $PY docs/push/same_rows.py runs/push/heldout_store.part0.jsonl,runs/push/heldout_store.part1.jsonl \
+        $CALIB/heldout.part0.jsonl
+    for t in static free; do
+      D=$P/rows$([ $t = free ] && echo _free || true)
+      $PY docs/twin/score.py data/armlabels/seen $D/seen.extra.jsonl --neighbours $t --seeds 3000200:3000300 &
+      $PY docs/twin/score.py data/armlabels/heldoutB $D/heldoutB.extra.jsonl --neighbours $t --seeds 2000500:2000600 &
+      wait
+      for k in 0 1; do
+        $PY docs/twin/score.py data/armlabels/heldout $D/heldout.extra.part$k.jsonl --neighbours $t \
+            --seeds 2000200:2000300 --part $k/2 &
+      done
+      wait
+    done ;;
+  fit300)
+    for t in "" free_; do
+      D=$P/rows$([ -n "$t" ] && echo _free || true)
+      $PY docs/calib/collect.py fit $P/fit300_${t}judges.json $CALIB/seen.part0.jsonl --twin $D/seen.jsonl,$D/seen.extra.jsonl \
+          --twin-rounds --features judge,previous_failed,twin,twin_slip,twin_push,twin_turn --judge robust+c7
+      $PY docs/calib/collect.py fit $P/fit300_${t}physical.json $CALIB/seen.part0.jsonl \
+          --twin $D/seen.jsonl,$D/seen.extra.jsonl --twin-rounds --features quality,twin,twin_slip,twin_push,twin_turn
+    done ;;
+  score300)
+    for t in "" free_; do
+      D=$P/rows$([ -n "$t" ] && echo _free || true)
+      A=$(ls $D/heldout.part*.jsonl $D/heldout.extra.part*.jsonl | paste -sd,)
+      SETS=("seen+$D/seen.jsonl,$D/seen.extra.jsonl=$CALIB/seen.part0.jsonl" "held-out+$A=$CALIB/heldout.part0.jsonl"
+            "held-out B+$D/heldoutB.jsonl,$D/heldoutB.extra.jsonl=$CALIB/heldoutB.part0.jsonl"
+            "both held-out sets+$A,$D/heldoutB.jsonl,$D/heldoutB.extra.jsonl=$CALIB/heldout.part0.jsonl,$CALIB/heldoutB.part0.jsonl")
+      for c in judges physical; do
+        $PY docs/calib/collect.py score $P/score300_${t}$c.json $P/fit300_${t}$c.json --ci --twin-rounds "${SETS[@]}"
+      done
+    done ;;
+  *) echo "unknown step $STEP; choose one of run store free fit score extend fit300 score300" >&2; exit 2 ;;
 esac

@@ -7,6 +7,7 @@ with the twin's check: the share of its trials that held (``twin``) and how far 
 
     python docs/twin/score.py DIR OUT.jsonl [--part 0/2] [--tile-px 2] [--edge-m 0.015] [--copies 6]
                               [--hand floating|arm] [--neighbours static|free] [--seeds-of CEILING.jsonl]
+                              [--seeds FIRST:END]
 """
 
 import argparse
@@ -53,6 +54,7 @@ def main() -> None:
     p.add_argument("--hand", choices=HANDS, default=TwinConfig.hand)
     p.add_argument("--neighbours", choices=NEIGHBOURS, default=TwinConfig.neighbours)
     p.add_argument("--seeds-of", default="", help="only the rounds (seeds) this JSON-lines file has")
+    p.add_argument("--seeds", default="", metavar="FIRST:END", help="only the rounds of seeds FIRST <= seed < END")
     p.add_argument("--limit", type=int, default=0)
     a = p.parse_args()
     cfg = TwinConfig(tile_px=a.tile_px, edge_m=a.edge_m, density=a.density, copies=a.copies, columns=a.columns,
@@ -71,6 +73,9 @@ def main() -> None:
     if a.seeds_of:
         keep = {json.loads(line)["seed"] for line in open(a.seeds_of) if line.strip()}
         files = [f for f in files if int(os.path.basename(f).split(".")[0]) in keep]
+    if a.seeds:
+        first, end = map(int, a.seeds.split(":"))
+        files = [f for f in files if first <= int(os.path.basename(f).split(".")[0]) < end]
     files = [f for i, f in enumerate(files) if i % n == k]
     if a.limit:
         files = files[:a.limit]
