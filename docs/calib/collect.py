@@ -189,10 +189,15 @@ def _paths(spec):
 
 
 def _twin_settings(spec):
-    """The twin's settings that scored the files of ``spec`` (``docs/twin/score.py`` writes them beside each)."""
+    """The twin's settings that scored the files of ``spec`` (``docs/twin/score.py`` writes them beside each; a
+    setting added since, such as ``neighbours``, has its default)."""
+    from dataclasses import asdict
+
+    from pipelines.picking.planners.twin import TwinConfig
+
     def settings(p):  # a twin carved by more looks (docs/views/run.py) keeps them: the loop cannot run that one
         d = json.load(open(p + ".settings.json"))
-        return {**d["twin"], **({"views": d["views"]} if d.get("views") else {})}
+        return {**asdict(TwinConfig()), **d["twin"], **({"views": d["views"]} if d.get("views") else {})}
 
     found = {json.dumps(settings(p), sort_keys=True) for p in _paths(spec)}
     if len(found) != 1:

@@ -744,6 +744,27 @@ def twin_push(root: str) -> str:
     return _score_table(root, PUSH_SCORE, PUSH_SCORES, _with_ci, "AUC [95 % CI]")
 
 
+PUSH300_SCORE = "docs/push/score300_judges.json"
+PUSH300_SCORES = (("quality", "the choosing critic's P"),
+                  ("twin, then quality", "static neighbours: the twin's check, ties broken by the critic's P"),
+                  ("twin, then quality", "free neighbours: the twin's check, ties broken by the critic's P",
+                   "docs/push/score300_free_judges.json"),
+                  ("calibrated", "static neighbours: calibrator 2's features with the push and the turn"),
+                  ("calibrated", "static neighbours: calibrator 3's features with the push and the turn",
+                   "docs/push/score300_physical.json"),
+                  ("calibrated", "free neighbours: calibrator 2's features with the push and the turn",
+                   "docs/push/score300_free_judges.json"),
+                  ("calibrated", "free neighbours: calibrator 3's features with the push and the turn",
+                   "docs/push/score300_free_physical.json"))
+"""Round 18b: the same on all 300 rounds of each set, the calibrators fitted on the 300 seen rounds
+(``docs/push/run.sh extend fit300 score300``)."""
+
+
+def twin_push300(root: str) -> str:
+    """Every score of :data:`PUSH300_SCORES` on the rows of :data:`PUSH300_SCORE` (:func:`_score_table`)."""
+    return _score_table(root, PUSH300_SCORE, PUSH300_SCORES, _with_ci, "AUC [95 % CI]")
+
+
 BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
                                            "per-family": per_family, "engine": engine, "engine3": engine3,
                                            "critic": critic, "line": line, "depth": depth,
@@ -755,7 +776,7 @@ BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite"
                                            "twin-slip": twin_slip, "twin-slip-ceiling": twin_slip_ceiling,
                                            "twin-density": twin_density, "twin-hands": twin_hands,
                                            "arm-labels": arm_labels, "twin-views": twin_views,
-                                           "twin-push": twin_push}
+                                           "twin-push": twin_push, "twin-push-300": twin_push300}
 
 
 def render(text: str, root: str = ROOT) -> str:
