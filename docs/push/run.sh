@@ -30,6 +30,33 @@ PY=${PY:-.venv/bin/python}
 R=${ROUNDS:-200}
 P=docs/push
 CALIB=docs/armlabels/rows
+# fits N / scores N: the four calibrators fitted on the seen rows, and their AUCs; N "": the first 200 rounds of each
+# set (fit_*, score_*), N 300: all 300 (the .extra rows too; fit300_*, score300_*)
+fits() {
+  for t in "" free_; do
+    D=$P/rows$([ -n "$t" ] && echo _free || true)
+    T=$D/seen.jsonl$([ -n "$1" ] && echo ",$D/seen.extra.jsonl" || true)
+    $PY docs/calib/collect.py fit $P/fit$1_${t}judges.json $CALIB/seen.part0.jsonl --twin "$T" --twin-rounds \
+        --features judge,previous_failed,twin,twin_slip,twin_push,twin_turn --judge robust+c7
+    $PY docs/calib/collect.py fit $P/fit$1_${t}physical.json $CALIB/seen.part0.jsonl --twin "$T" --twin-rounds \
+        --features quality,twin,twin_slip,twin_push,twin_turn
+  done
+}
+scores() {
+  for t in "" free_; do
+    D=$P/rows$([ -n "$t" ] && echo _free || true)
+    S=$D/seen.jsonl B=$D/heldoutB.jsonl A=$(ls $D/heldout.part*.jsonl | paste -sd,)
+    if [ -n "$1" ]; then
+      S=$S,$D/seen.extra.jsonl B=$B,$D/heldoutB.extra.jsonl A=$A,$(ls $D/heldout.extra.part*.jsonl | paste -sd,)
+    fi
+    SETS=("seen+$S=$CALIB/seen.part0.jsonl" "held-out+$A=$CALIB/heldout.part0.jsonl"
+          "held-out B+$B=$CALIB/heldoutB.part0.jsonl"
+          "both held-out sets+$A,$B=$CALIB/heldout.part0.jsonl,$CALIB/heldoutB.part0.jsonl")
+    for c in judges physical; do
+      $PY docs/calib/collect.py score $P/score$1_${t}$c.json $P/fit$1_${t}$c.json --ci --twin-rounds "${SETS[@]}"
+    done
+  done
+}
 case $STEP in
   run)
     mkdir -p $P/rows
@@ -59,25 +86,8 @@ case $STEP in
       $PY docs/twin/score.py data/armlabels/heldout $P/rows_free/heldout.part$k.jsonl --neighbours free --part $k/2 &
     done
     wait ;;
-  fit)
-    for t in "" free_; do
-      D=$P/rows$([ -n "$t" ] && echo _free || true)
-      $PY docs/calib/collect.py fit $P/fit_${t}judges.json $CALIB/seen.part0.jsonl --twin $D/seen.jsonl --twin-rounds \
-          --features judge,previous_failed,twin,twin_slip,twin_push,twin_turn --judge robust+c7
-      $PY docs/calib/collect.py fit $P/fit_${t}physical.json $CALIB/seen.part0.jsonl --twin $D/seen.jsonl \
-          --twin-rounds --features quality,twin,twin_slip,twin_push,twin_turn
-    done ;;
-  score)
-    for t in "" free_; do
-      D=$P/rows$([ -n "$t" ] && echo _free || true)
-      A=$(ls $D/heldout.part*.jsonl | paste -sd,)
-      SETS=("seen+$D/seen.jsonl=$CALIB/seen.part0.jsonl" "held-out+$A=$CALIB/heldout.part0.jsonl"
-            "held-out B+$D/heldoutB.jsonl=$CALIB/heldoutB.part0.jsonl"
-            "both held-out sets+$A,$D/heldoutB.jsonl=$CALIB/heldout.part0.jsonl,$CALIB/heldoutB.part0.jsonl")
-      for c in judges physical; do
-        $PY docs/calib/collect.py score $P/score_${t}$c.json $P/fit_${t}$c.json --ci --twin-rounds "${SETS[@]}"
-      done
-    done ;;
+  fit) fits "" ;;
+  score) scores "" ;;
   extend)
     for k in 0 1; do
       $PY docs/calib/collect.py collect runs/push/heldout_store.part$k.jsonl --families held-out --first 2000000 \
@@ -97,24 +107,7 @@ case $STEP in
       done
       wait
     done ;;
-  fit300)
-    for t in "" free_; do
-      D=$P/rows$([ -n "$t" ] && echo _free || true)
-      $PY docs/calib/collect.py fit $P/fit300_${t}judges.json $CALIB/seen.part0.jsonl --twin $D/seen.jsonl,$D/seen.extra.jsonl \
-          --twin-rounds --features judge,previous_failed,twin,twin_slip,twin_push,twin_turn --judge robust+c7
-      $PY docs/calib/collect.py fit $P/fit300_${t}physical.json $CALIB/seen.part0.jsonl \
-          --twin $D/seen.jsonl,$D/seen.extra.jsonl --twin-rounds --features quality,twin,twin_slip,twin_push,twin_turn
-    done ;;
-  score300)
-    for t in "" free_; do
-      D=$P/rows$([ -n "$t" ] && echo _free || true)
-      A=$(ls $D/heldout.part*.jsonl $D/heldout.extra.part*.jsonl | paste -sd,)
-      SETS=("seen+$D/seen.jsonl,$D/seen.extra.jsonl=$CALIB/seen.part0.jsonl" "held-out+$A=$CALIB/heldout.part0.jsonl"
-            "held-out B+$D/heldoutB.jsonl,$D/heldoutB.extra.jsonl=$CALIB/heldoutB.part0.jsonl"
-            "both held-out sets+$A,$D/heldoutB.jsonl,$D/heldoutB.extra.jsonl=$CALIB/heldout.part0.jsonl,$CALIB/heldoutB.part0.jsonl")
-      for c in judges physical; do
-        $PY docs/calib/collect.py score $P/score300_${t}$c.json $P/fit300_${t}$c.json --ci --twin-rounds "${SETS[@]}"
-      done
-    done ;;
+  fit300) fits 300 ;;
+  score300) scores 300 ;;
   *) echo "unknown step $STEP; choose one of run store free fit score extend fit300 score300" >&2; exit 2 ;;
 esac
