@@ -3,7 +3,8 @@
 The depth image is all the twin knows. Every pixel above the table is a column of material down to the table (what
 a camera cannot see below a surface is taken as solid); the columns of one connected region (cut where the height
 jumps by more than ``edge_m``) are one rigid object, of a typical density (``density``, kg/m^3) and the objects'
-friction. The object under the grasp is free; the others are static, so the fingers can hit them. The same
+friction. The object under the grasp is free; the others are static, so the fingers can hit them (with
+``neighbours="free"`` they are free bodies too, which the target and the hand push). The same
 floating gripper and the same trial as the dataset's labels (:class:`pipelines.picking.trials.GraspTrials`) then
 try the grasp as planned and moved copies of it (±``jitter_m`` across the table, ±``jitter_rad`` in yaw): the
 score is the fraction that hold, and how far the object slid in the pads while they held it
