@@ -70,10 +70,10 @@ FEATURES = {
 TWIN_FEATURES = {"twin": "twin", "twin_slip": "twin_slip_mm", "twin_push": "twin_push_mm",
                  "twin_turn": "twin_turn_deg"}  # the features that need the twin check -> their key
 TWIN_SLIP_CAP_MM = 30.0
-TWIN_PUSH_CAP_MM = 30.0
-TWIN_TURN_CAP_DEG = 90.0
 """[mm] a twin trial's slip counts at most this (an object that fell out slid its whole way); a check whose trials all
 ended before the close (each collided), and a candidate not tried, slip this much."""
+TWIN_PUSH_CAP_MM = 30.0  # [mm] and its push, as the slip
+TWIN_TURN_CAP_DEG = 90.0  # [deg] and its turn, as the slip
 
 
 GEOMETRY_KEYS = ("volume_m3", "offset_jaw_m", "offset_closing_m", "torque_m4", "contact_m")

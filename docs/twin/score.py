@@ -23,6 +23,11 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".."))
 
 
+def _seed(path: str) -> int:
+    """The seed of a stored round's file (``<seed>.npz``)."""
+    return int(os.path.basename(path).split(".")[0])
+
+
 def stored_attempt(z, i: int):
     """The ``i``-th attempt of a stored round (``np.load`` of a ``--store`` file): (frame (K, T_world_cam), depth
     image, executed grasp (position, yaw, width_m, image point), the critic's P)."""
@@ -72,16 +77,16 @@ def main() -> None:
     files = sorted(glob.glob(os.path.join(a.dir, "*.npz")))
     if a.seeds_of:
         keep = {json.loads(line)["seed"] for line in open(a.seeds_of) if line.strip()}
-        files = [f for f in files if int(os.path.basename(f).split(".")[0]) in keep]
+        files = [f for f in files if _seed(f) in keep]
     if a.seeds:
         first, end = map(int, a.seeds.split(":"))
-        files = [f for f in files if first <= int(os.path.basename(f).split(".")[0]) < end]
+        files = [f for f in files if first <= _seed(f) < end]
     files = [f for i, f in enumerate(files) if i % n == k]
     if a.limit:
         files = files[:a.limit]
     with open(a.out, "a") as out:
         for f in files:
-            seed = int(os.path.basename(f).split(".")[0])
+            seed = _seed(f)
             if seed in done:
                 continue
             z = np.load(f)

@@ -230,6 +230,40 @@ def carve(xy: np.ndarray, top: np.ndarray, views, step: float = CARVE_STEP_M, ma
     return runs
 
 
+def _free_body(spec, name: str, xy: np.ndarray, half: np.ndarray, col_runs, density: float):
+    """A free body for the columns at ``xy`` (N, 2) of half side ``half`` (N,) holding the runs of material
+    ``col_runs`` (:func:`carve`): its origin on the table under their volume's centre, its mass their volume's at
+    ``density`` (within ``MASS_RANGE``). Returns (body, centre (2,), mass [kg], each column's volume (N,) [m^3])."""
+    vol = (2 * half) ** 2 * np.array([sum(hi - lo for lo, hi in runs) for runs in col_runs])
+    mass = float(np.clip(density * vol.sum(), *MASS_RANGE))
+    centre = (xy * vol[:, None]).sum(axis=0) / vol.sum()
+    body = spec.worldbody.add_body(name=name, pos=[centre[0], centre[1], TABLE_TOP_Z])
+    body.add_freejoint(name=f"{name}_joint").damping = [FREE_JOINT_DAMPING, 0.0, 0.0]
+    return body, centre, mass, vol
+
+
+def _box_columns(body, prefix: str, xy, half, col_runs, centre, mass: float, vol, **geom) -> None:
+    """A box per run of material of each column on ``body`` (:func:`_free_body`'s), named ``prefix`` and a count,
+    the mass shared by volume."""
+    n = 0
+    for k, runs in enumerate(col_runs):
+        for lo, hi in runs:
+            body.add_geom(name=f"{prefix}{n}", type=mujoco.mjtGeom.mjGEOM_BOX, size=[half[k], half[k], (hi - lo) / 2],
+                          pos=[xy[k, 0] - centre[0], xy[k, 1] - centre[1], (lo + hi) / 2],
+                          mass=mass * (2 * half[k]) ** 2 * (hi - lo) / vol.sum(), **geom)
+            n += 1
+
+
+SLAB_HALF_M = 0.0005  # [m] half the thickness of the slab each free twin object stands on the table with
+
+
+def _slab(body, name: str, xy, half, centre, **geom) -> None:
+    """The thin slab under ``body``'s columns' footprint that stands on the table (the columns never touch it)."""
+    lo, hi = (xy - half[:, None]).min(axis=0) - centre, (xy + half[:, None]).max(axis=0) - centre
+    body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, size=[*(0.5 * (hi - lo)), SLAB_HALF_M],
+                  pos=[*(0.5 * (hi + lo)), SLAB_HALF_M], mass=1e-4, **geom)
+
+
 def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: TwinConfig = TwinConfig(),
                views=()):
     """The twin scene of ``depth`` (filled) with the object under image point (u, v) free, and that object's body id;
@@ -265,7 +299,6 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
     # the columns touch the hand (its conaffinity has ``bit``) and, with free neighbours, each other's objects
     touch = {"contype": bit | _OBJECT_BIT, "conaffinity": _OBJECT_BIT} if free else {"contype": bit, "conaffinity": 0}
     slab_touch = {"conaffinity": 0} if free else {}  # free: the slabs stand on the table, never on each other
-    slab_half = 0.0005
     if free:
         reach = np.ones((2 * cfg.tile_px + 1, 2 * cfg.tile_px + 1), np.uint8)
         for lab in np.unique(labels[(labels > 0) & (labels != target)]):
@@ -275,19 +308,10 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
             if len(h) == 0:
                 continue
             col_runs = carve(xy, h, views)
-            vol = (2 * half) ** 2 * np.array([sum(hi - lo for lo, hi in runs) for runs in col_runs])
-            centre = (xy * vol[:, None]).sum(axis=0) / vol.sum()
-            mass = float(np.clip(cfg.density * vol.sum(), *MASS_RANGE))
-            body = spec.worldbody.add_body(name=f"twin_neighbour{lab}", pos=[centre[0], centre[1], TABLE_TOP_Z])
-            body.add_freejoint(name=f"twin_neighbour{lab}_joint").damping = [FREE_JOINT_DAMPING, 0.0, 0.0]
-            for k, runs in enumerate(col_runs):
-                for j, (lo, hi) in enumerate(runs):
-                    body.add_geom(name=f"twin_neighbour{lab}_{k}_{j}", type=box, size=[half[k], half[k], (hi - lo) / 2],
-                                  pos=[xy[k, 0] - centre[0], xy[k, 1] - centre[1], (lo + hi) / 2],
-                                  mass=mass * (2 * half[k]) ** 2 * (hi - lo) / vol.sum(), **touch, **geom)
-            lo_xy, hi_xy = (xy - half[:, None]).min(axis=0) - centre, (xy + half[:, None]).max(axis=0) - centre
-            body.add_geom(name=f"twin_neighbour{lab}_slab", type=box, size=[*(0.5 * (hi_xy - lo_xy)), slab_half],
-                          pos=[*(0.5 * (hi_xy + lo_xy)), slab_half], mass=1e-4, **slab_touch, **geom)
+            name = f"twin_neighbour{lab}"
+            body, centre, mass, vol = _free_body(spec, name, xy, half, col_runs, cfg.density)
+            _box_columns(body, f"{name}_", xy, half, col_runs, centre, mass, vol, **touch, **geom)
+            _slab(body, f"{name}_slab", xy, half, centre, **slab_touch, **geom)
     else:
         others = (labels > 0) & (labels != target)
         xy, half, h = _columns(pts, heights, others, m_per_px, cfg.tile_px)
@@ -302,19 +326,9 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
     if len(h) == 0:
         return None
     col_runs = carve(xy, h, views)
-    vol = (2 * half) ** 2 * np.array([sum(hi - lo for lo, hi in runs) for runs in col_runs])
-    mass = float(np.clip(cfg.density * vol.sum(), *MASS_RANGE))
-    centre = (xy * vol[:, None]).sum(axis=0) / vol.sum()
-    body = spec.worldbody.add_body(name=TWIN_TARGET, pos=[centre[0], centre[1], TABLE_TOP_Z])
-    body.add_freejoint(name=f"{TWIN_TARGET}_joint").damping = [FREE_JOINT_DAMPING, 0.0, 0.0]
+    body, centre, mass, vol = _free_body(spec, TWIN_TARGET, xy, half, col_runs, cfg.density)
     if cfg.columns == "box":
-        n = 0
-        for k, runs in enumerate(col_runs):
-            for lo, hi in runs:
-                body.add_geom(name=f"twin_column{n}", type=box, size=[half[k], half[k], (hi - lo) / 2],
-                              pos=[xy[k, 0] - centre[0], xy[k, 1] - centre[1], (lo + hi) / 2],
-                              mass=mass * (2 * half[k]) ** 2 * (hi - lo) / vol.sum(), **touch, **geom)
-                n += 1
+        _box_columns(body, "twin_column", xy, half, col_runs, centre, mass, vol, **touch, **geom)
     else:
         tiles = _hull_tiles(pts, heights, labels == target, m_per_px, cfg.tile_px)
         tile_runs = carve(np.array([t[2] for t in tiles]).reshape(-1, 2), np.array([t[3] for t in tiles]), views)
@@ -338,9 +352,7 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
             else:
                 body.add_geom(name=f"twin_column{k}", type=box, pos=boxed[0], size=boxed[1],
                               mass=mass * w / total, **touch, **geom)
-    lo, hi = (xy - half[:, None]).min(axis=0) - centre, (xy + half[:, None]).max(axis=0) - centre
-    body.add_geom(name="twin_slab", type=box, size=[*(0.5 * (hi - lo)), slab_half],
-                  pos=[*(0.5 * (hi + lo)), slab_half], mass=1e-4, **slab_touch, **geom)  # stands on the table
+    _slab(body, "twin_slab", xy, half, centre, **slab_touch, **geom)
     model = spec.compile()
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
