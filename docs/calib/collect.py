@@ -22,6 +22,7 @@ import json
 import math
 import os
 import sys
+from typing import NamedTuple
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..")
@@ -54,7 +55,6 @@ def collect(a) -> None:
     import torch
 
     from pipelines.picking.config import RoundConfig
-    from pipelines.picking.planners.base import fill_depth_or_raise
     from pipelines.picking.planners.geometry import grasp_geometry
     from pipelines.picking.planners.ranet import image_grasps
     from pipelines.picking.round import Round
@@ -72,56 +72,80 @@ def collect(a) -> None:
         for seed in seeds:
             rnd = Round(RoundConfig(scene=a.scene, planner="ranet-dense", seed=seed, families=families,
                                     collision_check="observed", calibrator="none"))  # the critic's own P
-            plan, execute = rnd.planner.plan, rnd.executor.execute
-            seen, rows, stored = {}, [], []
+            stored = []
 
-            def planned(frame, view, rng, plan=plan, seen=seen):
-                res = plan(frame, view, rng)
-                seen["depth"], seen["rgb"], seen["plan"] = fill_depth_or_raise(frame.depth), frame.rgb, res.grasps
-                seen["frame"] = frame
-                return res
-
-            def traced(chosen, t=None, execute=execute, seen=seen, rows=rows, seed=seed, stored=stored):
-                g, cands = chosen.grasp, seen["plan"]
+            def before(at):
+                g, cands = at.chosen.grasp, at.plan
                 q = np.array([c.quality for c in cands])
                 [key] = image_grasps([g])
                 rank = next((i for i, c in enumerate(image_grasps(cands)) if c == key), -1)
-                row = {"seed": seed, "attempt": len(rows), "failures_before": sum(not r["success"] for r in rows),
+                row = {"failures_before": sum(not r["success"] for r in at.earlier),
                        "quality": float(g.quality), "network_quality": float(g.image.get("network_quality", 1.0)),
                        "grid": g.image.get("network_quality", 1.0) == 0.0, "candidates": len(cands),
                        "convincing": int((q >= CONVINCING_P).sum()), "rank": rank,
                        "runner_up": float(np.delete(q, rank).max()) if rank >= 0 and len(q) > 1 else 0.0,
                        "grid_in_plan": any(c.image.get("network_quality", 1.0) == 0.0 for c in cands),
                        "width_m": float(g.width_m), "z": float(g.position[2]), "image": [float(x) for x in key],
-                       **grasp_geometry(seen["frame"], seen["depth"], [key])[0]}
+                       **grasp_geometry(at.frame, at.depth, [key])[0]}
                 for name, j in judges.items():
-                    row[name] = float(j.score(seen["depth"], [key], seen["rgb"])[0])
-                res = execute(chosen, t)
-                if a.store:
-                    stored.append((seen["frame"], seen["depth"], g, cands[:STORED_CANDIDATES], not res.reason))
-                rows.append({**row, "success": not res.reason, "diagnosis": res.diagnosis,
-                             "shape": (lambda o: o.spec.shape if o is not None else None)(res.attributed()[0])})
-                return res
+                    row[name] = float(j.score(at.depth, [key], at.frame.rgb)[0])
+                return row
 
-            run_traced(rnd, traced, planned)
+            def after(at, res, stored=stored):
+                if a.store:
+                    stored.append((at.frame, at.depth, at.chosen.grasp, at.plan[:STORED_CANDIDATES], not res.reason))
+                return {"shape": (lambda o: o.spec.shape if o is not None else None)(res.attributed()[0])}
+
+            rows = trace_round(rnd, seed, before, after)
             if a.store:
-                _store(os.path.join(a.store, f"{seed}.npz"), stored)
+                store_round(os.path.join(a.store, f"{seed}.npz"), stored)
             for r in rows:
                 out.write(json.dumps(r) + "\n")
             out.flush()
             print(seed, len(rows), sum(r["success"] for r in rows), flush=True)
 
 
-def run_traced(rnd, execute, plan=None) -> None:
-    """Run the round ``rnd`` to its end with its executor's ``execute`` (and its planner's ``plan``, if given)
-    replaced by a tracing wrapper, then close it."""
-    rnd.executor.execute = execute
-    if plan is not None:
-        rnd.planner.plan = plan
+class Attempt(NamedTuple):
+    """What the robot had before one executed grasp of a round :func:`trace_round` runs."""
+
+    rnd: object  # the Round (its scene is the true world at this moment: for privileged diagnostics only)
+    seed: int
+    index: int  # the attempt's index in the round
+    chosen: object  # the executor's candidate (``.grasp``)
+    frame: object  # the RgbdFrame the plan was made from
+    depth: object  # its filled depth image
+    plan: tuple  # the plan's grasps, best first
+    earlier: tuple  # the rows of the round's earlier attempts
+
+
+def trace_round(rnd, seed: int, before, after=None) -> list[dict]:
+    """Run the round ``rnd`` to its end (then close it) and give one row per executed attempt: ``{"seed",
+    "attempt", **before(attempt), "success", "diagnosis", **after(attempt, result)}``. ``before`` (and ``after``)
+    get the :class:`Attempt` just before the grasp is executed (and its ``ExecutionResult`` just after)."""
+    from pipelines.picking.planners.base import fill_depth_or_raise
+
+    plan, execute = rnd.planner.plan, rnd.executor.execute
+    seen, rows = {}, []
+
+    def planned(frame, view, rng):
+        res = plan(frame, view, rng)
+        seen.update(frame=frame, depth=fill_depth_or_raise(frame.depth), plan=tuple(res.grasps))
+        return res
+
+    def traced(chosen, t=None):
+        at = Attempt(rnd, seed, len(rows), chosen, seen["frame"], seen["depth"], seen["plan"], tuple(rows))
+        fields = before(at)
+        res = execute(chosen, t)
+        rows.append({"seed": seed, "attempt": at.index, **fields, "success": not res.reason,
+                     "diagnosis": res.diagnosis, **(after(at, res) if after is not None else {})})
+        return res
+
+    rnd.executor.execute, rnd.planner.plan = traced, planned
     try:
         rnd.run()
     finally:
         rnd.close()
+    return rows
 
 
 STORED_CANDIDATES = 16
@@ -137,9 +161,9 @@ def _grasp_array(grasps):
                     dtype=np.float64).reshape(-1, 9)
 
 
-def _store(path, stored) -> None:
+def store_round(path, stored, **extra) -> None:
     """One round's executed attempts as the robot saw them (``--store``): the filled depth image, the camera, the
-    executed grasp, the plan's best candidates and the outcome; written atomically."""
+    executed grasp, the plan's best candidates and the outcome, and ``extra`` arrays; written atomically."""
     import numpy as np
 
     os.makedirs(os.path.dirname(path), exist_ok=True)
@@ -152,7 +176,7 @@ def _store(path, stored) -> None:
                         K=np.array([s[0].K for s in stored]).reshape(-1, 3, 3),
                         T_world_cam=np.array([s[0].T_world_cam for s in stored]).reshape(-1, 4, 4),
                         grasp=_grasp_array([s[2] for s in stored]), candidates=cands,
-                        success=np.array([s[4] for s in stored], dtype=bool))
+                        success=np.array([s[4] for s in stored], dtype=bool), **extra)
     os.replace(tmp, path)
 
 

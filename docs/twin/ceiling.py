@@ -54,7 +54,7 @@ def each_attempt(name: str, out_path: str, check) -> None:
     before each executed grasp, ``check(round, grasp, index)`` gives fields of its line; one JSON line per attempt,
     with its outcome, written per round (resumable: rounds already in ``out_path`` are skipped)."""
     import torch
-    from collect import SEEN_HOUSEHOLD, run_traced
+    from collect import SEEN_HOUSEHOLD, trace_round
 
     from pipelines.picking.config import RoundConfig
     from pipelines.picking.round import Round
@@ -67,16 +67,7 @@ def each_attempt(name: str, out_path: str, check) -> None:
         for seed in (s for s in seeds if s not in done):
             rnd = Round(RoundConfig(scene="pile", planner="ranet-dense", seed=seed, families=families,
                                     collision_check="observed", calibrator="none"))
-            execute, rows = rnd.executor.execute, []
-
-            def traced(chosen, t=None, execute=execute, rows=rows, rnd=rnd, seed=seed):
-                fields = check(rnd, chosen.grasp, len(rows))
-                res = execute(chosen, t)
-                rows.append({"seed": seed, "attempt": len(rows), **fields, "success": not res.reason,
-                             "diagnosis": res.diagnosis})
-                return res
-
-            run_traced(rnd, traced)
+            rows = trace_round(rnd, seed, lambda at: check(at.rnd, at.chosen.grasp, at.index))
             for r in rows:
                 out.write(json.dumps(r) + "\n")
             out.flush()

@@ -7,7 +7,11 @@ with the twin's check: the share of its trials that held (``twin``) and how far 
 
     python docs/twin/score.py DIR OUT.jsonl [--part 0/2] [--tile-px 2] [--edge-m 0.015] [--copies 6]
                               [--hand floating|arm] [--neighbours static|free] [--seeds-of CEILING.jsonl]
-                              [--seeds FIRST:END]
+                              [--seeds FIRST:END] [--under under|target]
+
+Round 19: ``--under`` carves the twin by the looks from under the table that ``docs/under/run.py`` stored beside
+each attempt (a privileged ceiling: ``under``, the look at every object, carves every column; ``target``, the look
+at the object under the grasp alone, carves that object's columns, ``under`` the others).
 """
 
 import argparse
@@ -39,6 +43,29 @@ def stored_attempt(z, i: int):
     return frame, z["depth"][i], g, float(q)
 
 
+UNDER = ("under", "target")
+
+
+def under_views(z, i: int, which: str):
+    """(views, target_views) of :func:`pipelines.picking.planners.twin.twin_check` for the ``i``-th attempt of a
+    round ``docs/under/run.py`` stored: none (``which`` empty), the look at every object from under the table for
+    every column (``under``), or that and the look at the grasped object alone for its columns (``target``)."""
+    import numpy as np
+
+    from pipelines.picking.planners.twin import View
+
+    if not which:
+        return (), None
+    if "under_depth" not in z.files:
+        sys.exit("--under needs rounds stored by docs/under/run.py (with under_depth); this one has none")
+
+    def look(key):
+        depth = z[key][i]
+        return [View(depth, z["under_K"], z["under_T"], np.ones(depth.shape, dtype=bool))]
+
+    return look("under_depth"), (look("target_depth") if which == "target" else None)
+
+
 def main() -> None:
     import numpy as np
 
@@ -61,15 +88,18 @@ def main() -> None:
     p.add_argument("--seeds-of", default="", help="only the rounds (seeds) this JSON-lines file has")
     p.add_argument("--seeds", default="", metavar="FIRST:END", help="only the rounds of seeds FIRST <= seed < END")
     p.add_argument("--limit", type=int, default=0)
+    p.add_argument("--under", choices=UNDER, default="", help="carve the twin by the stored looks from under the table")
     a = p.parse_args()
     cfg = TwinConfig(tile_px=a.tile_px, edge_m=a.edge_m, density=a.density, copies=a.copies, columns=a.columns,
                      hand=a.hand, neighbours=a.neighbours)
     settings = a.out + ".settings.json"  # what docs/calib/collect.py fit records in a calibrator
     if os.path.exists(settings):
-        if {**asdict(TwinConfig()), **json.load(open(settings))["twin"]} != asdict(cfg):  # (older: no ``hand``)
-            sys.exit(f"{a.out} was scored with other twin settings ({settings}); use another OUT")
+        old = json.load(open(settings))
+        if {**asdict(TwinConfig()), **old["twin"]} != asdict(cfg) or old.get("views", "") != a.under:  # (older: no
+            sys.exit(f"{a.out} was scored with other twin settings ({settings}); use another OUT")     # ``hand``)
     else:
-        write_json_atomic(settings, {"twin": asdict(cfg), "provenance": provenance()})
+        write_json_atomic(settings, {"twin": asdict(cfg), **({"views": a.under} if a.under else {}),
+                                     "provenance": provenance()})
     done = set()
     if os.path.exists(a.out):
         done = {json.loads(line)["seed"] for line in open(a.out) if line.strip()}
@@ -93,7 +123,7 @@ def main() -> None:
             for i in range(len(z["success"])):
                 t0 = time.process_time()
                 frame, depth, g, q = stored_attempt(z, i)
-                c = twin_check(frame, depth, g, twin_rng(depth), cfg)
+                c = twin_check(frame, depth, g, twin_rng(depth), cfg, *under_views(z, i, a.under))
                 out.write(json.dumps({"seed": seed, "attempt": i, **twin_record(c), "quality": q,
                                       "success": bool(z["success"][i]),
                                       "cpu_s": time.process_time() - t0}) + "\n")

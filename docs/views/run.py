@@ -7,7 +7,9 @@ image is taken as solid down to the table. Here, before each executed grasp of r
 unknown), and the twin of the loop's own depth image is carved by them (:func:`pipelines.picking.planners.twin.carve`:
 what a view saw through is empty). Then the twin check runs as round 14's (the floating gripper, 7 trials, the same
 seeds of the moved copies). One JSON line per attempt (``twin``, ``twin_slip_mm``, the outcome), as
-``docs/twin/score.py`` writes, so ``docs/calib/collect.py fit|score --twin`` read them. Resumable per round.
+``docs/twin/score.py`` writes, so ``docs/calib/collect.py fit|score --twin`` read them; ``cpu_s`` is the looks' and the
+check's (the committed rows of round 17, written before ``trace_round``, also counted the grasp's execution).
+Resumable per round.
 
     python docs/views/run.py SET OUT.jsonl [--part K/N] [--rounds N] [--views 0]    # SET: heldout heldoutB seen
 
@@ -38,11 +40,10 @@ def main() -> None:
     import mujoco
     import numpy as np
     import torch
-    from collect import SEEN_HOUSEHOLD, run_traced
+    from collect import SEEN_HOUSEHOLD, trace_round
 
     from pipelines.common.files import write_json_atomic
     from pipelines.picking.config import RoundConfig
-    from pipelines.picking.planners.base import fill_depth_or_raise
     from pipelines.picking.planners.twin import TwinConfig, View, twin_check, twin_rng
     from pipelines.picking.round import Round
     from ranet.calibrator import twin_record
@@ -78,21 +79,13 @@ def main() -> None:
         for seed in seeds:
             rnd = Round(RoundConfig(scene="pile", planner="ranet-dense", seed=seed, families=families,
                                     collision_check="observed", calibrator="none"))
-            plan, execute = rnd.planner.plan, rnd.executor.execute
-            seen, rows = {}, []
             model = rnd.scene.model
             cams = [Camera.orbit(model, az, el, dist, LOOKAT, VIEW_PX, VIEW_PX) for az, el, dist in views]
             table = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "table")
 
-            def planned(frame, view, rng, plan=plan, seen=seen):
-                res = plan(frame, view, rng)
-                seen["depth"], seen["frame"] = fill_depth_or_raise(frame.depth), frame
-                return res
-
-            def traced(chosen, t=None, execute=execute, seen=seen, rows=rows, seed=seed, cams=cams, table=table,
-                       rnd=rnd):
+            def before(at, cams=cams, table=table):
                 t0, w0 = time.process_time(), time.perf_counter()
-                scene = rnd.scene
+                scene = at.rnd.scene
                 bodies = [o.body_id for o in scene.objects] + [table]
                 looks = []
                 for c in cams:  # the true scene at this moment, seen from elsewhere
@@ -100,15 +93,11 @@ def main() -> None:
                     known = np.isin(c.render_segmentation(scene.data), bodies)
                     looks.append(View(depth, c.K, c.fixed_pose, known))
                 views_s = time.process_time() - t0
-                check = twin_check(seen["frame"], seen["depth"], chosen.grasp, twin_rng(seen["depth"]), cfg, looks)
-                res = execute(chosen, t)
-                rows.append({"seed": seed, "attempt": len(rows), **twin_record(check),
-                             "quality": float(chosen.grasp.quality), "success": not res.reason,
-                             "cpu_s": time.process_time() - t0, "views_cpu_s": views_s,
-                             "wall_s": time.perf_counter() - w0})
-                return res
+                check = twin_check(at.frame, at.depth, at.chosen.grasp, twin_rng(at.depth), cfg, looks)
+                return {**twin_record(check), "quality": float(at.chosen.grasp.quality),
+                        "cpu_s": time.process_time() - t0, "views_cpu_s": views_s, "wall_s": time.perf_counter() - w0}
 
-            run_traced(rnd, traced, planned)
+            rows = trace_round(rnd, seed, before)
             for c in cams:
                 c.close()
             same = all(committed.get((r["seed"], r["attempt"])) == r["success"] for r in rows)

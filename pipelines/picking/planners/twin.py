@@ -74,8 +74,8 @@ def twin_config(settings, where: str = "calibrator") -> TwinConfig:
     names = [f.name for f in fields(TwinConfig)]
     settings = dict(settings or {})
     if "views" in settings:
-        raise PickingError(f"{where}: its twin was carved by more looks at the scene (docs/views), which the loop does "
-                           "not take; score it with docs/calib/collect.py score")
+        raise PickingError(f"{where}: its twin was carved by more looks at the scene (docs/views, docs/under), which "
+                           "the loop does not take; score it with docs/calib/collect.py score")
     unknown = sorted(set(settings) - set(names))
     if unknown:
         raise PickingError(f"{where}: unknown twin setting(s) {', '.join(unknown)}; valid: {', '.join(names)}")
@@ -265,10 +265,11 @@ def _slab(body, name: str, xy, half, centre, **geom) -> None:
 
 
 def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: TwinConfig = TwinConfig(),
-               views=()):
+               views=(), target_views=None):
     """The twin scene of ``depth`` (filled) with the object under image point (u, v) free, and that object's body id;
     ``None`` when no object is under it. With ``views`` (:class:`View`: other looks at the same moment), every column
-    keeps only the material those views did not see through (:func:`carve`)."""
+    keeps only the material those views did not see through (:func:`carve`); ``target_views``, if given, carve the
+    free object's columns in their place (e.g. looks that see that object alone)."""
     from robot.floating import load_floating_gripper_spec
     from robot.model import load_arm_spec
 
@@ -325,13 +326,14 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
     xy, half, h = _columns(pts, heights, labels == target, m_per_px, cfg.tile_px)
     if len(h) == 0:
         return None
-    col_runs = carve(xy, h, views)
+    mine = views if target_views is None else target_views
+    col_runs = carve(xy, h, mine)
     body, centre, mass, vol = _free_body(spec, TWIN_TARGET, xy, half, col_runs, cfg.density)
     if cfg.columns == "box":
         _box_columns(body, "twin_column", xy, half, col_runs, centre, mass, vol, **touch, **geom)
     else:
         tiles = _hull_tiles(pts, heights, labels == target, m_per_px, cfg.tile_px)
-        tile_runs = carve(np.array([t[2] for t in tiles]).reshape(-1, 2), np.array([t[3] for t in tiles]), views)
+        tile_runs = carve(np.array([t[2] for t in tiles]).reshape(-1, 2), np.array([t[3] for t in tiles]), mine)
         pieces = []  # (vertices in the body's frame or None, box (centre, half sizes) or None, volume)
         for (verts, w, c, top), runs in zip(tiles, tile_runs, strict=True):
             area = w / top if top > 0 else 0.0  # the tile's footprint [m^2]
@@ -384,12 +386,12 @@ NOT_CHECKED = TwinCheck(0.0, SLIP_CAP_MM)  # no object under the grasp: nothing 
 
 
 def twin_check(frame: RgbdFrame, depth: np.ndarray, grasp, rng: np.random.Generator,
-               cfg: TwinConfig = TwinConfig(), views=()) -> TwinCheck:
-    """The grasp's trials on the twin of ``depth`` (carved by ``views``, if any: :func:`build_twin`): as planned,
-    then ``cfg.copies`` moved copies (their offsets drawn from ``rng``)."""
+               cfg: TwinConfig = TwinConfig(), views=(), target_views=None) -> TwinCheck:
+    """The grasp's trials on the twin of ``depth`` (carved by ``views`` and ``target_views``, if any:
+    :func:`build_twin`): as planned, then ``cfg.copies`` moved copies (their offsets drawn from ``rng``)."""
     from pipelines.picking.trials import GraspTrials, TrialTiming
 
-    built = build_twin(frame, depth, float(grasp.image["u"]), float(grasp.image["v"]), cfg, views)
+    built = build_twin(frame, depth, float(grasp.image["u"]), float(grasp.image["v"]), cfg, views, target_views)
     if built is None:
         return NOT_CHECKED
     scene, target = built

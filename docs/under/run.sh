@@ -1,0 +1,64 @@
+#!/usr/bin/env bash
+# How far a perfect picture of the hidden undersides could take the twin (issue 25, round 19; a privileged ceiling
+# of any learned shape prior for the twin). Round 16's rounds (the default loop; docs/armlabels/rows) are re-run, the
+# first 200 of each set: before each executed grasp the true scene is seen from under the table, through it
+# (docs/under/run.py), and the round is stored with those looks (data/under/<set>, not committed; the attempts must
+# end as round 16's). The twin of the loop's own depth image is then carved by them (docs/twin/score.py --under):
+#   under:  the look at every object carves every column (the bottom envelope: what a 2.5D underside prior could
+#           at best predict);
+#   target: the look at the grasped object alone carves its columns (its own underside, even on top of another
+#           object), the look at every object the others.
+# The plain twin of the same attempts is round 18's (docs/push/rows, static neighbours).
+# Usage: bash docs/under/run.sh <step>     steps: run fit score
+#   run:   store the rounds with their looks, then both carved twins' checks -> docs/under/rows/<under|target>/
+#   fit:   on the seen rows only, for each carved twin: round 14's calibrator 2 (both judges, the previous grasp, the
+#          twin, the slip) and 3 (the critic's P, the twin, the slip) -> docs/under/fit_<twin>_<judges|physical>.json.
+#          These four were declared before any held-out check was scored.
+#   score: each one's AUC (95 % interval over rounds) on seen, held-out, held-out B and both -> docs/under/score_*.json
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+STEP=${1:?step: run fit score}
+PY=${PY:-.venv/bin/python}
+R=${ROUNDS:-200}
+U=docs/under
+CALIB=docs/armlabels/rows
+# lane SET PART: one core's share: the set's rounds stored, half of the seen rounds stored, the set checked on both
+# carved twins, then (once the other lane has stored its half too) half of the seen rounds checked on both
+lane() {
+  $PY $U/run.py "$1" data/under/"$1" --rounds "$R"
+  $PY $U/run.py seen data/under/seen --rounds "$R" --part "$2"/2
+  for t in under target; do
+    mkdir -p $U/rows/$t
+    $PY docs/twin/score.py data/under/"$1" $U/rows/$t/"$1".jsonl --under $t
+  done
+  until [ "$(ls data/under/seen/*.npz 2> /dev/null | wc -l)" -ge "$R" ]; do sleep 20; done
+  for t in under target; do
+    $PY docs/twin/score.py data/under/seen $U/rows/$t/seen.part"$2".jsonl --under $t --part "$2"/2
+  done
+}
+case $STEP in
+  run)
+    lane heldout 0 &
+    lane heldoutB 1 &
+    wait ;;
+  fit)
+    for t in under target; do
+      T=$(ls $U/rows/$t/seen.part*.jsonl | paste -sd,)
+      $PY docs/calib/collect.py fit $U/fit_${t}_judges.json $CALIB/seen.part0.jsonl --twin "$T" --twin-rounds \
+          --features judge,previous_failed,twin,twin_slip --judge robust+c7
+      $PY docs/calib/collect.py fit $U/fit_${t}_physical.json $CALIB/seen.part0.jsonl --twin "$T" --twin-rounds \
+          --features quality,twin,twin_slip
+    done ;;
+  score)
+    for t in under target; do
+      D=$U/rows/$t
+      S=$(ls $D/seen.part*.jsonl | paste -sd,)
+      SETS=("seen+$S=$CALIB/seen.part0.jsonl" "held-out+$D/heldout.jsonl=$CALIB/heldout.part0.jsonl"
+            "held-out B+$D/heldoutB.jsonl=$CALIB/heldoutB.part0.jsonl"
+            "both held-out sets+$D/heldout.jsonl,$D/heldoutB.jsonl=$CALIB/heldout.part0.jsonl,$CALIB/heldoutB.part0.jsonl")
+      for c in judges physical; do
+        $PY docs/calib/collect.py score $U/score_${t}_$c.json $U/fit_${t}_$c.json --ci --twin-rounds "${SETS[@]}"
+      done
+    done ;;
+  *) echo "unknown step $STEP; choose one of run fit score" >&2; exit 2 ;;
+esac
