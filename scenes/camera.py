@@ -177,11 +177,23 @@ class Camera:
         pose = camera_pose(self.model, data, self.cam_id) if self.fixed_pose is None else self.fixed_pose.copy()
         return RgbdFrame(rgb, depth, self.K.copy(), pose, seg)
 
-    def render_depth(self, data) -> np.ndarray:
-        """Metric z-depth (float32 HxW) alone."""
+    def render_depth(self, data, bodies=None) -> np.ndarray:
+        """Metric z-depth (float32 HxW) alone; with ``bodies`` (body ids), of their geoms alone, every other geom
+        hidden (where none of them is, the far plane): e.g. an object's own underside seen through the table."""
         r = self._renderer
         r.enable_depth_rendering()
-        r.update_scene(data, camera=self._view, scene_option=self._option)
+        if bodies is None:
+            r.update_scene(data, camera=self._view, scene_option=self._option)
+        else:
+            from robot.visual import MESH_GROUP
+
+            m = self.model
+            group = m.geom_group.copy()
+            m.geom_group[~np.isin(m.geom_bodyid, np.asarray(bodies, dtype=np.int64))] = MESH_GROUP  # hidden
+            try:
+                r.update_scene(data, camera=self._view, scene_option=self._option)
+            finally:
+                m.geom_group[:] = group
         depth = r.render().astype(np.float32).copy()
         r.disable_depth_rendering()
         return depth

@@ -38,22 +38,6 @@ field of view spans the camera's 36 cm square on the table; declared before any 
 UNDER_PX = 320  # about 1.2 mm per pixel on the table
 
 
-def under_look(cam, scene, bodies):
-    """z-depth [m] of ``cam`` seeing the geoms of ``bodies`` alone (all others hidden for the render; where it sees
-    nothing, the far plane: nothing is there)."""
-    import numpy as np
-
-    from robot.visual import MESH_GROUP
-
-    m = scene.model
-    group = m.geom_group.copy()
-    m.geom_group[~np.isin(m.geom_bodyid, bodies)] = MESH_GROUP  # the group the observation's camera hides
-    try:
-        return cam.render_depth(scene.data)
-    finally:
-        m.geom_group[:] = group
-
-
 def main() -> None:
     import numpy as np
     import torch
@@ -103,8 +87,8 @@ def main() -> None:
         def before(at, cam=cam, over=over, looks=looks):
             scene = at.rnd.scene
             target = under_grasp(render_observation(scene, over), at.chosen.grasp)  # the true object under it
-            looks.append((under_look(cam, scene, [o.body_id for o in scene.objects]),
-                          under_look(cam, scene, [target] if target > 0 else [])))
+            looks.append((cam.render_depth(scene.data, [o.body_id for o in scene.objects]),
+                          cam.render_depth(scene.data, [target] if target > 0 else [])))
             return {}
 
         def after(at, res, stored=stored):

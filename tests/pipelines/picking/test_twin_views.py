@@ -1,6 +1,7 @@
-"""The twin carved by other looks at the same moment (issue 25, round 17): an orbit camera sees the scene where its
-pose says, the space under an arch's top is emptied by the views that see through it, what stands on the table
-stays, and the carved twin still renders the overhead depth image it was built from."""
+"""The twin carved by other looks at the same moment (issue 25, rounds 17 and 19): an orbit camera sees the scene
+where its pose says, the space under an arch's top is emptied by the views that see through it, what stands on the
+table stays, and the carved twin still renders the overhead depth image it was built from. A look from under the table
+sees the objects' undersides alone, and the grasped object's own look carves what lies under it from its twin."""
 
 import mujoco
 import numpy as np
@@ -108,3 +109,79 @@ def test_a_calibrator_whose_twin_was_carved_by_views_is_refused_by_the_loop():
     with pytest.raises(PickingError, match=r"cal\.json: its twin was carved by more looks"):
         twin_config({"copies": 6, "views": [[45.0, -45.0, 0.7]]}, "cal.json")
     assert twin_config({"copies": 2}, "cal.json").copies == 2
+
+
+# round 19 (docs/under): the true scene seen from under the table, through it
+UNDER = (0.0, 89.0, 0.45, (0.5, 0.0, 0.0))  # as docs/under/run.py: 45 cm under the workspace centre, looking up
+
+
+def _under(scene, bodies):
+    cam = Camera.orbit(scene.model, *UNDER, 320, 320)
+    depth = cam.render_depth(scene.data, bodies)
+    view = View(depth, cam.K, cam.fixed_pose, np.ones(depth.shape, dtype=bool))
+    cam.close()
+    return view
+
+
+def test_a_look_from_under_the_table_sees_the_objects_undersides_alone():
+    scene, _ = _arch()
+    body = scene.objects[0].body_id
+    everything = _under(scene, None)  # the table's underside hides the rest
+    pts = deproject_image(everything.depth, everything.K, everything.T_world_cam)
+    centre = np.abs(pts[..., :2] - (0.5, 0.0)).max(axis=-1) < 0.15
+    assert np.abs(pts[centre][:, 2] - (TABLE_TOP_Z - 0.05)).max() < 1e-3
+    arch = _under(scene, [body])
+    hit = arch.depth < 0.9 * arch.depth.max()  # elsewhere the far plane: nothing there
+    pts = deproject_image(arch.depth, arch.K, arch.T_world_cam)[hit]
+    assert 2000 < hit.sum() < 6000  # 100 x 40 mm at about 1.2 mm a pixel
+    assert abs(np.percentile(pts[:, 2], 5) - TABLE_TOP_Z) < 2e-3  # the legs' feet
+    assert abs(np.median(pts[:, 2]) - 0.040) < 2e-3  # the top's underside, 40 mm up, over most of it
+    R = scene.data.xmat[body].reshape(3, 3)
+    local = (pts - scene.data.xpos[body]) @ R
+    assert np.abs(local[:, 0]).max() < 0.052 and np.abs(local[:, 1]).max() < 0.022  # where the arch stands
+
+
+def test_the_under_look_carves_the_arch_to_its_top_and_legs():
+    scene, frame = _arch()
+    pts = deproject_image(frame.depth, frame.K, frame.T_world_cam)
+    labels = segment(pts[..., 2], 0.015)
+    xy, _, h = _columns(pts, pts[..., 2], labels > 0, frame.depth / frame.K[0, 0], 2)
+    body = scene.objects[0].body_id
+    R = scene.data.xmat[body].reshape(3, 3)
+    local = (np.c_[xy, np.full(len(xy), TABLE_TOP_Z)] - scene.data.xpos[body]) @ R
+    middle, legs = np.abs(local[:, 0]) < 0.035, np.abs(local[:, 0]) > 0.042
+    runs = carve(xy, h, [_under(scene, [o.body_id for o in scene.objects])])
+    for k in np.flatnonzero(middle):  # the look from under sees all 40 mm under the top: the top alone is left
+        assert len(runs[k]) == 1 and runs[k][0][0] > 0.035 and runs[k][0][1] == h[k], runs[k]
+    solid = [runs[k] == [(0.0, h[k])] for k in np.flatnonzero(legs)]
+    # over the legs: solid to the table (a perspective look from 45 cm nicks a few columns at their edges, where a
+    # level projects past the leg)
+    assert np.mean(solid) > 0.9, np.mean(solid)
+    for k in np.flatnonzero(legs):
+        assert runs[k][0][0] == 0.0 and sum(hi - lo for lo, hi in runs[k]) > 0.8 * h[k], runs[k]
+
+
+PLATE = ObjectSpec("plate", "box", (GeomPart("box", (0.05, 0.05, 0.004)),), 0.05, (0.7, 0.5, 0.5, 1))
+BLOCK = ObjectSpec("block", "box", (GeomPart("box", (0.02, 0.02, 0.015)),), 0.05, (0.5, 0.7, 0.5, 1))
+
+
+def test_the_grasped_objects_own_look_carves_what_lies_under_it_from_its_twin():
+    scene = build_scene("clutter", 3, objects=[PLATE, BLOCK])
+    plate, block = scene.objects  # a 100 x 100 x 8 mm plate lying flat on a 40 x 40 x 30 mm block
+    for o, z in ((plate, 0.034), (block, 0.015)):
+        scene.data.qpos[o.qpos_adr:o.qpos_adr + 7] = [0.5, 0.0, TABLE_TOP_Z + z, 1.0, 0.0, 0.0, 0.0]
+    scene.data.qvel[:] = 0.0
+    mujoco.mj_forward(scene.model, scene.data)
+    cam = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
+    frame = cam.render(scene.data, segmentation=True)
+    cam.close()
+    assert not np.isin(frame.segmentation, [block.body_id]).any()  # the camera sees the plate alone
+    u, v = np.argwhere(frame.segmentation == plate.body_id).mean(axis=0)[::-1]
+    both, alone = _under(scene, [plate.body_id, block.body_id]), _under(scene, [plate.body_id])
+    kg = []
+    for views, target_views in (((), None), ([both], None), ([both], [alone])):
+        twin, target = build_twin(frame, frame.depth, float(u), float(v), views=views, target_views=target_views)
+        kg.append(float(twin.model.body_subtreemass[target]))
+    solid, enveloped, own = kg
+    assert enveloped < 0.6 * solid  # the look at both empties the space under the plate beside the block
+    assert own < 0.85 * enveloped  # and the plate's own look the block's column too
