@@ -54,10 +54,8 @@ def collect(a) -> None:
     import numpy as np
     import torch
 
-    from pipelines.picking.config import RoundConfig
     from pipelines.picking.planners.geometry import grasp_geometry
     from pipelines.picking.planners.ranet import image_grasps
-    from pipelines.picking.round import Round
     from ranet.critic import Critic
 
     torch.set_num_threads(1)  # one process per core (as evaluate's workers)
@@ -70,8 +68,7 @@ def collect(a) -> None:
     seeds = [s for i, s in enumerate(range(a.first, a.first + a.rounds)) if i % n == k and s not in done]
     with open(a.out, "a") as out:
         for seed in seeds:
-            rnd = Round(RoundConfig(scene=a.scene, planner="ranet-dense", seed=seed, families=families,
-                                    collision_check="observed", calibrator="none"))  # the critic's own P
+            rnd = default_round(seed, families, a.scene)
             stored = []
 
             def before(at):
@@ -103,6 +100,51 @@ def collect(a) -> None:
                 out.write(json.dumps(r) + "\n")
             out.flush()
             print(seed, len(rows), sum(r["success"] for r in rows), flush=True)
+
+
+ROUND16_SETS = {"heldout": "held-out", "heldoutB": "held-out", "seen": SEEN_HOUSEHOLD}
+"""Round 16's three sets of 5-object ``pile`` rounds (``docs/armlabels/rows/<set>.part0.jsonl``): their families."""
+
+
+def claim_settings(path: str, meta: dict, out: str) -> None:
+    """Write ``meta`` (and the provenance) to the settings file ``path`` of the output ``out``, or exit if it holds
+    other settings: a resumed run must make what it began with."""
+    from pipelines.common.files import write_json_atomic
+
+    if os.path.exists(path):
+        if {k: json.load(open(path)).get(k) for k in meta} != json.loads(json.dumps(meta)):
+            sys.exit(f"{out} was made with other settings ({path}); use another output")
+    else:
+        write_json_atomic(path, {**meta, "provenance": provenance()})
+
+
+def round16(name: str, rounds: int = 0, part: str = "0/1", done=lambda seed: False):
+    """Round 16's set ``name``: its outcomes {(seed, attempt): success} and the seeds of its first ``rounds`` rounds
+    (0: all) that are this ``part`` ("K/N": every N-th from the K-th) and not ``done``."""
+    committed = {}
+    for line in open(os.path.join(ROOT, "docs", "armlabels", "rows", f"{name}.part0.jsonl")):
+        r = json.loads(line)
+        committed[(r["seed"], r["attempt"])] = r["success"]
+    k, n = map(int, part.split("/"))
+    seeds = sorted({s for s, _ in committed})[:rounds or None]
+    return committed, [s for i, s in enumerate(seeds) if i % n == k and not done(s)]
+
+
+def default_round(seed: int, families: str, scene: str = "pile"):
+    """The round of the default loop (``ranet-dense``, the shipped network and critic, the observed collision check)
+    at ``seed``, with the critic's own P (no calibrator)."""
+    from pipelines.picking.config import RoundConfig
+    from pipelines.picking.round import Round
+
+    return Round(RoundConfig(scene=scene, planner="ranet-dense", seed=seed, families=families,
+                             collision_check="observed", calibrator="none"))
+
+
+def same_as_round16(rows, committed, name: str, seed: int) -> None:
+    """Exit unless the round's ``rows`` end as round 16's did (the same attempts, the same outcomes)."""
+    same = all(committed.get((r["seed"], r["attempt"])) == r["success"] for r in rows)
+    if not same or len(rows) != sum(1 for s, _ in committed if s == seed):
+        sys.exit(f"round {seed}: the attempts differ from docs/armlabels/rows/{name}: not the same rounds")
 
 
 class Attempt(NamedTuple):

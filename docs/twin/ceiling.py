@@ -54,10 +54,7 @@ def each_attempt(name: str, out_path: str, check) -> None:
     before each executed grasp, ``check(round, grasp, index)`` gives fields of its line; one JSON line per attempt,
     with its outcome, written per round (resumable: rounds already in ``out_path`` are skipped)."""
     import torch
-    from collect import SEEN_HOUSEHOLD, trace_round
-
-    from pipelines.picking.config import RoundConfig
-    from pipelines.picking.round import Round
+    from collect import SEEN_HOUSEHOLD, default_round, trace_round
 
     torch.set_num_threads(1)
     families = "held-out" if name == "heldout" else SEEN_HOUSEHOLD
@@ -65,9 +62,7 @@ def each_attempt(name: str, out_path: str, check) -> None:
     done = {json.loads(line)["seed"] for line in open(out_path)} if os.path.exists(out_path) else set()
     with open(out_path, "a") as out:
         for seed in (s for s in seeds if s not in done):
-            rnd = Round(RoundConfig(scene="pile", planner="ranet-dense", seed=seed, families=families,
-                                    collision_check="observed", calibrator="none"))
-            rows = trace_round(rnd, seed, lambda at: check(at.rnd, at.chosen.grasp, at.index))
+            rows = trace_round(default_round(seed, families), seed, lambda at: check(at.rnd, at.chosen.grasp, at.index))
             for r in rows:
                 out.write(json.dumps(r) + "\n")
             out.flush()

@@ -21,7 +21,6 @@ stops the run.
 """
 
 import argparse
-import json
 import os
 import sys
 
@@ -30,7 +29,6 @@ ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..")
 sys.path.insert(0, ROOT)
 sys.path.insert(0, os.path.join(ROOT, "docs", "calib"))
 
-SETS = {"heldout": "held-out", "heldoutB": "held-out", "seen": "seen-household"}
 UNDER = (0.0, 89.0, 0.45, (0.5, 0.0, 0.0))
 """(azimuth [deg], elevation [deg], distance [m], look-at point [m]) of the look from under the table: 45 cm below
 the workspace centre, looking up (1 degree off vertical, where MuJoCo's free camera is defined), so that its 45-degree
@@ -41,44 +39,35 @@ UNDER_PX = 320  # about 1.2 mm per pixel on the table
 def main() -> None:
     import numpy as np
     import torch
-    from collect import SEEN_HOUSEHOLD, STORED_CANDIDATES, store_round, trace_round
+    from collect import (
+        ROUND16_SETS,
+        STORED_CANDIDATES,
+        claim_settings,
+        default_round,
+        round16,
+        same_as_round16,
+        store_round,
+        trace_round,
+    )
 
-    from pipelines.common.files import write_json_atomic
-    from pipelines.picking.config import RoundConfig
-    from pipelines.picking.round import Round
     from pipelines.picking.trials import CAMERA_NAME, IMAGE_SIZE, render_observation
-    from ranet.provenance import provenance
     from scenes.camera import Camera
 
     sys.path.insert(0, os.path.join(ROOT, "docs", "twin"))
     from ceiling import under_grasp
 
     p = argparse.ArgumentParser()
-    p.add_argument("set", choices=tuple(SETS))
+    p.add_argument("set", choices=("heldout", "heldoutB", "seen"))
     p.add_argument("dir")
     p.add_argument("--part", default="0/1")
     p.add_argument("--rounds", type=int, default=0, help="only the first ROUNDS rounds of the set (0: all)")
     a = p.parse_args()
     torch.set_num_threads(1)
     os.makedirs(a.dir, exist_ok=True)
-    settings = os.path.join(a.dir, "settings.json")
-    meta = {"under": UNDER, "under_px": UNDER_PX}
-    if os.path.exists(settings):
-        if {k: json.load(open(settings)).get(k) for k in meta} != json.loads(json.dumps(meta)):
-            sys.exit(f"{a.dir} was made with other settings ({settings}); use another DIR")
-    else:
-        write_json_atomic(settings, {**meta, "provenance": provenance()})
-    committed = {}
-    for line in open(os.path.join(ROOT, "docs", "armlabels", "rows", f"{a.set}.part0.jsonl")):
-        r = json.loads(line)
-        committed[(r["seed"], r["attempt"])] = r["success"]
-    families = SEEN_HOUSEHOLD if SETS[a.set] == "seen-household" else SETS[a.set]
-    k, n = map(int, a.part.split("/"))
-    seeds = sorted({s for s, _ in committed})[:a.rounds or None]
-    seeds = [s for i, s in enumerate(seeds) if i % n == k and not os.path.exists(os.path.join(a.dir, f"{s}.npz"))]
+    claim_settings(os.path.join(a.dir, "settings.json"), {"under": UNDER, "under_px": UNDER_PX}, a.dir)
+    committed, seeds = round16(a.set, a.rounds, a.part, lambda s: os.path.exists(os.path.join(a.dir, f"{s}.npz")))
     for seed in seeds:
-        rnd = Round(RoundConfig(scene="pile", planner="ranet-dense", seed=seed, families=families,
-                                collision_check="observed", calibrator="none"))
+        rnd = default_round(seed, ROUND16_SETS[a.set])
         az, el, dist, lookat = UNDER
         cam = Camera.orbit(rnd.scene.model, az, el, dist, lookat, UNDER_PX, UNDER_PX)
         over = Camera(rnd.scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
@@ -98,9 +87,7 @@ def main() -> None:
         rows = trace_round(rnd, seed, before, after)
         cam.close()
         over.close()
-        same = all(committed.get((r["seed"], r["attempt"])) == r["success"] for r in rows)
-        if not same or len(rows) != sum(1 for s, _ in committed if s == seed):
-            sys.exit(f"round {seed}: the attempts differ from docs/armlabels/rows/{a.set}: not the same rounds")
+        same_as_round16(rows, committed, a.set, seed)
         store_round(os.path.join(a.dir, f"{seed}.npz"), stored,
                     under_depth=np.array([u for u, _ in looks], dtype=np.float32).reshape(-1, UNDER_PX, UNDER_PX),
                     target_depth=np.array([t for _, t in looks], dtype=np.float32).reshape(-1, UNDER_PX, UNDER_PX),

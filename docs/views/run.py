@@ -28,7 +28,6 @@ ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..")
 sys.path.insert(0, ROOT)
 sys.path.insert(0, os.path.join(ROOT, "docs", "calib"))
 
-SETS = {"heldout": "held-out", "heldoutB": "held-out", "seen": "seen-household"}
 LOOKAT = (0.5, 0.0, 0.03)  # [m] the workspace centre, a little above the table
 VIEWS = [(azimuth, -45.0, 0.7) for azimuth in (45.0, 135.0, 225.0, 315.0)]
 """(azimuth [deg], elevation [deg], distance [m]) of each extra look, around :data:`LOOKAT`; declared before any
@@ -40,18 +39,14 @@ def main() -> None:
     import mujoco
     import numpy as np
     import torch
-    from collect import SEEN_HOUSEHOLD, trace_round
+    from collect import ROUND16_SETS, claim_settings, default_round, round16, same_as_round16, trace_round
 
-    from pipelines.common.files import write_json_atomic
-    from pipelines.picking.config import RoundConfig
     from pipelines.picking.planners.twin import TwinConfig, View, twin_check, twin_rng
-    from pipelines.picking.round import Round
     from ranet.calibrator import twin_record
-    from ranet.provenance import provenance
     from scenes.camera import Camera
 
     p = argparse.ArgumentParser()
-    p.add_argument("set", choices=tuple(SETS))
+    p.add_argument("set", choices=("heldout", "heldoutB", "seen"))
     p.add_argument("out")
     p.add_argument("--part", default="0/1")
     p.add_argument("--rounds", type=int, default=0, help="only the first ROUNDS rounds of the set (0: all)")
@@ -59,26 +54,13 @@ def main() -> None:
     a = p.parse_args()
     torch.set_num_threads(1)
     cfg, views = TwinConfig(), VIEWS[:a.views]
-    settings = a.out + ".settings.json"
-    meta = {"twin": asdict(cfg), "views": views, "lookat": LOOKAT, "view_px": VIEW_PX}
-    if os.path.exists(settings):
-        if {k: json.load(open(settings)).get(k) for k in meta} != json.loads(json.dumps(meta)):
-            sys.exit(f"{a.out} was made with other settings ({settings}); use another OUT")
-    else:
-        write_json_atomic(settings, {**meta, "provenance": provenance()})
-    committed = {}
-    for line in open(os.path.join(ROOT, "docs", "armlabels", "rows", f"{a.set}.part0.jsonl")):
-        r = json.loads(line)
-        committed[(r["seed"], r["attempt"])] = r["success"]
-    families = SEEN_HOUSEHOLD if SETS[a.set] == "seen-household" else SETS[a.set]
+    claim_settings(a.out + ".settings.json", {"twin": asdict(cfg), "views": views, "lookat": LOOKAT,
+                                              "view_px": VIEW_PX}, a.out)
     done = {json.loads(line)["seed"] for line in open(a.out) if line.strip()} if os.path.exists(a.out) else set()
-    k, n = map(int, a.part.split("/"))
-    seeds = sorted({s for s, _ in committed})[:a.rounds or None]
-    seeds = [s for i, s in enumerate(seeds) if i % n == k and s not in done]
+    committed, seeds = round16(a.set, a.rounds, a.part, done.__contains__)
     with open(a.out, "a") as out:
         for seed in seeds:
-            rnd = Round(RoundConfig(scene="pile", planner="ranet-dense", seed=seed, families=families,
-                                    collision_check="observed", calibrator="none"))
+            rnd = default_round(seed, ROUND16_SETS[a.set])
             model = rnd.scene.model
             cams = [Camera.orbit(model, az, el, dist, LOOKAT, VIEW_PX, VIEW_PX) for az, el, dist in views]
             table = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "table")
@@ -100,9 +82,7 @@ def main() -> None:
             rows = trace_round(rnd, seed, before)
             for c in cams:
                 c.close()
-            same = all(committed.get((r["seed"], r["attempt"])) == r["success"] for r in rows)
-            if not same or len(rows) != sum(1 for s, _ in committed if s == seed):
-                sys.exit(f"round {seed}: the attempts differ from docs/armlabels/rows/{a.set}: not the same rounds")
+            same_as_round16(rows, committed, a.set, seed)
             for r in rows:
                 out.write(json.dumps(r) + "\n")
             out.flush()
