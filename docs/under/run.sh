@@ -9,15 +9,24 @@
 #   target: the look at the grasped object alone carves its columns (its own underside, even on top of another
 #           object), the look at every object the others.
 # The plain twin of the same attempts is round 18's (docs/push/rows, static neighbours).
-# Usage: bash docs/under/run.sh <step>     steps: run fit score
+# Round 19b: round 15 found that on the true state the arm's check ranks far better than the floating gripper's
+# (0.952 against 0.766 on the held-out rounds with a miss), but not on the plain twin, whose shapes are wrong. So the
+# same attempts are checked with the arm as the twin's hand (TwinConfig(hand="arm")), on the twin carved by the look
+# at every object and on the plain twin.
+# Usage: bash docs/under/run.sh <step>     steps: run fit score arm fit-arm score-arm
 #   run:   store the rounds with their looks, then both carved twins' checks -> docs/under/rows/<under|target>/
 #   fit:   on the seen rows only, for each carved twin: round 14's calibrator 2 (both judges, the previous grasp, the
 #          twin, the slip) and 3 (the critic's P, the twin, the slip) -> docs/under/fit_<twin>_<judges|physical>.json.
 #          These four were declared before any held-out check was scored.
 #   score: each one's AUC (95 % interval over rounds) on seen, held-out, held-out B and both -> docs/under/score_*.json
+#   arm:       the arm's checks of the same attempts on the carved (under) and on the plain twin
+#              -> docs/under/rows/arm_<under|plain>/
+#   fit-arm:   calibrators 2 and 3 on each arm twin's seen rows -> docs/under/fit_arm_<under|plain>_<judges|physical>.json
+#              (declared before any of the arm's held-out checks was scored)
+#   score-arm: their AUCs -> docs/under/score_arm_*.json
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-STEP=${1:?step: run fit score}
+STEP=${1:?step: run fit score arm fit-arm score-arm}
 PY=${PY:-.venv/bin/python}
 R=${ROUNDS:-200}
 U=docs/under
@@ -36,29 +45,50 @@ lane() {
     $PY docs/twin/score.py data/under/seen $U/rows/$t/seen.part"$2".jsonl --under $t --part "$2"/2
   done
 }
+# arm_lane SET PART: the arm's checks of the set and of half of the seen rounds, carved twin first
+arm_lane() {
+  for t in under plain; do
+    mkdir -p $U/rows/arm_$t
+    W=$([ $t = under ] && echo "--under under" || true)
+    $PY docs/twin/score.py data/under/"$1" $U/rows/arm_$t/"$1".jsonl --hand arm $W
+    $PY docs/twin/score.py data/under/seen $U/rows/arm_$t/seen.part"$2".jsonl --hand arm $W --part "$2"/2
+  done
+}
+# fits NAME...: calibrators 2 and 3 fitted on the seen rows of each docs/under/rows/NAME
+fits() {
+  for t in "$@"; do
+    T=$(ls $U/rows/$t/seen.part*.jsonl | paste -sd,)
+    $PY docs/calib/collect.py fit $U/fit_${t}_judges.json $CALIB/seen.part0.jsonl --twin "$T" --twin-rounds \
+        --features judge,previous_failed,twin,twin_slip --judge robust+c7
+    $PY docs/calib/collect.py fit $U/fit_${t}_physical.json $CALIB/seen.part0.jsonl --twin "$T" --twin-rounds \
+        --features quality,twin,twin_slip
+  done
+}
+# scores NAME...: their AUCs on seen, held-out, held-out B and both
+scores() {
+  for t in "$@"; do
+    D=$U/rows/$t
+    S=$(ls $D/seen.part*.jsonl | paste -sd,)
+    SETS=("seen+$S=$CALIB/seen.part0.jsonl" "held-out+$D/heldout.jsonl=$CALIB/heldout.part0.jsonl"
+          "held-out B+$D/heldoutB.jsonl=$CALIB/heldoutB.part0.jsonl"
+          "both held-out sets+$D/heldout.jsonl,$D/heldoutB.jsonl=$CALIB/heldout.part0.jsonl,$CALIB/heldoutB.part0.jsonl")
+    for c in judges physical; do
+      $PY docs/calib/collect.py score $U/score_${t}_$c.json $U/fit_${t}_$c.json --ci --twin-rounds "${SETS[@]}"
+    done
+  done
+}
 case $STEP in
   run)
     lane heldout 0 &
     lane heldoutB 1 &
     wait ;;
-  fit)
-    for t in under target; do
-      T=$(ls $U/rows/$t/seen.part*.jsonl | paste -sd,)
-      $PY docs/calib/collect.py fit $U/fit_${t}_judges.json $CALIB/seen.part0.jsonl --twin "$T" --twin-rounds \
-          --features judge,previous_failed,twin,twin_slip --judge robust+c7
-      $PY docs/calib/collect.py fit $U/fit_${t}_physical.json $CALIB/seen.part0.jsonl --twin "$T" --twin-rounds \
-          --features quality,twin,twin_slip
-    done ;;
-  score)
-    for t in under target; do
-      D=$U/rows/$t
-      S=$(ls $D/seen.part*.jsonl | paste -sd,)
-      SETS=("seen+$S=$CALIB/seen.part0.jsonl" "held-out+$D/heldout.jsonl=$CALIB/heldout.part0.jsonl"
-            "held-out B+$D/heldoutB.jsonl=$CALIB/heldoutB.part0.jsonl"
-            "both held-out sets+$D/heldout.jsonl,$D/heldoutB.jsonl=$CALIB/heldout.part0.jsonl,$CALIB/heldoutB.part0.jsonl")
-      for c in judges physical; do
-        $PY docs/calib/collect.py score $U/score_${t}_$c.json $U/fit_${t}_$c.json --ci --twin-rounds "${SETS[@]}"
-      done
-    done ;;
-  *) echo "unknown step $STEP; choose one of run fit score" >&2; exit 2 ;;
+  fit) fits under target ;;
+  score) scores under target ;;
+  arm)
+    arm_lane heldout 0 &
+    arm_lane heldoutB 1 &
+    wait ;;
+  fit-arm) fits arm_under arm_plain ;;
+  score-arm) scores arm_under arm_plain ;;
+  *) echo "unknown step $STEP; choose one of run fit score arm fit-arm score-arm" >&2; exit 2 ;;
 esac
