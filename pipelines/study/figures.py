@@ -765,6 +765,62 @@ def twin_push300(root: str) -> str:
     return _score_table(root, PUSH300_SCORE, PUSH300_SCORES, _with_ci, "AUC [95 % CI]")
 
 
+UNDER_SCORE = "docs/under/score_under_judges.json"
+UNDER_SCORES = (("quality", "the choosing critic's P"),
+                ("twin, then quality", "the plain twin's check, ties broken by the critic's P",
+                 "docs/views/score_plain_judges.json"),
+                ("twin, then quality", "carved by the look at every object: the check, ties broken by the critic's P"),
+                ("twin, then quality", "carved by the grasped object's own look: the check, ties broken by the "
+                                       "critic's P", "docs/under/score_target_judges.json"),
+                ("twin slip", "the plain twin's slip alone (less is better)", "docs/views/score_plain_judges.json"),
+                ("twin slip", "carved by the look at every object: the slip alone"),
+                ("twin slip", "carved by the grasped object's own look: the slip alone",
+                 "docs/under/score_target_judges.json"),
+                ("calibrated", "calibrator 2's features (both judges, the previous grasp, the twin, the slip) on the "
+                               "plain twin", "docs/views/score_plain_judges.json"),
+                ("calibrated", "calibrator 2's features, carved by the look at every object"),
+                ("calibrated", "calibrator 2's features, carved by the grasped object's own look",
+                 "docs/under/score_target_judges.json"),
+                ("calibrated", "calibrator 3's features (the critic's P, the twin, the slip) on the plain twin",
+                 "docs/views/score_plain_physical.json"),
+                ("calibrated", "calibrator 3's features, carved by the look at every object",
+                 "docs/under/score_under_physical.json"),
+                ("calibrated", "calibrator 3's features, carved by the grasped object's own look",
+                 "docs/under/score_target_physical.json"))
+"""Round 19: the twin carved by the true scene seen from under the table (a ceiling of any learned underside prior),
+on round 17's attempts, each calibrator fitted on the seen rows (``docs/under/run.sh run fit score``)."""
+
+
+def twin_under(root: str) -> str:
+    """Every score of :data:`UNDER_SCORES` on the rows of :data:`UNDER_SCORE` (:func:`_score_table`)."""
+    return _score_table(root, UNDER_SCORE, UNDER_SCORES, _with_ci, "AUC [95 % CI]")
+
+
+UNDER_ARM_SCORE = "docs/under/score_arm_under_judges.json"
+UNDER_ARM_SCORES = (("quality", "the choosing critic's P"),
+                    ("twin, then quality", "the arm on the plain twin: the check, ties broken by the critic's P",
+                     "docs/under/score_arm_plain_judges.json"),
+                    ("twin, then quality", "the arm on the twin carved from under: the check, ties broken by the "
+                                           "critic's P"),
+                    ("twin slip", "the arm on the plain twin: the slip alone (less is better)",
+                     "docs/under/score_arm_plain_judges.json"),
+                    ("twin slip", "the arm on the twin carved from under: the slip alone"),
+                    ("calibrated", "calibrator 2's features, the arm on the plain twin",
+                     "docs/under/score_arm_plain_judges.json"),
+                    ("calibrated", "calibrator 2's features, the arm on the twin carved from under"),
+                    ("calibrated", "calibrator 3's features, the arm on the plain twin",
+                     "docs/under/score_arm_plain_physical.json"),
+                    ("calibrated", "calibrator 3's features, the arm on the twin carved from under",
+                     "docs/under/score_arm_under_physical.json"))
+"""Round 19b: the same attempts with the arm as the twin's hand, on the plain twin and on the twin carved by the look
+at every object from under the table (``docs/under/run.sh arm fit-arm score-arm``)."""
+
+
+def twin_under_arm(root: str) -> str:
+    """Every score of :data:`UNDER_ARM_SCORES` on the rows of :data:`UNDER_ARM_SCORE` (:func:`_score_table`)."""
+    return _score_table(root, UNDER_ARM_SCORE, UNDER_ARM_SCORES, _with_ci, "AUC [95 % CI]")
+
+
 BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
                                            "per-family": per_family, "engine": engine, "engine3": engine3,
                                            "critic": critic, "line": line, "depth": depth,
@@ -776,7 +832,8 @@ BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite"
                                            "twin-slip": twin_slip, "twin-slip-ceiling": twin_slip_ceiling,
                                            "twin-density": twin_density, "twin-hands": twin_hands,
                                            "arm-labels": arm_labels, "twin-views": twin_views,
-                                           "twin-push": twin_push, "twin-push-300": twin_push300}
+                                           "twin-push": twin_push, "twin-push-300": twin_push300,
+                                           "twin-under": twin_under, "twin-under-arm": twin_under_arm}
 
 
 def render(text: str, root: str = ROOT) -> str:
