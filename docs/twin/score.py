@@ -6,8 +6,8 @@ with the twin's check: the share of its trials that held (``twin``) and how far 
 (``twin_slip_mm``). Resumable (rounds already in ``OUT`` are skipped); ``--part K/N`` for N processes.
 
     python docs/twin/score.py DIR OUT.jsonl [--part 0/2] [--tile-px 2] [--edge-m 0.015] [--copies 6]
-                              [--hand floating|arm] [--neighbours static|free] [--seeds-of CEILING.jsonl]
-                              [--seeds FIRST:END] [--under under|target]
+                              [--hand floating|arm] [--neighbours static|free] [--columns hull|box|convex]
+                              [--seeds-of CEILING.jsonl] [--seeds FIRST:END] [--under under|target]
 
 Round 19: ``--under`` carves the twin by the looks from under the table that ``docs/under/run.py`` stored beside
 each attempt (a privileged ceiling: ``under``, the look at every object, carves every column; ``target``, the look
@@ -70,7 +70,7 @@ def main() -> None:
     import numpy as np
 
     from pipelines.common.files import write_json_atomic
-    from pipelines.picking.planners.twin import HANDS, NEIGHBOURS, TwinConfig, twin_check, twin_rng
+    from pipelines.picking.planners.twin import COLUMNS, HANDS, NEIGHBOURS, TwinConfig, twin_check, twin_rng
     from ranet.calibrator import twin_record
     from ranet.provenance import provenance
 
@@ -82,7 +82,7 @@ def main() -> None:
     p.add_argument("--edge-m", type=float, default=TwinConfig.edge_m)
     p.add_argument("--density", type=float, default=TwinConfig.density)
     p.add_argument("--copies", type=int, default=TwinConfig.copies)
-    p.add_argument("--columns", choices=("hull", "box"), default=TwinConfig.columns)
+    p.add_argument("--columns", choices=COLUMNS, default=TwinConfig.columns)
     p.add_argument("--hand", choices=HANDS, default=TwinConfig.hand)
     p.add_argument("--neighbours", choices=NEIGHBOURS, default=TwinConfig.neighbours)
     p.add_argument("--seeds-of", default="", help="only the rounds (seeds) this JSON-lines file has")

@@ -13,7 +13,11 @@
 # (0.952 against 0.766 on the held-out rounds with a miss), but not on the plain twin, whose shapes are wrong. So the
 # same attempts are checked with the arm as the twin's hand (TwinConfig(hand="arm")), on the twin carved by the look
 # at every object and on the plain twin.
-# Usage: bash docs/under/run.sh <step>     steps: run fit score arm fit-arm score-arm
+# Round 19c: the twin's columns have vertical sides, so the pads close on walls where a rounded object's side slopes.
+# With the underside seen, a convex object is the convex hull of its surface points and their feet: the grasped
+# object is made one convex hull (TwinConfig(columns="convex")), with its feet on the underside the look from under
+# saw, and with its feet on the table (the plain twin's silhouette extruded) for comparison.
+# Usage: bash docs/under/run.sh <step>     steps: run fit score arm fit-arm score-arm convex fit-convex score-convex
 #   run:   store the rounds with their looks, then both carved twins' checks -> docs/under/rows/<under|target>/
 #   fit:   on the seen rows only, for each carved twin: round 14's calibrator 2 (both judges, the previous grasp, the
 #          twin, the slip) and 3 (the critic's P, the twin, the slip) -> docs/under/fit_<twin>_<judges|physical>.json.
@@ -24,9 +28,13 @@
 #   fit-arm:   calibrators 2 and 3 on each arm twin's seen rows -> docs/under/fit_arm_<under|plain>_<judges|physical>.json
 #              (declared before any of the arm's held-out checks was scored)
 #   score-arm: their AUCs -> docs/under/score_arm_*.json
+#   convex:       the floating gripper's checks of the same attempts with the grasped object one convex hull, its feet
+#                 on the underside (convex_under) and on the table (convex_plain) -> docs/under/rows/convex_<under|plain>/
+#   fit-convex:   calibrators 2 and 3 on each one's seen rows (declared before any of its held-out checks was scored)
+#   score-convex: their AUCs -> docs/under/score_convex_*.json
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-STEP=${1:?step: run fit score arm fit-arm score-arm}
+STEP=${1:?step: run fit score arm fit-arm score-arm convex fit-convex score-convex}
 PY=${PY:-.venv/bin/python}
 R=${ROUNDS:-200}
 U=docs/under
@@ -52,6 +60,15 @@ arm_lane() {
     W=$([ $t = under ] && echo "--under under" || true)
     $PY docs/twin/score.py data/under/"$1" $U/rows/arm_$t/"$1".jsonl --hand arm $W
     $PY docs/twin/score.py data/under/seen $U/rows/arm_$t/seen.part"$2".jsonl --hand arm $W --part "$2"/2
+  done
+}
+# convex_lane SET PART: the convex twins' checks of the set and of half of the seen rounds
+convex_lane() {
+  for t in under plain; do
+    mkdir -p $U/rows/convex_$t
+    W=$([ $t = under ] && echo "--under under" || true)
+    $PY docs/twin/score.py data/under/"$1" $U/rows/convex_$t/"$1".jsonl --columns convex $W
+    $PY docs/twin/score.py data/under/seen $U/rows/convex_$t/seen.part"$2".jsonl --columns convex $W --part "$2"/2
   done
 }
 # fits NAME...: calibrators 2 and 3 fitted on the seen rows of each docs/under/rows/NAME
@@ -90,5 +107,12 @@ case $STEP in
     wait ;;
   fit-arm) fits arm_under arm_plain ;;
   score-arm) scores arm_under arm_plain ;;
-  *) echo "unknown step $STEP; choose one of run fit score arm fit-arm score-arm" >&2; exit 2 ;;
+  convex)
+    convex_lane heldout 0 &
+    convex_lane heldoutB 1 &
+    wait ;;
+  fit-convex) fits convex_under convex_plain ;;
+  score-convex) scores convex_under convex_plain ;;
+  *) echo "unknown step $STEP; choose one of run fit score arm fit-arm score-arm convex fit-convex score-convex" >&2
+     exit 2 ;;
 esac

@@ -47,7 +47,9 @@ class TwinConfig:
     density: float = 600.0  # [kg/m^3] the generated objects' mean (300-900)
     friction: float = 1.0  # the objects' sliding friction
     columns: str = "hull"  # "hull": each tile the convex hull of its surface points and their feet on the table
-    # (the surface's slopes, one contact per tile as the objects' mesh pieces give); "box": flat-topped boxes
+    # (the surface's slopes, one contact per tile as the objects' mesh pieces give); "box": flat-topped boxes;
+    # "convex": the grasped object one convex hull of its surface points and their feet (round 19: with a look from
+    # under the table its feet are its underside, so a convex object's sides slope as its own do)
     copies: int = 6  # moved copies besides the grasp as planned
     lift_s: float = 0.75  # [s] the arm's lift (pipelines.picking.trials.ARM_LIFT_S) and hold
     hold_s: float = 0.3
@@ -60,6 +62,7 @@ class TwinConfig:
 
 HANDS = ("floating", "arm")
 NEIGHBOURS = ("static", "free")
+COLUMNS = ("hull", "box", "convex")
 _OBJECT_BIT = 8
 """With ``neighbours="free"``: the contype bit the twin's objects touch each other with."""
 
@@ -82,10 +85,10 @@ def twin_config(settings, where: str = "calibrator") -> TwinConfig:
     cfg = TwinConfig(**settings)
     numbers = [getattr(cfg, f) for f in names if f not in ("columns", "hand", "neighbours")]
     ints = isinstance(cfg.tile_px, int) and isinstance(cfg.copies, int)
-    if (cfg.columns not in ("hull", "box") or cfg.hand not in HANDS or cfg.neighbours not in NEIGHBOURS or not ints
+    if (cfg.columns not in COLUMNS or cfg.hand not in HANDS or cfg.neighbours not in NEIGHBOURS or not ints
             or not all(isinstance(x, int | float) for x in numbers)
             or isinstance(cfg.tile_px, bool) or cfg.tile_px < 1 or cfg.copies < 0 or not cfg.density > 0):
-        raise PickingError(f"{where}: bad twin settings {settings} (columns hull or box, hand floating or arm, "
+        raise PickingError(f"{where}: bad twin settings {settings} (columns hull, box or convex, hand floating or arm, "
                            "neighbours static or free, tile_px >= 1 and copies >= 0 integers, density > 0, the others "
                            "numbers)")
     return cfg
@@ -331,6 +334,18 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
     body, centre, mass, vol = _free_body(spec, TWIN_TARGET, xy, half, col_runs, cfg.density)
     if cfg.columns == "box":
         _box_columns(body, "twin_column", xy, half, col_runs, centre, mass, vol, **touch, **geom)
+    elif cfg.columns == "convex":
+        tiles = _hull_tiles(pts, heights, labels == target, m_per_px, cfg.tile_px)
+        tile_runs = carve(np.array([t[2] for t in tiles]).reshape(-1, 2), np.array([t[3] for t in tiles]), mine)
+        verts = []
+        for (tile, _, _, _), runs in zip(tiles, tile_runs, strict=True):
+            top = tile[:len(tile) // 2]
+            foot = top.copy()
+            foot[:, 2] = np.minimum(TABLE_TOP_Z + runs[0][0], top[:, 2] - 5e-4)  # its lowest material
+            verts += [top, foot]
+        spec.add_mesh(name="twin_hull", uservert=(np.vstack(verts) - (centre[0], centre[1], TABLE_TOP_Z)).ravel())
+        body.add_geom(name="twin_hull", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="twin_hull", mass=mass, **touch,
+                      **geom)
     else:
         tiles = _hull_tiles(pts, heights, labels == target, m_per_px, cfg.tile_px)
         tile_runs = carve(np.array([t[2] for t in tiles]).reshape(-1, 2), np.array([t[3] for t in tiles]), mine)

@@ -49,7 +49,7 @@ def _across(scene, frame, body, width_m=0.04):
 def test_the_twin_renders_the_depth_it_was_built_from_and_weighs_its_volume():
     scene, frame = _two_bars()
     g = _across(scene, frame, scene.objects[0].body_id)
-    for columns in ("hull", "box"):
+    for columns in ("hull", "box", "convex"):
         cfg = TwinConfig(columns=columns, density=500.0)
         twin, target = build_twin(frame, frame.depth, g.image["u"], g.image["v"], cfg)
         cam = Camera(twin.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)

@@ -3,6 +3,8 @@ where its pose says, the space under an arch's top is emptied by the views that 
 table stays, and the carved twin still renders the overhead depth image it was built from. A look from under the table
 sees the objects' undersides alone, and the grasped object's own look carves what lies under it from its twin."""
 
+import math
+
 import mujoco
 import numpy as np
 
@@ -185,3 +187,39 @@ def test_the_grasped_objects_own_look_carves_what_lies_under_it_from_its_twin():
     solid, enveloped, own = kg
     assert enveloped < 0.6 * solid  # the look at both empties the space under the plate beside the block
     assert own < 0.85 * enveloped  # and the plate's own look the block's column too
+
+
+ROD = ObjectSpec("rod", "cylinder", (GeomPart("cylinder", (0.02, 0.05), (0.0, 0.0, 0.0), (0.7071068, 0.7071068, 0.0,
+                                                                                           0.0)),), 0.05, (0.6,) * 4)
+
+
+def test_a_convex_twin_with_its_feet_on_the_seen_underside_is_round_where_the_rod_is():
+    from pipelines.picking.planners.twin import TwinConfig
+
+    scene = build_scene("clutter", 3, objects=[ROD])
+    rod = scene.objects[0]  # a 40 mm rod lying along y at the workspace centre
+    scene.data.qpos[rod.qpos_adr:rod.qpos_adr + 7] = [0.5, 0.0, TABLE_TOP_Z + 0.02, 1.0, 0.0, 0.0, 0.0]
+    scene.data.qvel[:] = 0.0
+    mujoco.mj_forward(scene.model, scene.data)
+    cam = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
+    frame = cam.render(scene.data, segmentation=True)
+    cam.close()
+    u, v = np.argwhere(frame.segmentation == rod.body_id).mean(axis=0)[::-1]
+    look = _under(scene, [rod.body_id])
+    feet = []  # the height [m] of the twin's lowest material, per 4 mm band across the rod, without and with the look
+    for views in ((), [look]):
+        twin, target = build_twin(frame, frame.depth, float(u), float(v), TwinConfig(columns="convex"), views=views)
+        m, d = twin.model, twin.data
+        [k] = [k for k in range(m.ngeom) if m.geom(k).name == "twin_hull"]
+        mesh = m.geom_dataid[k]
+        local = m.mesh_vert[m.mesh_vertadr[mesh]:m.mesh_vertadr[mesh] + m.mesh_vertnum[mesh]]
+        world = local @ d.geom_xmat[k].reshape(3, 3).T + d.geom_xpos[k]
+        band = np.floor((world[:, 0] - 0.5) / 0.004).astype(int)
+        feet.append({b: float(world[band == b, 2].min()) for b in range(-5, 5) if (band == b).any()})
+    flat, round_ = feet
+    assert len(round_) >= 9 and max(flat.values()) < 1e-3, flat  # without the look: a flat bottom on the table
+    for b, z in round_.items():  # with it: the rod's own underside across its width (less the 3 mm carving margin
+        inner = min(abs(b), abs(b + 1)) * 0.004  # and a 2 mm level), lowest at the band's side nearest the axis
+        true = 0.02 - math.sqrt(max(0.02 ** 2 - inner ** 2, 0.0))
+        assert true - 0.0065 < z < true + 0.001, (b, z, true)
+    assert min(round_[-5], round_[4]) > 0.0015  # at its sides its material starts well above the table
