@@ -12,7 +12,8 @@
 # Round 19b: round 15 found that on the true state the arm's check ranks far better than the floating gripper's
 # (0.952 against 0.766 on the held-out rounds with a miss), but not on the plain twin, whose shapes are wrong. So the
 # same attempts are checked with the arm as the twin's hand (TwinConfig(hand="arm")), on the twin carved by the look
-# at every object and on the plain twin.
+# at every object. (Declared with the plain twin too; that half was stopped for time before it had scored a held-out
+# attempt, as round 15 had measured the arm on the plain twin: no better than the floating gripper.)
 # Round 19c: the twin's columns have vertical sides, so the pads close on walls where a rounded object's side slopes.
 # With the underside seen, a convex object is the convex hull of its surface points and their feet: the grasped
 # object is made one convex hull (TwinConfig(columns="convex")), with its feet on the underside the look from under
@@ -23,10 +24,9 @@
 #          twin, the slip) and 3 (the critic's P, the twin, the slip) -> docs/under/fit_<twin>_<judges|physical>.json.
 #          These four were declared before any held-out check was scored.
 #   score: each one's AUC (95 % interval over rounds) on seen, held-out, held-out B and both -> docs/under/score_*.json
-#   arm:       the arm's checks of the same attempts on the carved (under) and on the plain twin
-#              -> docs/under/rows/arm_<under|plain>/
-#   fit-arm:   calibrators 2 and 3 on each arm twin's seen rows -> docs/under/fit_arm_<under|plain>_<judges|physical>.json
-#              (declared before any of the arm's held-out checks was scored)
+#   arm:       the arm's checks of the same attempts on the carved (under) twin -> docs/under/rows/arm_under/
+#   fit-arm:   calibrators 2 and 3 on its seen rows -> docs/under/fit_arm_under_<judges|physical>.json (declared
+#              before any of the arm's held-out checks was scored)
 #   score-arm: their AUCs -> docs/under/score_arm_*.json
 #   convex:       the floating gripper's checks of the same attempts with the grasped object one convex hull, its feet
 #                 on the underside (convex_under) and on the table (convex_plain) -> docs/under/rows/convex_<under|plain>/
@@ -53,9 +53,9 @@ lane() {
     $PY docs/twin/score.py data/under/seen $U/rows/$t/seen.part"$2".jsonl --under $t --part "$2"/2
   done
 }
-# arm_lane SET PART: the arm's checks of the set and of half of the seen rounds, carved twin first
+# arm_lane SET PART: the arm's checks of the set and of half of the seen rounds
 arm_lane() {
-  for t in under plain; do
+  for t in under; do
     mkdir -p $U/rows/arm_$t
     W=$([ $t = under ] && echo "--under under" || true)
     $PY docs/twin/score.py data/under/"$1" $U/rows/arm_$t/"$1".jsonl --hand arm $W
@@ -105,8 +105,8 @@ case $STEP in
     arm_lane heldout 0 &
     arm_lane heldoutB 1 &
     wait ;;
-  fit-arm) fits arm_under arm_plain ;;
-  score-arm) scores arm_under arm_plain ;;
+  fit-arm) fits arm_under ;;
+  score-arm) scores arm_under ;;
   convex)
     convex_lane heldout 0 &
     convex_lane heldoutB 1 &
