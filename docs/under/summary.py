@@ -1,6 +1,7 @@
 r"""Issue 25, round 19: what the looks from under the table change in the twin's verdicts (``docs/under/run.sh``).
 
-For each set and each twin (plain: round 18's static rows of the same attempts; ``under``; ``target``): the attempts
+For each set and each twin (plain: round 18's static rows of the same attempts; ``under``; ``target``; and, where
+their rows are there, ``arm_under``, ``convex_under`` and ``convex_plain`` of rounds 19b-c): the attempts
 and misses, the misses that hold in all 7 trials, the attempts whose all-7 verdict differs from the plain twin's,
 the median slip of the misses and of the successes, and the check's CPU seconds. With ``--volume DIR`` (the rounds
 ``docs/under/run.py`` stored), also the share of the twin's column volume (all objects' columns, every
@@ -21,6 +22,9 @@ PLAIN = {"seen": "docs/push/rows/seen.jsonl", "heldout": "docs/push/rows/heldout
          "heldoutB": "docs/push/rows/heldoutB.jsonl"}
 CARVED = {"seen": "docs/under/rows/{}/seen.part*.jsonl", "heldout": "docs/under/rows/{}/heldout.jsonl",
           "heldoutB": "docs/under/rows/{}/heldoutB.jsonl"}
+
+
+TWINS = ("under", "target", "arm_under", "convex_under", "convex_plain")
 
 
 def _lines(pattern: str) -> dict:
@@ -74,7 +78,8 @@ def main() -> None:
     a = p.parse_args()
     out = {}
     for s in PLAIN:
-        carved = {t: _lines(CARVED[s].format(t)) for t in ("under", "target")}
+        carved = {t: _lines(CARVED[s].format(t)) for t in TWINS}
+        carved = {t: rows for t, rows in carved.items() if rows}
         keys = sorted(carved["under"])
         plain = _lines(PLAIN[s])
         twins = {"plain": plain, **carved}

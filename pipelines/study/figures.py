@@ -796,29 +796,36 @@ def twin_under(root: str) -> str:
     return _score_table(root, UNDER_SCORE, UNDER_SCORES, _with_ci, "AUC [95 % CI]")
 
 
-UNDER_ARM_SCORE = "docs/under/score_arm_under_judges.json"
-UNDER_ARM_SCORES = (("quality", "the choosing critic's P"),
-                    ("twin, then quality", "the arm on the plain twin: the check, ties broken by the critic's P",
-                     "docs/under/score_arm_plain_judges.json"),
-                    ("twin, then quality", "the arm on the twin carved from under: the check, ties broken by the "
-                                           "critic's P"),
-                    ("twin slip", "the arm on the plain twin: the slip alone (less is better)",
-                     "docs/under/score_arm_plain_judges.json"),
-                    ("twin slip", "the arm on the twin carved from under: the slip alone"),
-                    ("calibrated", "calibrator 2's features, the arm on the plain twin",
-                     "docs/under/score_arm_plain_judges.json"),
-                    ("calibrated", "calibrator 2's features, the arm on the twin carved from under"),
-                    ("calibrated", "calibrator 3's features, the arm on the plain twin",
-                     "docs/under/score_arm_plain_physical.json"),
-                    ("calibrated", "calibrator 3's features, the arm on the twin carved from under",
-                     "docs/under/score_arm_under_physical.json"))
-"""Round 19b: the same attempts with the arm as the twin's hand, on the plain twin and on the twin carved by the look
-at every object from under the table (``docs/under/run.sh arm fit-arm score-arm``)."""
+UNDER_MORE_SCORE = "docs/under/score_arm_under_judges.json"
+UNDER_MORE_SCORES = (("quality", "the choosing critic's P"),
+                     ("twin, then quality", "the floating gripper on the plain twin: the check, ties broken by the "
+                                            "critic's P", "docs/views/score_plain_judges.json"),
+                     ("twin, then quality", "the floating gripper on the twin carved from under",
+                      "docs/under/score_under_judges.json"),
+                     ("twin, then quality", "the arm on the twin carved from under"),
+                     ("twin, then quality", "the floating gripper, the object one convex hull, its feet on the table",
+                      "docs/under/score_convex_plain_judges.json"),
+                     ("twin, then quality", "the floating gripper, the object one convex hull, its feet on its seen "
+                                            "underside", "docs/under/score_convex_under_judges.json"),
+                     ("twin slip", "the arm on the twin carved from under: the slip alone (less is better)"),
+                     ("twin slip", "the convex hull on its seen underside: the slip alone",
+                      "docs/under/score_convex_under_judges.json"),
+                     ("calibrated", "calibrator 2's features, the arm on the twin carved from under"),
+                     ("calibrated", "calibrator 2's features, the convex hull on the table",
+                      "docs/under/score_convex_plain_judges.json"),
+                     ("calibrated", "calibrator 2's features, the convex hull on its seen underside",
+                      "docs/under/score_convex_under_judges.json"),
+                     ("calibrated", "calibrator 3's features, the arm on the twin carved from under",
+                      "docs/under/score_arm_under_physical.json"),
+                     ("calibrated", "calibrator 3's features, the convex hull on its seen underside",
+                      "docs/under/score_convex_under_physical.json"))
+"""Rounds 19b-c: the same attempts with the arm as the twin's hand on the twin carved from under, and with the
+grasped object one convex hull (``docs/under/run.sh arm fit-arm score-arm convex fit-convex score-convex``)."""
 
 
-def twin_under_arm(root: str) -> str:
-    """Every score of :data:`UNDER_ARM_SCORES` on the rows of :data:`UNDER_ARM_SCORE` (:func:`_score_table`)."""
-    return _score_table(root, UNDER_ARM_SCORE, UNDER_ARM_SCORES, _with_ci, "AUC [95 % CI]")
+def twin_under_more(root: str) -> str:
+    """Every score of :data:`UNDER_MORE_SCORES` on the rows of :data:`UNDER_MORE_SCORE` (:func:`_score_table`)."""
+    return _score_table(root, UNDER_MORE_SCORE, UNDER_MORE_SCORES, _with_ci, "AUC [95 % CI]")
 
 
 BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
@@ -833,7 +840,7 @@ BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite"
                                            "twin-density": twin_density, "twin-hands": twin_hands,
                                            "arm-labels": arm_labels, "twin-views": twin_views,
                                            "twin-push": twin_push, "twin-push-300": twin_push300,
-                                           "twin-under": twin_under, "twin-under-arm": twin_under_arm}
+                                           "twin-under": twin_under, "twin-under-more": twin_under_more}
 
 
 def render(text: str, root: str = ROOT) -> str:
