@@ -53,22 +53,18 @@ lane() {
     $PY docs/twin/score.py data/under/seen $U/rows/$t/seen.part"$2".jsonl --under $t --part "$2"/2
   done
 }
-# arm_lane SET PART: the arm's checks of the set and of half of the seen rounds
-arm_lane() {
-  for t in under; do
-    mkdir -p $U/rows/arm_$t
-    W=$([ $t = under ] && echo "--under under" || true)
-    $PY docs/twin/score.py data/under/"$1" $U/rows/arm_$t/"$1".jsonl --hand arm $W
-    $PY docs/twin/score.py data/under/seen $U/rows/arm_$t/seen.part"$2".jsonl --hand arm $W --part "$2"/2
-  done
-}
-# convex_lane SET PART: the convex twins' checks of the set and of half of the seen rounds
-convex_lane() {
-  for t in under plain; do
-    mkdir -p $U/rows/convex_$t
-    W=$([ $t = under ] && echo "--under under" || true)
-    $PY docs/twin/score.py data/under/"$1" $U/rows/convex_$t/"$1".jsonl --columns convex $W
-    $PY docs/twin/score.py data/under/seen $U/rows/convex_$t/seen.part"$2".jsonl --columns convex $W --part "$2"/2
+# checks SET PART NAME FLAGS TWIN...: docs/twin/score.py FLAGS on the set and on half of the seen rounds, for each
+# TWIN (under: carved by the look at every object; plain: not carved) -> docs/under/rows/NAME_TWIN/
+checks() {
+  local set=$1 part=$2 name=$3 flags=$4
+  shift 4
+  for t in "$@"; do
+    mkdir -p $U/rows/${name}_$t
+    W=$([ "$t" = under ] && echo "--under under" || true)
+    # shellcheck disable=SC2086  # FLAGS and W are lists of options
+    $PY docs/twin/score.py data/under/"$set" $U/rows/${name}_$t/"$set".jsonl $flags $W
+    # shellcheck disable=SC2086
+    $PY docs/twin/score.py data/under/seen $U/rows/${name}_$t/seen.part"$part".jsonl $flags $W --part "$part"/2
   done
 }
 # fits NAME...: calibrators 2 and 3 fitted on the seen rows of each docs/under/rows/NAME
@@ -102,14 +98,14 @@ case $STEP in
   fit) fits under target ;;
   score) scores under target ;;
   arm)
-    arm_lane heldout 0 &
-    arm_lane heldoutB 1 &
+    checks heldout 0 arm "--hand arm" under &
+    checks heldoutB 1 arm "--hand arm" under &
     wait ;;
   fit-arm) fits arm_under ;;
   score-arm) scores arm_under ;;
   convex)
-    convex_lane heldout 0 &
-    convex_lane heldoutB 1 &
+    checks heldout 0 convex "--columns convex" under plain &
+    checks heldoutB 1 convex "--columns convex" under plain &
     wait ;;
   fit-convex) fits convex_under convex_plain ;;
   score-convex) scores convex_under convex_plain ;;
