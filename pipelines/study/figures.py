@@ -536,6 +536,12 @@ def _score_table(root: str, rel: str, scores, cell=_parts, what: str = "all / gr
     return "\n".join(rows) + "\n"
 
 
+def _ci_table(rel: str, scores) -> Callable[[str], str]:
+    """The block of every score of ``scores`` on the rows of ``rel``, each AUC with its 95 % interval
+    (:func:`_score_table`)."""
+    return lambda root: _score_table(root, rel, scores, _with_ci, "AUC [95 % CI]")
+
+
 def calibrator(root: str) -> str:
     """Every score of :data:`CALIB_SCORES` on the rows of :data:`CALIB_SCORE` (:func:`_score_table`)."""
     return _score_table(root, CALIB_SCORE, CALIB_SCORES)
@@ -606,9 +612,7 @@ TWIN_SLIP_SCORES = (("quality", "the choosing critic's P"), TWIN_SCORES[3],
 """Round 14: the AUC of each score of an executed grasp with the twin's slip (``docs/twin/run.sh auc-slip``)."""
 
 
-def twin_slip(root: str) -> str:
-    """Every score of :data:`TWIN_SLIP_SCORES` on the rows of :data:`TWIN_SLIP_SCORE` (:func:`_score_table`)."""
-    return _score_table(root, TWIN_SLIP_SCORE, TWIN_SLIP_SCORES, _with_ci, "AUC [95 % CI]")
+twin_slip = _ci_table(TWIN_SLIP_SCORE, TWIN_SLIP_SCORES)
 
 
 TWIN_SLIP_CEILING_SCORES = (("twin slip", "the twin's slip (the depth image only)"),
@@ -688,9 +692,7 @@ ARM_LABELS_SCORES = (("quality", "the choosing critic's P (the shipped critic)")
 shipped critic and the other judges (``docs/armlabels/run.sh score``, and ``fit`` for the last row)."""
 
 
-def arm_labels(root: str) -> str:
-    """Every score of :data:`ARM_LABELS_SCORES` on the rows of :data:`ARM_LABELS_SCORE` (:func:`_score_table`)."""
-    return _score_table(root, ARM_LABELS_SCORE, ARM_LABELS_SCORES, _with_ci, "AUC [95 % CI]")
+arm_labels = _ci_table(ARM_LABELS_SCORE, ARM_LABELS_SCORES)
 
 
 VIEWS_SCORE = "docs/views/score_carved_judges.json"
@@ -710,9 +712,7 @@ VIEWS_SCORES = (("quality", "the choosing critic's P"),
 the same executed attempts, each calibrator fitted on the seen rows (``docs/views/run.sh fit score``)."""
 
 
-def twin_views(root: str) -> str:
-    """Every score of :data:`VIEWS_SCORES` on the rows of :data:`VIEWS_SCORE` (:func:`_score_table`)."""
-    return _score_table(root, VIEWS_SCORE, VIEWS_SCORES, _with_ci, "AUC [95 % CI]")
+twin_views = _ci_table(VIEWS_SCORE, VIEWS_SCORES)
 
 
 PUSH_SCORE = "docs/push/score_judges.json"
@@ -739,9 +739,7 @@ twin whose other objects are free bodies, on round 17's attempts, each calibrato
 (``docs/push/run.sh fit score``)."""
 
 
-def twin_push(root: str) -> str:
-    """Every score of :data:`PUSH_SCORES` on the rows of :data:`PUSH_SCORE` (:func:`_score_table`)."""
-    return _score_table(root, PUSH_SCORE, PUSH_SCORES, _with_ci, "AUC [95 % CI]")
+twin_push = _ci_table(PUSH_SCORE, PUSH_SCORES)
 
 
 PUSH300_SCORE = "docs/push/score300_judges.json"
@@ -760,9 +758,7 @@ PUSH300_SCORES = (("quality", "the choosing critic's P"),
 (``docs/push/run.sh extend fit300 score300``)."""
 
 
-def twin_push300(root: str) -> str:
-    """Every score of :data:`PUSH300_SCORES` on the rows of :data:`PUSH300_SCORE` (:func:`_score_table`)."""
-    return _score_table(root, PUSH300_SCORE, PUSH300_SCORES, _with_ci, "AUC [95 % CI]")
+twin_push300 = _ci_table(PUSH300_SCORE, PUSH300_SCORES)
 
 
 UNDER_SCORE = "docs/under/score_under_judges.json"
@@ -791,9 +787,7 @@ UNDER_SCORES = (("quality", "the choosing critic's P"),
 on round 17's attempts, each calibrator fitted on the seen rows (``docs/under/run.sh run fit score``)."""
 
 
-def twin_under(root: str) -> str:
-    """Every score of :data:`UNDER_SCORES` on the rows of :data:`UNDER_SCORE` (:func:`_score_table`)."""
-    return _score_table(root, UNDER_SCORE, UNDER_SCORES, _with_ci, "AUC [95 % CI]")
+twin_under = _ci_table(UNDER_SCORE, UNDER_SCORES)
 
 
 UNDER_MORE_SCORE = "docs/under/score_arm_under_judges.json"
@@ -823,9 +817,7 @@ UNDER_MORE_SCORES = (("quality", "the choosing critic's P"),
 grasped object one convex hull (``docs/under/run.sh arm fit-arm score-arm convex fit-convex score-convex``)."""
 
 
-def twin_under_more(root: str) -> str:
-    """Every score of :data:`UNDER_MORE_SCORES` on the rows of :data:`UNDER_MORE_SCORE` (:func:`_score_table`)."""
-    return _score_table(root, UNDER_MORE_SCORE, UNDER_MORE_SCORES, _with_ci, "AUC [95 % CI]")
+twin_under_more = _ci_table(UNDER_MORE_SCORE, UNDER_MORE_SCORES)
 
 
 BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
