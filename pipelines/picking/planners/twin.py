@@ -332,11 +332,12 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
     mine = views if target_views is None else target_views
     col_runs = carve(xy, h, mine)
     body, centre, mass, vol = _free_body(spec, TWIN_TARGET, xy, half, col_runs, cfg.density)
+    if cfg.columns != "box":  # each tile's surface points and feet, and its runs of material
+        tiles = _hull_tiles(pts, heights, labels == target, m_per_px, cfg.tile_px)
+        tile_runs = carve(np.array([t[2] for t in tiles]).reshape(-1, 2), np.array([t[3] for t in tiles]), mine)
     if cfg.columns == "box":
         _box_columns(body, "twin_column", xy, half, col_runs, centre, mass, vol, **touch, **geom)
     elif cfg.columns == "convex":
-        tiles = _hull_tiles(pts, heights, labels == target, m_per_px, cfg.tile_px)
-        tile_runs = carve(np.array([t[2] for t in tiles]).reshape(-1, 2), np.array([t[3] for t in tiles]), mine)
         verts = []
         for (tile, _, _, _), runs in zip(tiles, tile_runs, strict=True):
             top = tile[:len(tile) // 2]
@@ -347,8 +348,6 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
         body.add_geom(name="twin_hull", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="twin_hull", mass=mass, **touch,
                       **geom)
     else:
-        tiles = _hull_tiles(pts, heights, labels == target, m_per_px, cfg.tile_px)
-        tile_runs = carve(np.array([t[2] for t in tiles]).reshape(-1, 2), np.array([t[3] for t in tiles]), mine)
         pieces = []  # (vertices in the body's frame or None, box (centre, half sizes) or None, volume)
         for (verts, w, c, top), runs in zip(tiles, tile_runs, strict=True):
             area = w / top if top > 0 else 0.0  # the tile's footprint [m^2]
