@@ -7,11 +7,12 @@ with the twin's check: the share of its trials that held (``twin``) and how far 
 
     python docs/twin/score.py DIR OUT.jsonl [--part 0/2] [--tile-px 2] [--edge-m 0.015] [--copies 6]
                               [--hand floating|arm] [--neighbours static|free] [--columns hull|box|convex]
-                              [--seeds-of CEILING.jsonl] [--seeds FIRST:END] [--under under|target]
+                              [--seeds-of CEILING.jsonl] [--seeds FIRST:END] [--under under|target] [--true-mass]
 
 Round 19: ``--under`` carves the twin by the looks from under the table that ``docs/under/run.py`` stored beside
 each attempt (a privileged ceiling: ``under``, the look at every object, carves every column; ``target``, the look
-at the object under the grasp alone, carves that object's columns, ``under`` the others).
+at the object under the grasp alone, carves that object's columns, ``under`` the others). Round 20: ``--true-mass``
+gives the twin's object the true mass of the object under the grasp, which round 20's ``docs/under/run.py`` stored.
 """
 
 import argparse
@@ -89,17 +90,20 @@ def main() -> None:
     p.add_argument("--seeds", default="", metavar="FIRST:END", help="only the rounds of seeds FIRST <= seed < END")
     p.add_argument("--limit", type=int, default=0)
     p.add_argument("--under", choices=UNDER, default="", help="carve the twin by the stored looks from under the table")
+    p.add_argument("--true-mass", action="store_true",
+                   help="give the twin's object the true mass that docs/under/run.py stored (round 20)")
     a = p.parse_args()
     cfg = TwinConfig(tile_px=a.tile_px, edge_m=a.edge_m, density=a.density, copies=a.copies, columns=a.columns,
                      hand=a.hand, neighbours=a.neighbours)
     settings = a.out + ".settings.json"  # what docs/calib/collect.py fit records in a calibrator
     if os.path.exists(settings):
         old = json.load(open(settings))
-        if {**asdict(TwinConfig()), **old["twin"]} != asdict(cfg) or old.get("views", "") != a.under:  # (older: no
-            sys.exit(f"{a.out} was scored with other twin settings ({settings}); use another OUT")     # ``hand``)
+        if ({**asdict(TwinConfig()), **old["twin"]} != asdict(cfg) or old.get("views", "") != a.under  # (older:
+                or old.get("true_mass", False) != a.true_mass):                                         # no ``hand``)
+            sys.exit(f"{a.out} was scored with other twin settings ({settings}); use another OUT")
     else:
         write_json_atomic(settings, {"twin": asdict(cfg), **({"views": a.under} if a.under else {}),
-                                     "provenance": provenance()})
+                                     **({"true_mass": True} if a.true_mass else {}), "provenance": provenance()})
     done = set()
     if os.path.exists(a.out):
         done = {json.loads(line)["seed"] for line in open(a.out) if line.strip()}
@@ -120,10 +124,14 @@ def main() -> None:
             if seed in done:
                 continue
             z = np.load(f)
+            if a.true_mass and "target_mass" not in z.files:
+                sys.exit(f"--true-mass needs rounds stored by round 20's docs/under/run.py (with target_mass); {f} "
+                         "has none")
             for i in range(len(z["success"])):
                 t0 = time.process_time()
                 frame, depth, g, q = stored_attempt(z, i)
-                c = twin_check(frame, depth, g, twin_rng(depth), cfg, *under_views(z, i, a.under))
+                mass = float(z["target_mass"][i]) if a.true_mass and z["target_mass"][i] > 0 else None
+                c = twin_check(frame, depth, g, twin_rng(depth), cfg, *under_views(z, i, a.under), target_mass=mass)
                 out.write(json.dumps({"seed": seed, "attempt": i, **twin_record(c), "quality": q,
                                       "success": bool(z["success"][i]),
                                       "cpu_s": time.process_time() - t0}) + "\n")

@@ -13,7 +13,8 @@ under the table, through it (:data:`UNDER`: the table, the floor and the arm hid
 
 Each round's attempts are stored as ``docs/calib/collect.py collect --store`` stores them (the filled depth image,
 the camera, the executed grasp, the plan's best candidates, the outcome), with the two looks beside them
-(``under_depth``, ``target_depth``, ``under_K``, ``under_T``). ``docs/twin/score.py --under under|target`` then checks
+(``under_depth``, ``target_depth``, ``under_K``, ``under_T``), and (round 20) the true mass of the object under the
+grasp (``target_mass`` [kg], 0 where there is none). ``docs/twin/score.py --under under|target`` then checks
 each attempt on the twin carved by them. Resumable per round; a round whose attempts differ from the committed rows
 stops the run.
 
@@ -77,7 +78,8 @@ def main() -> None:
             scene = at.rnd.scene
             target = under_grasp(render_observation(scene, over), at.chosen.grasp)  # the true object under it
             looks.append((cam.render_depth(scene.data, [o.body_id for o in scene.objects]),
-                          cam.render_depth(scene.data, [target] if target > 0 else [])))
+                          cam.render_depth(scene.data, [target] if target > 0 else []),
+                          float(scene.model.body_mass[target]) if target > 0 else 0.0))
             return {}
 
         def after(at, res, stored=stored):
@@ -89,8 +91,9 @@ def main() -> None:
         over.close()
         same_as_round16(rows, committed, a.set, seed)
         store_round(os.path.join(a.dir, f"{seed}.npz"), stored,
-                    under_depth=np.array([u for u, _ in looks], dtype=np.float32).reshape(-1, UNDER_PX, UNDER_PX),
-                    target_depth=np.array([t for _, t in looks], dtype=np.float32).reshape(-1, UNDER_PX, UNDER_PX),
+                    under_depth=np.array([u for u, _, _ in looks], dtype=np.float32).reshape(-1, UNDER_PX, UNDER_PX),
+                    target_depth=np.array([t for _, t, _ in looks], dtype=np.float32).reshape(-1, UNDER_PX, UNDER_PX),
+                    target_mass=np.array([m for _, _, m in looks], dtype=np.float64),
                     under_K=cam.K, under_T=cam.fixed_pose)
         print(seed, len(rows), sum(r["success"] for r in rows), flush=True)
 

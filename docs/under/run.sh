@@ -18,7 +18,16 @@
 # With the underside seen, a convex object is the convex hull of its surface points and their feet: the grasped
 # object is made one convex hull (TwinConfig(columns="convex")), with its feet on the underside the look from under
 # saw, and with its feet on the table (the plain twin's silhouette extruded) for comparison.
+# Round 20: round 15's ablation on the true state found that static neighbours and the twin's mass each cost the arm's
+# check 0.06-0.12 of AUC (35-41 attempts), and rounds 18-19 tried free neighbours with the floating gripper only and
+# the arm with static neighbours only. So the same attempts are checked with the arm and free neighbours together
+# (TwinConfig(hand="arm", neighbours="free")): on the plain twin of the depth image (arm_free_plain: a check a robot
+# can make), and on the twin carved by the looks from under (the grasped object's own) with the grasped object's true
+# mass (arm_free_target: privileged; what is left between it and the true state is the shape inside a column's tile,
+# the neighbours' masses and the contact of box columns against the true surfaces). The rounds are stored again
+# (round 19's data/under was not kept), now with the true mass of the object under each grasp.
 # Usage: bash docs/under/run.sh <step>     steps: run fit score arm fit-arm score-arm convex fit-convex score-convex
+#                                                 physics fit-physics score-physics
 #   run:   store the rounds with their looks, then both carved twins' checks -> docs/under/rows/<under|target>/
 #   fit:   on the seen rows only, for each carved twin: round 14's calibrator 2 (both judges, the previous grasp, the
 #          twin, the slip) and 3 (the critic's P, the twin, the slip) -> docs/under/fit_<twin>_<judges|physical>.json.
@@ -32,9 +41,14 @@
 #                 on the underside (convex_under) and on the table (convex_plain) -> docs/under/rows/convex_<under|plain>/
 #   fit-convex:   calibrators 2 and 3 on each one's seen rows (declared before any of its held-out checks was scored)
 #   score-convex: their AUCs -> docs/under/score_convex_*.json
+#   physics:       store the rounds again (data/under, with the true masses), then the arm-and-free-neighbours checks
+#                  of the same attempts, plain and carved with the true mass -> docs/under/rows/arm_free_<plain|target>/
+#   fit-physics:   calibrators 2 and 3 on each one's seen rows -> docs/under/fit_arm_free_<twin>_<judges|physical>.json
+#                  (declared before any of their held-out checks was scored)
+#   score-physics: their AUCs -> docs/under/score_arm_free_*.json
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-STEP=${1:?step: run fit score arm fit-arm score-arm convex fit-convex score-convex}
+STEP=${1:?step: run fit score arm fit-arm score-arm convex fit-convex score-convex physics fit-physics score-physics}
 PY=${PY:-.venv/bin/python}
 R=${ROUNDS:-200}
 U=docs/under
@@ -54,18 +68,25 @@ lane() {
   done
 }
 # checks SET PART NAME FLAGS TWIN...: docs/twin/score.py FLAGS on the set and on half of the seen rounds, for each
-# TWIN (under: carved by the look at every object; plain: not carved) -> docs/under/rows/NAME_TWIN/
+# TWIN (under: carved by the look at every object; target: and by the grasped object's own; plain: not carved)
+# -> docs/under/rows/NAME_TWIN/
 checks() {
   local set=$1 part=$2 name=$3 flags=$4
   shift 4
   for t in "$@"; do
     mkdir -p $U/rows/${name}_$t
-    W=$([ "$t" = under ] && echo "--under under" || true)
+    W=$([ "$t" != plain ] && echo "--under $t" || true)
     # shellcheck disable=SC2086  # FLAGS and W are lists of options
     $PY docs/twin/score.py data/under/"$set" $U/rows/${name}_$t/"$set".jsonl $flags $W
     # shellcheck disable=SC2086
     $PY docs/twin/score.py data/under/seen $U/rows/${name}_$t/seen.part"$part".jsonl $flags $W --part "$part"/2
   done
+}
+# store SET PART: the set's rounds stored, and half of the seen rounds, then wait for the other half
+store() {
+  $PY $U/run.py "$1" data/under/"$1" --rounds "$R"
+  $PY $U/run.py seen data/under/seen --rounds "$R" --part "$2"/2
+  until [ "$(ls data/under/seen/*.npz 2> /dev/null | wc -l)" -ge "$R" ]; do sleep 20; done
 }
 # fits NAME...: calibrators 2 and 3 fitted on the seen rows of each docs/under/rows/NAME
 fits() {
@@ -109,6 +130,16 @@ case $STEP in
     wait ;;
   fit-convex) fits convex_under convex_plain ;;
   score-convex) scores convex_under convex_plain ;;
-  *) echo "unknown step $STEP; choose one of run fit score arm fit-arm score-arm convex fit-convex score-convex" >&2
+  physics)
+    for p in "heldout 0" "heldoutB 1"; do
+      # shellcheck disable=SC2086  # "SET PART"
+      (store $p && checks $p arm_free "--hand arm --neighbours free" plain \
+        && checks $p arm_free "--hand arm --neighbours free --true-mass" target) &
+    done
+    wait ;;
+  fit-physics) fits arm_free_plain arm_free_target ;;
+  score-physics) scores arm_free_plain arm_free_target ;;
+  *) echo "unknown step $STEP; choose one of run fit score arm fit-arm score-arm convex fit-convex score-convex" \
+          "physics fit-physics score-physics" >&2
      exit 2 ;;
 esac

@@ -24,7 +24,7 @@ CARVED = {"seen": "docs/under/rows/{}/seen.part*.jsonl", "heldout": "docs/under/
           "heldoutB": "docs/under/rows/{}/heldoutB.jsonl"}
 
 
-TWINS = ("under", "target", "arm_under", "convex_under", "convex_plain")
+TWINS = ("under", "target", "arm_under", "convex_under", "convex_plain", "arm_free_plain", "arm_free_target")
 
 
 def _lines(pattern: str) -> dict:

@@ -400,15 +400,26 @@ NOT_CHECKED = TwinCheck(0.0, SLIP_CAP_MM)  # no object under the grasp: nothing 
 
 
 def twin_check(frame: RgbdFrame, depth: np.ndarray, grasp, rng: np.random.Generator,
-               cfg: TwinConfig = TwinConfig(), views=(), target_views=None) -> TwinCheck:
+               cfg: TwinConfig = TwinConfig(), views=(), target_views=None,
+               target_mass: float | None = None) -> TwinCheck:
     """The grasp's trials on the twin of ``depth`` (carved by ``views`` and ``target_views``, if any:
-    :func:`build_twin`): as planned, then ``cfg.copies`` moved copies (their offsets drawn from ``rng``)."""
+    :func:`build_twin`): as planned, then ``cfg.copies`` moved copies (their offsets drawn from ``rng``).
+    ``target_mass`` [kg], if given, replaces the mass the twin's object has from its volume (its inertia scaled with
+    it): a privileged ablation with the true object's mass, which no camera measures."""
     from pipelines.picking.trials import GraspTrials, TrialTiming
 
     built = build_twin(frame, depth, float(grasp.image["u"]), float(grasp.image["v"]), cfg, views, target_views)
     if built is None:
         return NOT_CHECKED
     scene, target = built
+    if target_mass is not None:
+        from pipelines.picking.errors import PickingError
+
+        if not target_mass > 0:
+            raise PickingError(f"target_mass must be > 0 kg, got {target_mass!r}")
+        scene.model.body_inertia[target] *= target_mass / scene.model.body_mass[target]
+        scene.model.body_mass[target] = target_mass
+        mujoco.mj_setConst(scene.model, scene.data)  # the constraints' weights follow the new mass
     trials = ArmTrials(scene) if cfg.hand == "arm" else GraspTrials(scene, TrialTiming(lift_s=cfg.lift_s,
                                                                                        hold_s=cfg.hold_s))
     return check_trials(trials, target, grasp, rng, cfg)
