@@ -84,8 +84,8 @@ checks() {
 }
 # store SET PART: the set's rounds stored, and half of the seen rounds, then wait for the other half
 store() {
-  $PY $U/run.py "$1" data/under/"$1" --rounds "$R"
-  $PY $U/run.py seen data/under/seen --rounds "$R" --part "$2"/2
+  $PY $U/run.py "$1" data/under/"$1" --rounds "$R" || return 1
+  $PY $U/run.py seen data/under/seen --rounds "$R" --part "$2"/2 || return 1
   until [ "$(ls data/under/seen/*.npz 2> /dev/null | wc -l)" -ge "$R" ]; do sleep 20; done
 }
 # fits NAME...: calibrators 2 and 3 fitted on the seen rows of each docs/under/rows/NAME
@@ -131,6 +131,10 @@ case $STEP in
   fit-convex) fits convex_under convex_plain ;;
   score-convex) scores convex_under convex_plain ;;
   physics)
+    # The rounds end as round 16's only with the same SIMD paths as the machines they were made on (AVX2): on a CPU
+    # with AVX-512, numpy's AVX-512 kernels and the bf16 runtime change a few rounds (held-out 2000006 and held-out B
+    # 2000303 differ without these; with them they are round 16's).
+    export NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL" ONEDNN_MAX_CPU_ISA=AVX2
     for p in "heldout 0" "heldoutB 1"; do
       # shellcheck disable=SC2086  # "SET PART"
       (store $p && checks $p arm_free "--hand arm --neighbours free" plain \
