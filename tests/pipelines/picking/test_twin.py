@@ -191,3 +191,21 @@ def test_free_neighbours_stand_still_until_the_target_pushes_them():
     for neighbours in ("static", "free"):
         cfg = TwinConfig(copies=1, neighbours=neighbours)
         assert twin_score(frame, frame.depth, g, np.random.default_rng(0), cfg) == 1.0
+
+
+def test_the_twins_object_given_a_mass_slips_more_the_heavier_it_is():
+    """``target_mass`` (round 20's privileged ablation: the true object's mass) replaces the volume's mass: the
+    35 g bar holds in the floating pads; at 5 kg it slides further, at 30 kg not every trial holds."""
+    from pipelines.picking.errors import PickingError
+
+    scene, frame = _two_bars()
+    g = _across(scene, frame, scene.objects[0].body_id)
+    cfg = TwinConfig(copies=2)
+    check = {m: twin_check(frame, frame.depth, g, np.random.default_rng(0), cfg, target_mass=m)
+             for m in (None, 0.03, 5.0, 30.0)}
+    assert check[None].held == check[0.03].held == check[5.0].held == 1.0
+    assert check[0.03].slip_mm < 2.0 and abs(check[0.03].slip_mm - check[None].slip_mm) < 0.5
+    assert check[5.0].slip_mm > 3 * check[0.03].slip_mm
+    assert check[30.0].held < 1.0 and check[30.0].slip_mm > check[5.0].slip_mm
+    with pytest.raises(PickingError, match="target_mass"):
+        twin_check(frame, frame.depth, g, np.random.default_rng(0), cfg, target_mass=0.0)
