@@ -4,8 +4,10 @@ For each round of ``docs/twin/ceiling.py``'s rounds with a miss, before each exe
 (``ArmTrials``, 7 trials) on the true state with one thing changed: the other objects held still (their free joints
 damped by 1e5, as the twin's static columns), or the target given the twin's mass; and the check on the depth image's
 twin with the target's true mass. Round 15 stopped it after 35 (held-out) and 41 (seen) attempts
-(``docs/twin/ablate/<set>.jsonl``, made with a draft of ``ArmTrials``: this script gives the same held shares, the
-slips within micrometres): indicative only.
+(``docs/twin/ablate/<set>.jsonl``, made with a draft of ``ArmTrials``: this script gave the same held shares, the
+slips within micrometres): indicative only. Round 20: the masses are now set with ``set_body_mass``, which recomputes
+the model's constants; round 15's rows were made without that, and a body made much lighter (``obs_truemass``) can
+blow up so.
 
     python docs/twin/ablate.py seen|heldout OUT.jsonl
 """
@@ -20,17 +22,18 @@ sys.path.insert(0, os.path.join(ROOT, "docs", "calib"))
 sys.path.insert(0, os.path.join(ROOT, "docs", "twin"))
 
 
-def _set_mass(m, body: int, mass: float) -> None:
-    """The body's mass, its inertia scaled with it."""
-    m.body_inertia[body] *= mass / m.body_mass[body]
-    m.body_mass[body] = mass
-
-
 def main(name: str, out_path: str) -> None:
     import numpy as np
     from ceiling import each_attempt, under_grasp
 
-    from pipelines.picking.planners.twin import ArmTrials, TwinConfig, build_twin, check_trials, twin_rng
+    from pipelines.picking.planners.twin import (
+        ArmTrials,
+        TwinConfig,
+        build_twin,
+        check_trials,
+        set_body_mass,
+        twin_rng,
+    )
     from pipelines.picking.trials import copy_scene, render_observation
 
     cfg = TwinConfig(hand="arm")
@@ -56,9 +59,9 @@ def main(name: str, out_path: str) -> None:
             twin, target = built
             r["twin_mass"] = float(twin.model.body_mass[target])
             light = copy_scene(rnd.scene, True)
-            _set_mass(light.model, body, r["twin_mass"])
+            set_body_mass(light, body, r["twin_mass"])
             r["twinmass"] = record(check_trials(ArmTrials(light), body, g, np.random.default_rng(index), cfg))
-            _set_mass(twin.model, target, r["true_mass"])
+            set_body_mass(twin, target, r["true_mass"])
             r["obs_truemass"] = record(check_trials(ArmTrials(twin), target, g, twin_rng(frame.depth), cfg))
         return r
 

@@ -417,12 +417,25 @@ def twin_check(frame: RgbdFrame, depth: np.ndarray, grasp, rng: np.random.Genera
 
         if not target_mass > 0:
             raise PickingError(f"target_mass must be > 0 kg, got {target_mass!r}")
-        scene.model.body_inertia[target] *= target_mass / scene.model.body_mass[target]
-        scene.model.body_mass[target] = target_mass
-        mujoco.mj_setConst(scene.model, scene.data)  # the constraints' weights follow the new mass
+        set_body_mass(scene, target, target_mass)
     trials = ArmTrials(scene) if cfg.hand == "arm" else GraspTrials(scene, TrialTiming(lift_s=cfg.lift_s,
                                                                                        hold_s=cfg.hold_s))
     return check_trials(trials, target, grasp, rng, cfg)
+
+
+def set_body_mass(scene: Scene, body: int, mass: float) -> None:
+    """Give ``body`` the mass ``mass`` [kg], its inertia scaled with it, and recompute the model's constants: without
+    ``mj_setConst`` the constraints keep the weights of the old mass, and a body made much lighter can blow up.
+    ``mj_setConst`` moves the data to ``qpos0``; the scene's state is put back as it was."""
+    m, d = scene.model, scene.data
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, state, spec)
+    m.body_inertia[body] *= mass / m.body_mass[body]
+    m.body_mass[body] = mass
+    mujoco.mj_setConst(m, d)
+    mujoco.mj_setState(m, d, state, spec)
+    mujoco.mj_forward(m, d)
 
 
 @functools.cache

@@ -209,3 +209,17 @@ def test_the_twins_object_given_a_mass_slips_more_the_heavier_it_is():
     assert check[30.0].held < 1.0 and check[30.0].slip_mm > check[5.0].slip_mm
     with pytest.raises(PickingError, match="target_mass"):
         twin_check(frame, frame.depth, g, np.random.default_rng(0), cfg, target_mass=0.0)
+
+
+def test_set_body_mass_keeps_the_scene_where_it_was():
+    """``mj_setConst`` moves the data to ``qpos0``; ``set_body_mass`` puts a settled pile back as it was."""
+    from pipelines.picking.planners.twin import set_body_mass
+
+    scene = build_scene("pile", 3, n_objects=3)
+    body = scene.objects[0].body_id
+    qpos, xpos = scene.data.qpos.copy(), scene.data.xpos.copy()
+    inertia = scene.model.body_inertia[body].copy()
+    set_body_mass(scene, body, 2 * float(scene.model.body_mass[body]))
+    np.testing.assert_array_equal(scene.data.qpos, qpos)
+    np.testing.assert_allclose(scene.data.xpos, xpos, atol=1e-12)
+    np.testing.assert_allclose(scene.model.body_inertia[body], 2 * inertia)
