@@ -27,7 +27,7 @@
 # the neighbours' masses and the contact of box columns against the true surfaces). The rounds are stored again
 # (round 19's data/under was not kept), now with the true mass of the object under each grasp.
 # Usage: bash docs/under/run.sh <step>     steps: run fit score arm fit-arm score-arm convex fit-convex score-convex
-#                                                 physics fit-physics score-physics
+#                                                 physics fit-physics score-physics fine fine-summary
 #   run:   store the rounds with their looks, then both carved twins' checks -> docs/under/rows/<under|target>/
 #   fit:   on the seen rows only, for each carved twin: round 14's calibrator 2 (both judges, the previous grasp, the
 #          twin, the slip) and 3 (the critic's P, the twin, the slip) -> docs/under/fit_<twin>_<judges|physical>.json.
@@ -46,9 +46,13 @@
 #   fit-physics:   calibrators 2 and 3 on each one's seen rows -> docs/under/fit_arm_free_<twin>_<judges|physical>.json
 #                  (declared before any of their held-out checks was scored)
 #   score-physics: their AUCs -> docs/under/score_arm_free_*.json
+#   fine:          round 20b: both of them again with columns of 1 px instead of 2 (TwinConfig(tile_px=1)), on the
+#                  rounds with a miss only (docs/under/rows/miss_rounds.jsonl, docs/under/fine.py seeds)
+#                  -> docs/under/rows/fine_arm_free_<plain|target>/
+#   fine-summary:  each one's AUC on those rounds' attempts at 1 px and at 2 px (paired) -> docs/under/fine.json
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-STEP=${1:?step: run fit score arm fit-arm score-arm convex fit-convex score-convex physics fit-physics score-physics}
+STEP=${1:?step: run fit score arm fit-arm score-arm convex fit-convex score-convex physics fit-physics score-physics fine fine-summary}
 PY=${PY:-.venv/bin/python}
 R=${ROUNDS:-200}
 U=docs/under
@@ -141,9 +145,18 @@ case $STEP in
         && checks $p arm_free "--hand arm --neighbours free --true-mass" target) &
     done
     wait ;;
+  fine)
+    export NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL" ONEDNN_MAX_CPU_ISA=AVX2  # as physics
+    F="--hand arm --neighbours free --tile-px 1 --seeds-of $U/rows/miss_rounds.jsonl"
+    for p in "heldout 0" "heldoutB 1"; do
+      # shellcheck disable=SC2086  # "SET PART"
+      (checks $p fine_arm_free "$F" plain && checks $p fine_arm_free "$F --true-mass" target) &
+    done
+    wait ;;
+  fine-summary) $PY $U/fine.py summary $U/fine.json ;;
   fit-physics) fits arm_free_plain arm_free_target ;;
   score-physics) scores arm_free_plain arm_free_target ;;
   *) echo "unknown step $STEP; choose one of run fit score arm fit-arm score-arm convex fit-convex score-convex" \
-          "physics fit-physics score-physics" >&2
+          "physics fit-physics score-physics fine fine-summary" >&2
      exit 2 ;;
 esac

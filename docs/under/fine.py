@@ -1,0 +1,81 @@
+r"""Issue 25, round 20b: does the shape inside a column's tile matter? The arm-and-free-neighbours twins of round 20
+again with columns of 1 px (about 1.5 mm on the table) instead of 2, on the rounds with a miss only (a paired
+comparison on the same attempts; the finer twin costs about 2.7x the CPU).
+
+    python docs/under/fine.py seeds OUT.jsonl      # the rounds with a miss among the first 200 of each set
+    python docs/under/fine.py summary OUT.json     # each twin's AUC on those rounds' attempts, both tiles
+"""
+
+import json
+import os
+import sys
+
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..")
+sys.path.insert(0, ROOT)
+sys.path.insert(0, os.path.join(ROOT, "docs", "calib"))
+
+SETS = ("seen", "heldout", "heldoutB")
+ROUNDS = 200
+TWINS = {"arm_free_plain": "the arm and free neighbours on the plain twin",
+         "arm_free_target": "the arm and free neighbours, carved by the grasped object's own look, its true mass"}
+
+
+def _committed(name: str) -> list[dict]:
+    rows = [json.loads(line) for line in open(os.path.join(ROOT, "docs", "armlabels", "rows", f"{name}.part0.jsonl"))]
+    first = set(sorted({r["seed"] for r in rows})[:ROUNDS])
+    return [r for r in rows if r["seed"] in first]
+
+
+def seeds(out: str) -> None:
+    with open(out, "w") as f:
+        for name in SETS:
+            for s in sorted({r["seed"] for r in _committed(name) if not r["success"]}):
+                f.write(json.dumps({"seed": s, "set": name}) + "\n")
+
+
+def _rows(pattern: str) -> dict:
+    import glob
+
+    return {(r["seed"], r["attempt"]): r for p in sorted(glob.glob(os.path.join(ROOT, pattern)))
+            for r in map(json.loads, open(p))}
+
+
+def summary(out: str) -> None:
+    import numpy as np
+    from collect import _round_bootstrap
+
+    from pipelines.common.files import write_json_atomic
+    from ranet.calibrator import logit
+    from ranet.provenance import provenance
+    from ranet.ranking import rank_auc
+
+    result = {}
+    for name in SETS:
+        pattern = "seen.part*.jsonl" if name == "seen" else f"{name}.jsonl"
+        fine = {t: _rows(f"docs/under/rows/fine_{t}/{pattern}") for t in TWINS}
+        keys = sorted(next(iter(fine.values())))
+        res = {"rounds": len({k[0] for k in keys}), "attempts": len(keys)}
+        for t, label in TWINS.items():
+            for tile, rows in (("2 px", _rows(f"docs/under/rows/{t}/{pattern}")), ("1 px", fine[t])):
+                if any(k not in rows for k in keys):
+                    sys.exit(f"{name}: the {t} rows at {tile} do not cover the rounds with a miss")
+                r = [rows[k] for k in keys]
+                ok = np.array([x["success"] for x in r])
+                held = np.array([x["twin"] for x in r])
+                z = held + 1e-3 * logit([x["quality"] for x in r]) / 20  # the twin, ties broken by the critic's P
+                slip = -np.log1p([x["twin_slip_mm"] for x in r])
+                res.setdefault("misses", int((~ok).sum()))
+                res[f"{label}, {tile}"] = {
+                    "twin, then quality": rank_auc(z, ok), "twin, then quality_ci": _round_bootstrap(r, z, ok),
+                    "twin slip": rank_auc(slip, ok), "twin slip_ci": _round_bootstrap(r, slip, ok),
+                    "misses_held_in_all_7": int(((held == 1.0) & ~ok).sum()),
+                    "cpu_s_per_check": float(np.mean([x["cpu_s"] for x in r]))}
+        result[name] = res
+    write_json_atomic(out, {**result, "provenance": provenance()})
+    print(json.dumps(result, indent=1))
+
+
+if __name__ == "__main__":
+    if len(sys.argv) != 3 or sys.argv[1] not in ("seeds", "summary"):
+        sys.exit("usage: python docs/under/fine.py seeds|summary OUT")
+    {"seeds": seeds, "summary": summary}[sys.argv[1]](sys.argv[2])
