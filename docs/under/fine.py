@@ -1,5 +1,5 @@
 r"""Issue 25, round 20b: does the shape inside a column's tile matter? The arm-and-free-neighbours twins of round 20
-again with columns of 1 px (about 1.5 mm on the table) instead of 2, on the rounds with a miss only (a paired
+again with columns of 1 px (about 1.5 mm on the table) instead of 2, on the held-out rounds with a miss only (a paired
 comparison on the same attempts; the finer twin costs about 2.7x the CPU).
 
     python docs/under/fine.py seeds OUT.jsonl      # the rounds with a miss among the first 200 of each set
@@ -15,6 +15,7 @@ sys.path.insert(0, ROOT)
 sys.path.insert(0, os.path.join(ROOT, "docs", "calib"))
 
 SETS = ("seen", "heldout", "heldoutB")
+CHECKED = ("heldout", "heldoutB")  # the sets whose rounds with a miss were checked at 1 px (for time)
 ROUNDS = 200
 TWINS = {"arm_free_plain": "the arm and free neighbours on the plain twin",
          "arm_free_target": "the arm and free neighbours, carved by the grasped object's own look, its true mass"}
@@ -50,8 +51,8 @@ def summary(out: str) -> None:
     from ranet.ranking import rank_auc
 
     result = {}
-    for name in SETS:
-        pattern = "seen.part*.jsonl" if name == "seen" else f"{name}.jsonl"
+    for name in CHECKED:
+        pattern = f"{name}.jsonl"
         fine = {t: _rows(f"docs/under/rows/fine_{t}/{pattern}") for t in TWINS}
         keys = sorted(next(iter(fine.values())))
         res = {"rounds": len({k[0] for k in keys}), "attempts": len(keys)}

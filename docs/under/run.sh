@@ -47,7 +47,7 @@
 #                  (declared before any of their held-out checks was scored)
 #   score-physics: their AUCs -> docs/under/score_arm_free_*.json
 #   fine:          round 20b: both of them again with columns of 1 px instead of 2 (TwinConfig(tile_px=1)), on the
-#                  rounds with a miss only (docs/under/rows/miss_rounds.jsonl, docs/under/fine.py seeds)
+#                  held-out rounds with a miss only (docs/under/rows/miss_rounds.jsonl, docs/under/fine.py seeds)
 #                  -> docs/under/rows/fine_arm_free_<plain|target>/
 #   fine-summary:  each one's AUC on those rounds' attempts at 1 px and at 2 px (paired) -> docs/under/fine.json
 set -euo pipefail
@@ -148,9 +148,12 @@ case $STEP in
   fine)
     export NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL" ONEDNN_MAX_CPU_ISA=AVX2  # as physics
     F="--hand arm --neighbours free --tile-px 1 --seeds-of $U/rows/miss_rounds.jsonl"
-    for p in "heldout 0" "heldoutB 1"; do
-      # shellcheck disable=SC2086  # "SET PART"
-      (checks $p fine_arm_free "$F" plain && checks $p fine_arm_free "$F --true-mass" target) &
+    for set in heldout heldoutB; do  # the held-out sets only (for time)
+      mkdir -p $U/rows/fine_arm_free_plain $U/rows/fine_arm_free_target
+      # shellcheck disable=SC2086  # F is a list of options
+      ($PY docs/twin/score.py data/under/$set $U/rows/fine_arm_free_plain/$set.jsonl $F \
+        && $PY docs/twin/score.py data/under/$set $U/rows/fine_arm_free_target/$set.jsonl $F --true-mass \
+               --under target) &
     done
     wait ;;
   fine-summary) $PY $U/fine.py summary $U/fine.json ;;
