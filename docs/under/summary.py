@@ -1,7 +1,8 @@
 r"""Issue 25, round 19: what the looks from under the table change in the twin's verdicts (``docs/under/run.sh``).
 
 For each set and each twin (plain: round 18's static rows of the same attempts; ``under``; ``target``; and, where
-their rows are there, ``arm_under``, ``convex_under`` and ``convex_plain`` of rounds 19b-c): the attempts
+their rows are there, ``arm_under``, ``convex_under`` and ``convex_plain`` of rounds 19b-c, ``arm_free_plain`` and
+``arm_free_target`` of round 20): the attempts
 and misses, the misses that hold in all 7 trials, the attempts whose all-7 verdict differs from the plain twin's,
 the median slip of the misses and of the successes, and the check's CPU seconds. With ``--volume DIR`` (the rounds
 ``docs/under/run.py`` stored), also the share of the twin's column volume (all objects' columns, every

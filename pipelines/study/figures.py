@@ -820,6 +820,36 @@ grasped object one convex hull (``docs/under/run.sh arm fit-arm score-arm convex
 twin_under_more = _ci_table(UNDER_MORE_SCORE, UNDER_MORE_SCORES)
 
 
+PHYSICS_SCORE = "docs/under/score_arm_free_plain_judges.json"
+_CARVED_TRUE = "docs/under/score_arm_free_target_judges.json"
+PHYSICS_SCORES = (("quality", "the choosing critic's P"),
+                  ("twin, then quality", "the floating gripper on the plain twin (round 17): the check, ties broken "
+                                         "by the critic's P", "docs/views/score_plain_judges.json"),
+                  ("twin, then quality", "the arm and free neighbours on the plain twin"),
+                  ("twin, then quality", "the arm, static neighbours, the twin carved from under (round 19b)",
+                   "docs/under/score_arm_under_judges.json"),
+                  ("twin, then quality", "the arm and free neighbours, the twin carved by the grasped object's own "
+                                         "look, its true mass (privileged)", _CARVED_TRUE),
+                  ("twin slip", "the arm and free neighbours on the plain twin: the slip alone (less is better)"),
+                  ("twin slip", "the arm and free neighbours, carved, the true mass: the slip alone", _CARVED_TRUE),
+                  ("calibrated", "calibrator 2's features, the floating gripper on the plain twin (round 17)",
+                   "docs/views/score_plain_judges.json"),
+                  ("calibrated", "calibrator 2's features, the arm and free neighbours on the plain twin"),
+                  ("calibrated", "calibrator 2's features, the arm on the twin carved from under (round 19b)",
+                   "docs/under/score_arm_under_judges.json"),
+                  ("calibrated", "calibrator 2's features, the arm and free neighbours, carved, the true mass",
+                   _CARVED_TRUE),
+                  ("calibrated", "calibrator 3's features, the arm and free neighbours on the plain twin",
+                   "docs/under/score_arm_free_plain_physical.json"),
+                  ("calibrated", "calibrator 3's features, the arm and free neighbours, carved, the true mass",
+                   "docs/under/score_arm_free_target_physical.json"))
+"""Round 20: the same attempts with the arm and free neighbours together, on the plain twin and on the twin carved
+by the grasped object's own look with its true mass (``docs/under/run.sh physics fit-physics score-physics``)."""
+
+
+twin_physics = _ci_table(PHYSICS_SCORE, PHYSICS_SCORES)
+
+
 BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
                                            "per-family": per_family, "engine": engine, "engine3": engine3,
                                            "critic": critic, "line": line, "depth": depth,
@@ -832,7 +862,8 @@ BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite"
                                            "twin-density": twin_density, "twin-hands": twin_hands,
                                            "arm-labels": arm_labels, "twin-views": twin_views,
                                            "twin-push": twin_push, "twin-push-300": twin_push300,
-                                           "twin-under": twin_under, "twin-under-more": twin_under_more}
+                                           "twin-under": twin_under, "twin-under-more": twin_under_more,
+                                           "twin-physics": twin_physics}
 
 
 def render(text: str, root: str = ROOT) -> str:
