@@ -40,6 +40,10 @@ which only matters once they closed on nothing (rounds 13-14's checks were made 
 or its links would collide with each other."""
 
 
+FINE_ARENA_BYTES = 128 << 20
+"""MuJoCo's arena for a twin of 1 px columns (2 px keep the size MuJoCo chooses)."""
+
+
 @dataclass(frozen=True)
 class TwinConfig:
     tile_px: int = 2  # [px] side of a column's footprint
@@ -369,6 +373,8 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
                 body.add_geom(name=f"twin_column{k}", type=box, pos=boxed[0], size=boxed[1],
                               mass=mass * w / total, **touch, **geom)
     _slab(body, "twin_slab", xy, half, centre, **slab_touch, **geom)
+    if cfg.tile_px < 2:  # 1 px columns make about 4x the contacts of 2 px, more than the arena MuJoCo sizes itself
+        spec.memory = FINE_ARENA_BYTES  # for (round 20: about 4000 contacts with free neighbours overflowed it)
     model = spec.compile()
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
