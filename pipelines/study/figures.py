@@ -850,6 +850,30 @@ by the grasped object's own look with its true mass (``docs/under/run.sh physics
 twin_physics = _ci_table(PHYSICS_SCORE, PHYSICS_SCORES)
 
 
+FINE = "docs/under/fine.json"
+"""Round 20b: round 20's two twins with 1 px columns against 2 px, on the held-out rounds with a miss
+(``docs/under/run.sh fine fine-summary``)."""
+
+
+def twin_fine(root: str) -> str:
+    """Per twin and column size, on each set's rounds with a miss: the check with ties broken by the critic's P and
+    the slip alone (AUC [95 % CI over rounds]), and the misses that hold in all 7 trials."""
+    d = _load(root, FINE)
+    sets = {"heldout": "held-out", "heldoutB": "held-out B"}
+    head = " | ".join(f"{label} ({d[k]['rounds']} rounds with a miss, {d[k]['attempts']} attempts, {d[k]['misses']} "
+                      "misses): check / slip / misses held in all 7" for k, label in sets.items())
+    rows = [f"| twin, columns | {head} |", "|---|" + "---|" * len(sets)]
+    for twin in (k for k in d["heldout"] if isinstance(d["heldout"][k], dict)):
+        cells = []
+        for k in sets:
+            r = d[k][twin]
+            c, sl = r["twin, then quality_ci"], r["twin slip_ci"]
+            cells.append(f"{_f3(r['twin, then quality'])} [{c[0]:.2f}, {c[1]:.2f}] / {_f3(r['twin slip'])} "
+                         f"[{sl[0]:.2f}, {sl[1]:.2f}] / {r['misses_held_in_all_7']}")
+        rows.append(f"| {twin} | " + " | ".join(cells) + " |")
+    return "\n".join(rows)
+
+
 BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
                                            "per-family": per_family, "engine": engine, "engine3": engine3,
                                            "critic": critic, "line": line, "depth": depth,
@@ -863,7 +887,7 @@ BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite"
                                            "arm-labels": arm_labels, "twin-views": twin_views,
                                            "twin-push": twin_push, "twin-push-300": twin_push300,
                                            "twin-under": twin_under, "twin-under-more": twin_under_more,
-                                           "twin-physics": twin_physics}
+                                           "twin-physics": twin_physics, "twin-fine": twin_fine}
 
 
 def render(text: str, root: str = ROOT) -> str:

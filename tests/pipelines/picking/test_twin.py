@@ -223,3 +223,15 @@ def test_set_body_mass_keeps_the_scene_where_it_was():
     np.testing.assert_array_equal(scene.data.qpos, qpos)
     np.testing.assert_allclose(scene.data.xpos, xpos, atol=1e-12)
     np.testing.assert_allclose(scene.model.body_inertia[body], 2 * inertia)
+
+
+def test_a_twin_of_1px_columns_has_the_larger_arena_and_holds_the_bar():
+    from pipelines.picking.planners.twin import FINE_ARENA_BYTES
+
+    scene, frame = _two_bars()
+    g = _across(scene, frame, scene.objects[0].body_id)
+    fine, _ = build_twin(frame, frame.depth, g.image["u"], g.image["v"], TwinConfig(tile_px=1))
+    coarse, _ = build_twin(frame, frame.depth, g.image["u"], g.image["v"], TwinConfig())
+    assert fine.model.narena == FINE_ARENA_BYTES > coarse.model.narena
+    assert fine.model.ngeom > 2 * coarse.model.ngeom  # four times the columns, less the slabs and the hand
+    assert twin_score(frame, frame.depth, g, np.random.default_rng(0), TwinConfig(tile_px=1, copies=0)) == 1.0
