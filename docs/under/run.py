@@ -18,10 +18,11 @@ grasp (``target_mass`` [kg], 0 where there is none). ``docs/twin/score.py --unde
 each attempt on the twin carved by them. Resumable per round; a round whose attempts differ from the committed rows
 stops the run.
 
-    python docs/under/run.py SET DIR [--part K/N] [--rounds N]    # SET: heldout heldoutB seen
+    python docs/under/run.py SET DIR [--part K/N] [--rounds N] [--seeds-of ROUNDS.jsonl]    # SET: heldout heldoutB seen
 """
 
 import argparse
+import json
 import os
 import sys
 
@@ -62,11 +63,15 @@ def main() -> None:
     p.add_argument("dir")
     p.add_argument("--part", default="0/1")
     p.add_argument("--rounds", type=int, default=0, help="only the first ROUNDS rounds of the set (0: all)")
+    p.add_argument("--seeds-of", default="", help="only the rounds (seeds) this JSON-lines file has")
     a = p.parse_args()
     torch.set_num_threads(1)
     os.makedirs(a.dir, exist_ok=True)
     claim_settings(os.path.join(a.dir, "settings.json"), {"under": UNDER, "under_px": UNDER_PX}, a.dir)
     committed, seeds = round16(a.set, a.rounds, a.part, lambda s: os.path.exists(os.path.join(a.dir, f"{s}.npz")))
+    if a.seeds_of:
+        keep = {json.loads(line)["seed"] for line in open(a.seeds_of) if line.strip()}
+        seeds = [s for s in seeds if s in keep]
     for seed in seeds:
         rnd = default_round(seed, ROUND16_SETS[a.set])
         az, el, dist, lookat = UNDER

@@ -50,8 +50,7 @@
 #                  held-out rounds with a miss only (docs/under/rows/miss_rounds.jsonl, docs/under/fine.py seeds)
 #                  -> docs/under/rows/fine_arm_free_<plain|target>/
 #   fine-summary:  each one's AUC on those rounds' attempts at 1 px and at 2 px (paired) -> docs/under/fine.json
-#                  (Stopped in round 20 before it gave a figure: with free neighbours, 1 px columns cost about 2.4x the
-#                  CPU, and a trial overflowed MuJoCo's arena at about 4000 contacts; no rows were kept.)
+#                  (Needs physics's data/under; 1 px columns cost about 2.7x the CPU of 2 px.)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 STEP=${1:?step: run fit score arm fit-arm score-arm convex fit-convex score-convex physics fit-physics score-physics fine fine-summary}
