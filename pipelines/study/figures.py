@@ -871,7 +871,7 @@ def twin_fine(root: str) -> str:
             cells.append(f"{_f3(r['twin, then quality'])} [{c[0]:.2f}, {c[1]:.2f}] / {_f3(r['twin slip'])} "
                          f"[{sl[0]:.2f}, {sl[1]:.2f}] / {r['misses_held_in_all_7']}")
         rows.append(f"| {twin} | " + " | ".join(cells) + " |")
-    return "\n".join(rows)
+    return "\n".join(rows) + "\n"
 
 
 BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
