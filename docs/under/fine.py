@@ -41,37 +41,46 @@ def _rows(pattern: str) -> dict:
             for r in map(json.loads, open(p))}
 
 
-def summary(out: str) -> None:
+def auc_block(sources: dict, name: str, keys_of: str | None = None) -> dict:
+    """On the attempts of the rows of ``sources[keys_of]`` (default: the first source), for each ``{label: pattern}``
+    of ``sources`` (JSON-lines rows of twin checks): the check with ties broken by the critic's P and the slip alone
+    (AUC, 95 % interval over rounds), the misses that hold in all 7 trials and the CPU per check. ``name`` (the set)
+    names it in the error when a source does not cover those attempts."""
     import numpy as np
     from collect import _round_bootstrap
 
-    from pipelines.common.files import write_json_atomic
     from ranet.calibrator import logit
-    from ranet.provenance import provenance
     from ranet.ranking import rank_auc
+
+    rows = {label: _rows(pattern) for label, pattern in sources.items()}
+    keys = sorted(rows[keys_of or next(iter(sources))])
+    res = {"rounds": len({k[0] for k in keys}), "attempts": len(keys)}
+    for label, have in rows.items():
+        if any(k not in have for k in keys):
+            sys.exit(f"{name}: the rows of {label!r} ({sources[label]}) do not cover the rounds with a miss")
+        r = [have[k] for k in keys]
+        ok = np.array([x["success"] for x in r])
+        held = np.array([x["twin"] for x in r])
+        z = held + 1e-3 * logit([x["quality"] for x in r]) / 20  # the twin, ties broken by the critic's P
+        slip = -np.log1p([x["twin_slip_mm"] for x in r])
+        res.setdefault("misses", int((~ok).sum()))
+        res[label] = {
+            "twin, then quality": rank_auc(z, ok), "twin, then quality_ci": _round_bootstrap(r, z, ok),
+            "twin slip": rank_auc(slip, ok), "twin slip_ci": _round_bootstrap(r, slip, ok),
+            "misses_held_in_all_7": int(((held == 1.0) & ~ok).sum()),
+            "cpu_s_per_check": float(np.mean([x["cpu_s"] for x in r]))}
+    return res
+
+
+def summary(out: str) -> None:
+    from pipelines.common.files import write_json_atomic
+    from ranet.provenance import provenance
 
     result = {}
     for name in CHECKED:
-        pattern = f"{name}.jsonl"
-        fine = {t: _rows(f"docs/under/rows/fine_{t}/{pattern}") for t in TWINS}
-        keys = sorted(next(iter(fine.values())))
-        res = {"rounds": len({k[0] for k in keys}), "attempts": len(keys)}
-        for t, label in TWINS.items():
-            for tile, rows in (("2 px", _rows(f"docs/under/rows/{t}/{pattern}")), ("1 px", fine[t])):
-                if any(k not in rows for k in keys):
-                    sys.exit(f"{name}: the {t} rows at {tile} do not cover the rounds with a miss")
-                r = [rows[k] for k in keys]
-                ok = np.array([x["success"] for x in r])
-                held = np.array([x["twin"] for x in r])
-                z = held + 1e-3 * logit([x["quality"] for x in r]) / 20  # the twin, ties broken by the critic's P
-                slip = -np.log1p([x["twin_slip_mm"] for x in r])
-                res.setdefault("misses", int((~ok).sum()))
-                res[f"{label}, {tile}"] = {
-                    "twin, then quality": rank_auc(z, ok), "twin, then quality_ci": _round_bootstrap(r, z, ok),
-                    "twin slip": rank_auc(slip, ok), "twin slip_ci": _round_bootstrap(r, slip, ok),
-                    "misses_held_in_all_7": int(((held == 1.0) & ~ok).sum()),
-                    "cpu_s_per_check": float(np.mean([x["cpu_s"] for x in r]))}
-        result[name] = res
+        sources = {f"{label}, {tile}": f"docs/under/rows/{pre}{t}/{name}.jsonl"
+                   for t, label in TWINS.items() for tile, pre in (("2 px", ""), ("1 px", "fine_"))}
+        result[name] = auc_block(sources, name, keys_of=f"{next(iter(TWINS.values()))}, 1 px")
     write_json_atomic(out, {**result, "provenance": provenance()})
     print(json.dumps(result, indent=1))
 

@@ -26,8 +26,12 @@
 # mass (arm_free_target: privileged; what is left between it and the true state is the shape inside a column's tile,
 # the neighbours' masses and the contact of box columns against the true surfaces). The rounds are stored again
 # (round 19's data/under was not kept), now with the true mass of the object under each grasp.
+# Round 21: between the true state (where the arm's check ranks well) and the privileged twin (where it does not), one
+# thing at a time on the same held-out rounds with a miss (docs/under/hybrid.py): the other objects held still, the
+# plain twin's mass, the grasped object as the privileged twin's columns among the true neighbours.
 # Usage: bash docs/under/run.sh <step>     steps: run fit score arm fit-arm score-arm convex fit-convex score-convex
 #                                                 physics fit-physics score-physics fine fine-summary
+#                                                 hybrid hybrid-summary
 #   run:   store the rounds with their looks, then both carved twins' checks -> docs/under/rows/<under|target>/
 #   fit:   on the seen rows only, for each carved twin: round 14's calibrator 2 (both judges, the previous grasp, the
 #          twin, the slip) and 3 (the critic's P, the twin, the slip) -> docs/under/fit_<twin>_<judges|physical>.json.
@@ -51,9 +55,13 @@
 #                  -> docs/under/rows/fine_arm_free_<plain|target>/
 #   fine-summary:  each one's AUC on those rounds' attempts at 1 px and at 2 px (paired) -> docs/under/fine.json
 #                  (Needs physics's data/under; 1 px columns cost about 2.7x the CPU of 2 px.)
+#   hybrid:        round 21 (docs/under/hybrid.py): on the same held-out rounds with a miss, the arm's check on the
+#                  true state, with the other objects held still, with the plain twin's mass, and with the grasped
+#                  object as the privileged twin's columns among the true neighbours -> docs/under/rows/hybrid_<world>/
+#   hybrid-summary: their AUCs beside round 20's twins on the same attempts -> docs/under/hybrid.json
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-STEP=${1:?step: run fit score arm fit-arm score-arm convex fit-convex score-convex physics fit-physics score-physics fine fine-summary}
+STEP=${1:?step: run fit score arm fit-arm score-arm convex fit-convex score-convex physics fit-physics score-physics fine fine-summary hybrid hybrid-summary}
 PY=${PY:-.venv/bin/python}
 R=${ROUNDS:-200}
 U=docs/under
@@ -158,9 +166,15 @@ case $STEP in
     done
     wait ;;
   fine-summary) $PY $U/fine.py summary $U/fine.json ;;
+  hybrid)
+    export NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL" ONEDNN_MAX_CPU_ISA=AVX2  # as physics
+    $PY $U/hybrid.py run heldout &
+    $PY $U/hybrid.py run heldoutB &
+    wait ;;
+  hybrid-summary) $PY $U/hybrid.py summary $U/hybrid.json ;;
   fit-physics) fits arm_free_plain arm_free_target ;;
   score-physics) scores arm_free_plain arm_free_target ;;
   *) echo "unknown step $STEP; choose one of run fit score arm fit-arm score-arm convex fit-convex score-convex" \
-          "physics fit-physics score-physics fine fine-summary" >&2
+          "physics fit-physics score-physics fine fine-summary hybrid hybrid-summary" >&2
      exit 2 ;;
 esac

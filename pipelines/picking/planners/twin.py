@@ -71,6 +71,13 @@ _OBJECT_BIT = 8
 """With ``neighbours="free"``: the contype bit the twin's objects touch each other with."""
 
 
+def true_object_touch(hand: str) -> dict:
+    """The contype and conaffinity a true object's geoms need in a twin with free neighbours (``build_twin(world=)``,
+    a privileged ablation): they touch the table, each other, the ``hand`` and the free object's columns, and not the
+    slab the free object stands on."""
+    return {"contype": 1 | _OBJECT_BIT, "conaffinity": _OBJECT_BIT | _COLUMN_BIT[hand]}
+
+
 def twin_config(settings, where: str = "calibrator") -> TwinConfig:
     """The :class:`TwinConfig` of a calibrator's ``twin`` settings (None: the defaults); a bad one is a
     :class:`~pipelines.picking.errors.PickingError` naming ``where`` and the valid settings."""
@@ -272,11 +279,13 @@ def _slab(body, name: str, xy, half, centre, **geom) -> None:
 
 
 def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: TwinConfig = TwinConfig(),
-               views=(), target_views=None):
+               views=(), target_views=None, world=None):
     """The twin scene of ``depth`` (filled) with the object under image point (u, v) free, and that object's body id;
     ``None`` when no object is under it. With ``views`` (:class:`View`: other looks at the same moment), every column
     keeps only the material those views did not see through (:func:`carve`); ``target_views``, if given, carve the
-    free object's columns in their place (e.g. looks that see that object alone)."""
+    free object's columns in their place (e.g. looks that see that object alone). ``world(spec)``, if given, adds
+    other bodies in place of the twin's neighbours (a privileged ablation: the true objects, their geoms touching
+    the hand and the free object's columns as :func:`true_object_touch` says)."""
     from robot.floating import load_floating_gripper_spec
     from robot.model import load_arm_spec
 
@@ -307,7 +316,11 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
     # the columns touch the hand (its conaffinity has ``bit``) and, with free neighbours, each other's objects
     touch = {"contype": bit | _OBJECT_BIT, "conaffinity": _OBJECT_BIT} if free else {"contype": bit, "conaffinity": 0}
     slab_touch = {"conaffinity": 0} if free else {}  # free: the slabs stand on the table, never on each other
-    if free:
+    if world is not None:
+        if not free:
+            raise ValueError("build_twin(world=...) needs free neighbours (TwinConfig(neighbours='free'))")
+        world(spec)
+    elif free:
         reach = np.ones((2 * cfg.tile_px + 1, 2 * cfg.tile_px + 1), np.uint8)
         for lab in np.unique(labels[(labels > 0) & (labels != target)]):
             # its pixels farther than a tile from any other object's, so that no column starts inside another's

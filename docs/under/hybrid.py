@@ -1,0 +1,196 @@
+r"""Issue 25, round 21: which of the twin's approximations costs the arm's check its ranking (a privileged ablation,
+paired on the same attempts).
+
+Round 15 found the arm's check on the true state ranking the held-out attempts of rounds with a miss far better than
+any twin (0.952 on round 12's rounds), and round 20 that even the privileged twin (the arm and free neighbours, the
+grasped object carved by its own look from under, its true mass) does not come close (0.78 and 0.72 on round 16's
+held-out rounds with a miss), nor with 1 px columns (round 20b). Between the two, the twin changes three things: the
+grasped object's shape (columns from the depth image, carved by the look from under it), the neighbours (columns of
+the visible pixels, of a density's mass) and the grasped object's mass. Round 15's ablation of the last two stopped
+after 35 attempts, and its masses were set without ``mj_setConst`` (round 20). So, before each executed grasp of
+round 16's held-out rounds with a miss (``docs/under/rows/miss_rounds.jsonl``; the same seeds, planner and rule: the
+same attempts), the arm's check (7 trials: as planned and 6 moved copies, the twin's generator of the depth image) is
+made on four worlds:
+
+- ``true``: the true state (the simulator's objects, poses, masses and shapes);
+- ``static``: the true state with the other objects held still (their free joints damped by 1e5, as static columns);
+- ``twinmass``: the true state with the grasped object given the mass of the plain twin's object
+  (``TwinConfig(hand="arm", neighbours="free")``: its volume at the twin's density);
+- ``columns``: the true state with the grasped object replaced by the privileged twin's object (its columns from the
+  depth image, carved by the look at it alone from under the table, with its true mass): the true neighbours, the
+  twin's shape (``build_twin(world=)``).
+
+The privileged twin itself (``columns`` with the twin's neighbours in place of the true ones) is round 20's rows
+(``docs/under/rows/arm_free_target``). One JSON line per attempt and world, in round 20's rows' format
+(``docs/under/rows/hybrid_<world>/<set>.jsonl``), written per round (resumable; a round whose attempts differ from
+round 16's stops the run).
+
+    python docs/under/hybrid.py run heldout|heldoutB [--part K/N] [--rows DIR] [--rounds N]
+    python docs/under/hybrid.py summary OUT.json
+"""
+
+import argparse
+import json
+import os
+import sys
+import time
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..")
+sys.path.insert(0, ROOT)
+sys.path.insert(0, os.path.join(ROOT, "docs", "calib"))
+sys.path.insert(0, os.path.join(ROOT, "docs", "twin"))
+sys.path.insert(0, os.path.join(ROOT, "docs", "under"))
+
+SETS = ("heldout", "heldoutB")
+WORLDS = {"true": "the true state",
+          "static": "the true state, the other objects held still",
+          "twinmass": "the true state, the grasped object with the plain twin's mass",
+          "columns": "the true state, the grasped object as the privileged twin's columns (its true mass)"}
+ROUND20 = {"arm_free_target": "the privileged twin (round 20: the columns, the twin's free neighbours, the true mass)",
+           "arm_free_plain": "the plain twin (round 20: the arm and free neighbours)"}
+MISS_ROUNDS = os.path.join(ROOT, "docs", "under", "rows", "miss_rounds.jsonl")
+STILL_DAMPING = 1e5  # [N s/m] the other objects' free joints in ``static`` (round 15's ablation)
+
+
+ROWS = os.path.join(ROOT, "docs", "under", "rows")
+
+
+def _out(world: str, name: str, rows: str = ROWS) -> str:
+    return os.path.join(rows, f"hybrid_{world}", f"{name}.jsonl")
+
+
+def run(a) -> None:
+    import numpy as np
+    import torch
+    from ceiling import under_grasp
+    from collect import ROUND16_SETS, default_round, round16, same_as_round16, trace_round
+    from run import UNDER, UNDER_PX
+
+    from pipelines.picking.planners.twin import (
+        NOT_CHECKED,
+        ArmTrials,
+        TwinConfig,
+        View,
+        build_twin,
+        check_trials,
+        set_body_mass,
+        true_object_touch,
+        twin_rng,
+    )
+    from pipelines.picking.trials import CAMERA_NAME, IMAGE_SIZE, copy_scene, render_observation
+    from ranet.calibrator import twin_record
+    from scenes.camera import Camera
+    from scenes.objects import add_object
+
+    torch.set_num_threads(1)
+    cfg = TwinConfig(hand="arm", neighbours="free")
+    keep = {json.loads(line)["seed"] for line in open(MISS_ROUNDS) if json.loads(line)["set"] == a.set}
+    done = None
+    for w in WORLDS:
+        path = _out(w, a.set, a.rows)
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        have = {json.loads(line)["seed"] for line in open(path)} if os.path.exists(path) else set()
+        done = have if done is None else done & have
+    committed, seeds = round16(a.set, 200, a.part, lambda s: s not in keep or s in done)
+    seeds = seeds[:a.rounds or None]
+
+    def checked(trials, body, g, depth):
+        t0 = time.process_time()
+        c = check_trials(trials, body, g, twin_rng(depth), cfg) if body > 0 else NOT_CHECKED
+        return {**twin_record(c), "cpu_s": time.process_time() - t0}
+
+    for seed in seeds:
+        rnd = default_round(seed, ROUND16_SETS[a.set])
+        az, el, dist, lookat = UNDER
+        cam = Camera.orbit(rnd.scene.model, az, el, dist, lookat, UNDER_PX, UNDER_PX)
+        over = Camera(rnd.scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
+
+        def before(at, cam=cam, over=over):
+            scene, g = at.rnd.scene, at.chosen.grasp
+            target = under_grasp(render_observation(scene, over), g)
+            r = {"quality": float(g.quality)}
+            if target <= 0:
+                return {**r, **{w: checked(None, 0, g, at.depth) for w in WORLDS}}
+            k = [o.body_id for o in scene.objects].index(target)
+            true_mass = float(scene.model.body_mass[target])
+            copy = copy_scene(scene, True)
+            body = copy.objects[k].body_id
+            r["true"] = checked(ArmTrials(copy), body, g, at.depth)
+            still = copy_scene(scene, True)
+            for o in still.objects:
+                if o.body_id != body:
+                    adr = still.model.jnt_dofadr[still.model.body_jntadr[o.body_id]]
+                    still.model.dof_damping[adr:adr + 6] = STILL_DAMPING
+            r["static"] = checked(ArmTrials(still), body, g, at.depth)
+            u, v = float(g.image["u"]), float(g.image["v"])
+            plain = build_twin(at.frame, at.depth, u, v, cfg)
+            if plain is None:
+                r["twinmass"] = checked(None, 0, g, at.depth)
+            else:
+                light = copy_scene(scene, True)
+                set_body_mass(light, body, float(plain[0].model.body_mass[plain[1]]))
+                r["twinmass"] = checked(ArmTrials(light), body, g, at.depth)
+
+            def world(spec):
+                for j, o in enumerate(scene.objects):
+                    if o.removed or j == k:
+                        continue
+                    q = scene.data.qpos[o.qpos_adr:o.qpos_adr + 7]
+                    for geom in add_object(spec, o.spec, f"true_object{j}", q[:3], q[3:]).geoms:
+                        geom.contype, geom.conaffinity = true_object_touch(cfg.hand).values()
+
+            look = cam.render_depth(scene.data, [target])
+            built = build_twin(at.frame, at.depth, u, v, cfg, (), [View(look, cam.K, cam.fixed_pose,
+                                                                         np.ones(look.shape, dtype=bool))], world)
+            if built is None:
+                r["columns"] = checked(None, 0, g, at.depth)
+            else:
+                set_body_mass(built[0], built[1], true_mass)
+                r["columns"] = checked(ArmTrials(built[0]), built[1], g, at.depth)
+            return r
+
+        rows = trace_round(rnd, seed, before)
+        cam.close()
+        over.close()
+        same_as_round16(rows, committed, a.set, seed)
+        for w in WORLDS:
+            with open(_out(w, a.set, a.rows), "a") as f:
+                for r in rows:
+                    f.write(json.dumps({"seed": r["seed"], "attempt": r["attempt"], **r[w], "quality": r["quality"],
+                                        "success": r["success"]}) + "\n")
+        print(seed, len(rows), sum(r["success"] for r in rows),
+              " ".join(f"{w}={sum(r[w]['twin'] for r in rows):.1f}" for w in WORLDS), flush=True)
+
+
+def summary(a) -> None:
+    from fine import auc_block
+
+    from pipelines.common.files import write_json_atomic
+    from ranet.provenance import provenance
+
+    result = {}
+    for name in SETS:
+        worlds = {label: f"docs/under/rows/hybrid_{w}/{name}.jsonl" for w, label in WORLDS.items()}
+        worlds.update({label: f"docs/under/rows/{t}/{name}.jsonl" for t, label in ROUND20.items()})
+        result[name] = auc_block(worlds, name)
+    write_json_atomic(a.out, {**result, "provenance": provenance()})
+    print(json.dumps(result, indent=1))
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run")
+    r.add_argument("set", choices=SETS)
+    r.add_argument("--part", default="0/1")
+    r.add_argument("--rows", default=ROWS, help="the folder of the rows (a smoke test's elsewhere)")
+    r.add_argument("--rounds", type=int, default=0, help="only the first ROUNDS rounds with a miss (0: all)")
+    s = sub.add_parser("summary")
+    s.add_argument("out")
+    a = p.parse_args()
+    {"run": run, "summary": summary}[a.cmd](a)
+
+
+if __name__ == "__main__":
+    main()
