@@ -235,3 +235,70 @@ def test_a_twin_of_1px_columns_has_the_larger_arena_and_holds_the_bar():
     assert fine.model.narena == FINE_ARENA_BYTES > coarse.model.narena
     assert fine.model.ngeom > 2 * coarse.model.ngeom  # four times the columns, less the slabs and the hand
     assert twin_score(frame, frame.depth, g, np.random.default_rng(0), TwinConfig(tile_px=1, copies=0)) == 1.0
+
+
+def test_a_twin_with_the_true_neighbours_lets_its_columns_shove_them_only_with_their_touch_bits():
+    """``build_twin(world=)`` (round 21's privileged ablation): the true other box in place of the twin's columns of
+    it stands still at rest; the twin's bar driven into it shoves it with its columns when the box's geoms carry
+    ``true_object_touch``'s bits, never with the thin slab it stands on (without the bits only the slab touches it);
+    a grasp whose finger comes down on the box collides there as on the true scene; static neighbours are refused."""
+    import mujoco
+
+    from pipelines.picking.planners.twin import check_trials, true_object_touch
+    from pipelines.picking.protocol import Failure
+    from scenes.objects import add_object
+
+    scene, frame = _two_bars()
+    g = _across(scene, frame, scene.objects[0].body_id)
+    o = scene.objects[1]
+    q = scene.data.qpos[o.qpos_adr:o.qpos_adr + 7].copy()
+    cfg = TwinConfig(neighbours="free")
+
+    def world(touch):
+        def add(spec):
+            for geom in add_object(spec, o.spec, "true_other", q[:3], q[3:]).geoms:
+                if touch:
+                    geom.contype, geom.conaffinity = true_object_touch(cfg.hand).values()
+        return add
+
+    for touch in (True, False):
+        twin, target = build_twin(frame, frame.depth, g.image["u"], g.image["v"], cfg, world=world(touch))
+        m, d = twin.model, twin.data
+        other = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "true_other")
+        assert not any(m.body(b).name.startswith("twin_neighbour") for b in range(m.nbody))
+        p0 = d.xpos.copy()
+        mujoco.mj_step(m, d, nstep=250)
+        assert np.abs(d.xpos - p0).max() < 5e-4, touch  # at rest, nothing moves (the box stands on the table)
+        towards = d.xpos[other][:2] - d.xpos[target][:2]
+        dist = float(np.linalg.norm(towards))
+        adr = m.jnt_dofadr[m.body_jntadr[target]]
+        touched = set()  # the bar's geoms that touched the box
+        for _ in range(int(dist / 0.3 / m.opt.timestep)):
+            d.qvel[adr:adr + 2] = 0.3 * towards / dist
+            mujoco.mj_step(m, d)
+            for c in d.contact[:d.ncon]:
+                bodies = {int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])}
+                if bodies == {target, other}:
+                    touched |= {m.geom(k).name for k in (c.geom1, c.geom2) if m.geom_bodyid[k] == target}
+        assert np.linalg.norm(d.xpos[other] - p0[other]) > 0.01, touch
+        if touch:
+            assert touched and all(n.startswith("twin_column") for n in touched), touched
+        else:
+            assert touched == {"twin_slab"}, touched
+    # the left finger comes down on the true box's edge (on the true scene too); the twin's columns of the box,
+    # kept a tile away from the bar's pixels, let it through
+    from pipelines.picking.trials import GraspTrials, TrialTiming, copy_scene
+
+    one = TwinConfig(neighbours="free", copies=0)
+    result = {}
+    for name, (sc, body) in {"twin": build_twin(frame, frame.depth, g.image["u"], g.image["v"], cfg),
+                             "true neighbour": build_twin(frame, frame.depth, g.image["u"], g.image["v"], cfg,
+                                                          world=world(True)),
+                             "true scene": (copy_scene(scene, False), 0)}.items():
+        trials = GraspTrials(sc, TrialTiming(lift_s=cfg.lift_s, hold_s=cfg.hold_s))
+        each = []
+        check_trials(trials, body or sc.objects[0].body_id, g, np.random.default_rng(0), one, each)
+        result[name] = each[0].reason
+    assert result == {"twin": "", "true neighbour": Failure.COLLISION, "true scene": Failure.COLLISION}
+    with pytest.raises(ValueError, match="free neighbours"):
+        build_twin(frame, frame.depth, g.image["u"], g.image["v"], TwinConfig(), world=world(True))
