@@ -6,7 +6,8 @@ with the twin's check: the share of its trials that held (``twin``) and how far 
 (``twin_slip_mm``). Resumable (rounds already in ``OUT`` are skipped); ``--part K/N`` for N processes.
 
     python docs/twin/score.py DIR OUT.jsonl [--part 0/2] [--tile-px 2] [--edge-m 0.015] [--copies 6]
-                              [--hand floating|arm] [--neighbours static|free] [--columns hull|box|convex]
+                              [--hand floating|arm] [--neighbours static|free] [--columns hull|box|convex|slope]
+                              [--underside table|mirror]
                               [--seeds-of CEILING.jsonl] [--seeds FIRST:END] [--under under|target] [--true-mass]
 
 Round 19: ``--under`` carves the twin by the looks from under the table that ``docs/under/run.py`` stored beside
@@ -71,7 +72,17 @@ def main() -> None:
     import numpy as np
 
     from pipelines.common.files import write_json_atomic
-    from pipelines.picking.planners.twin import COLUMNS, HANDS, NEIGHBOURS, TwinConfig, twin_check, twin_rng
+    from pipelines.picking.errors import PickingError
+    from pipelines.picking.planners.twin import (
+        COLUMNS,
+        HANDS,
+        NEIGHBOURS,
+        UNDERSIDES,
+        TwinConfig,
+        twin_check,
+        twin_config,
+        twin_rng,
+    )
     from ranet.calibrator import twin_record
     from ranet.provenance import provenance
 
@@ -86,6 +97,8 @@ def main() -> None:
     p.add_argument("--columns", choices=COLUMNS, default=TwinConfig.columns)
     p.add_argument("--hand", choices=HANDS, default=TwinConfig.hand)
     p.add_argument("--neighbours", choices=NEIGHBOURS, default=TwinConfig.neighbours)
+    p.add_argument("--underside", choices=UNDERSIDES, default=TwinConfig.underside,
+                   help="with --columns slope: each pixel's material down to the table, or to its mirror (round 22)")
     p.add_argument("--seeds-of", default="", help="only the rounds (seeds) this JSON-lines file has")
     p.add_argument("--seeds", default="", metavar="FIRST:END", help="only the rounds of seeds FIRST <= seed < END")
     p.add_argument("--limit", type=int, default=0)
@@ -94,7 +107,11 @@ def main() -> None:
                    help="give the twin's object the true mass that docs/under/run.py stored (round 20)")
     a = p.parse_args()
     cfg = TwinConfig(tile_px=a.tile_px, edge_m=a.edge_m, density=a.density, copies=a.copies, columns=a.columns,
-                     hand=a.hand, neighbours=a.neighbours)
+                     hand=a.hand, neighbours=a.neighbours, underside=a.underside)
+    try:
+        twin_config(asdict(cfg), "docs/twin/score.py")
+    except PickingError as e:
+        sys.exit(str(e))
     settings = a.out + ".settings.json"  # what docs/calib/collect.py fit records in a calibrator
     if os.path.exists(settings):
         old = json.load(open(settings))

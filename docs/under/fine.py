@@ -4,6 +4,7 @@ comparison on the same attempts; the finer twin costs about 2.7x the CPU).
 
     python docs/under/fine.py seeds OUT.jsonl      # the rounds with a miss among the first 200 of each set
     python docs/under/fine.py summary OUT.json     # each twin's AUC on those rounds' attempts, both tiles
+    python docs/under/fine.py paired OUT.json LABEL=ROWS ...   # any twins' rows, on the first one's attempts
 """
 
 import json
@@ -85,7 +86,23 @@ def summary(out: str) -> None:
     print(json.dumps(result, indent=1))
 
 
+def paired(out: str, *named: str) -> None:
+    """``LABEL=ROWS`` for each twin: their :func:`auc_block` on each checked set, on the attempts of the first one's
+    rows (``docs/under/rows/<ROWS>/<set>.jsonl``)."""
+    from pipelines.common.files import write_json_atomic
+    from ranet.provenance import provenance
+
+    if not named or any("=" not in n for n in named):
+        sys.exit("usage: python docs/under/fine.py paired OUT.json LABEL=ROWS ...")
+    stems = dict(n.rsplit("=", 1) for n in named)
+    result = {name: auc_block({label: f"docs/under/rows/{stem}/{name}.jsonl" for label, stem in stems.items()}, name)
+              for name in CHECKED}
+    write_json_atomic(out, {**result, "provenance": provenance()})
+    print(json.dumps(result, indent=1))
+
+
 if __name__ == "__main__":
-    if len(sys.argv) != 3 or sys.argv[1] not in ("seeds", "summary"):
-        sys.exit("usage: python docs/under/fine.py seeds|summary OUT")
-    {"seeds": seeds, "summary": summary}[sys.argv[1]](sys.argv[2])
+    if len(sys.argv) < 3 or sys.argv[1] not in ("seeds", "summary", "paired") or (
+            sys.argv[1] != "paired" and len(sys.argv) != 3):
+        sys.exit("usage: python docs/under/fine.py seeds|summary OUT | paired OUT LABEL=ROWS ...")
+    {"seeds": seeds, "summary": summary, "paired": paired}[sys.argv[1]](*sys.argv[2:])

@@ -29,9 +29,15 @@
 # Round 21: between the true state (where the arm's check ranks well) and the privileged twin (where it does not), one
 # thing at a time on the same held-out rounds with a miss (docs/under/hybrid.py): the other objects held still, the
 # plain twin's mass, the grasped object as the privileged twin's columns among the true neighbours.
+# Round 22: round 21's first 19 rounds (declared on them, before its summary) showed the grasped object's columns to
+# be what costs the check (on the true state with the true neighbours, the privileged columns alone bring it down to
+# the privileged twin's). Columns have vertical walls: pads
+# closing on a rounded side below its widest point are pushed up and out of a real grasp, never of a twin's. So the
+# grasped object's sides slope across tiles (columns="slope"), with each pixel's foot on the table or mirrored about
+# the object's local top (underside="mirror"): deployable, no look from under.
 # Usage: bash docs/under/run.sh <step>     steps: run fit score arm fit-arm score-arm convex fit-convex score-convex
 #                                                 physics fit-physics score-physics fine fine-summary
-#                                                 hybrid hybrid-summary
+#                                                 hybrid hybrid-summary slope slope-summary
 #   run:   store the rounds with their looks, then both carved twins' checks -> docs/under/rows/<under|target>/
 #   fit:   on the seen rows only, for each carved twin: round 14's calibrator 2 (both judges, the previous grasp, the
 #          twin, the slip) and 3 (the critic's P, the twin, the slip) -> docs/under/fit_<twin>_<judges|physical>.json.
@@ -59,9 +65,15 @@
 #                  true state, with the other objects held still, with the plain twin's mass, and with the grasped
 #                  object as the privileged twin's columns among the true neighbours -> docs/under/rows/hybrid_<world>/
 #   hybrid-summary: their AUCs beside round 20's twins on the same attempts -> docs/under/hybrid.json
+#   slope:         round 22: the arm and free neighbours on the plain twin with the grasped object's sides sloping
+#                  across tiles (TwinConfig(columns="slope")), each pixel's foot on the table or at the mirror of its
+#                  surface about the local top (underside="mirror": a prior, no look from under), on the same held-out
+#                  rounds with a miss (stored again: data/under) -> docs/under/rows/slope_<table|mirror>/
+#   slope-summary: their AUCs beside round 20's plain twin (2 px hull columns) on the same attempts
+#                  -> docs/under/slope.json
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-STEP=${1:?step: run fit score arm fit-arm score-arm convex fit-convex score-convex physics fit-physics score-physics fine fine-summary hybrid hybrid-summary}
+STEP=${1:?step: run fit score arm fit-arm score-arm convex fit-convex score-convex physics fit-physics score-physics fine fine-summary hybrid hybrid-summary slope slope-summary}
 PY=${PY:-.venv/bin/python}
 R=${ROUNDS:-200}
 U=docs/under
@@ -172,9 +184,24 @@ case $STEP in
     $PY $U/hybrid.py run heldoutB &
     wait ;;
   hybrid-summary) $PY $U/hybrid.py summary $U/hybrid.json ;;
+  slope)
+    export NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL" ONEDNN_MAX_CPU_ISA=AVX2  # as physics
+    M=$U/rows/miss_rounds.jsonl
+    for set in heldout heldoutB; do
+      ($PY $U/run.py $set data/under/$set --rounds "$R" --seeds-of $M
+       for u in table mirror; do
+         mkdir -p $U/rows/slope_$u
+         $PY docs/twin/score.py data/under/$set $U/rows/slope_$u/$set.jsonl --hand arm --neighbours free \
+             --columns slope --underside $u --seeds-of $M
+       done) &
+    done
+    wait ;;
+  slope-summary) $PY $U/fine.py paired $U/slope.json "slope, feet on the table=slope_table" \
+                     "slope, the mirror underside=slope_mirror" \
+                     "the arm and free neighbours on the plain twin (round 20)=arm_free_plain" ;;
   fit-physics) fits arm_free_plain arm_free_target ;;
   score-physics) scores arm_free_plain arm_free_target ;;
   *) echo "unknown step $STEP; choose one of run fit score arm fit-arm score-arm convex fit-convex score-convex" \
-          "physics fit-physics score-physics fine fine-summary hybrid hybrid-summary" >&2
+          "physics fit-physics score-physics fine fine-summary hybrid hybrid-summary slope slope-summary" >&2
      exit 2 ;;
 esac

@@ -53,7 +53,9 @@ class TwinConfig:
     columns: str = "hull"  # "hull": each tile the convex hull of its surface points and their feet on the table
     # (the surface's slopes, one contact per tile as the objects' mesh pieces give); "box": flat-topped boxes;
     # "convex": the grasped object one convex hull of its surface points and their feet (round 19: with a look from
-    # under the table its feet are its underside, so a convex object's sides slope as its own do)
+    # under the table its feet are its underside, so a convex object's sides slope as its own do); "slope" (round 22):
+    # the grasped object's tiles overlapping hulls of their pixels and a ring around them, each pixel with its own
+    # foot (``underside``), so that its sides slope across tiles instead of standing as vertical walls
     copies: int = 6  # moved copies besides the grasp as planned
     lift_s: float = 0.75  # [s] the arm's lift (pipelines.picking.trials.ARM_LIFT_S) and hold
     hold_s: float = 0.3
@@ -62,11 +64,18 @@ class TwinConfig:
     hand: str = "floating"  # "floating": the dataset's floating gripper; "arm": the arm itself (ArmTrials)
     neighbours: str = "static"  # "static": the other objects are fixed columns only the hand touches; "free": each
     # is a free body of box columns (of its volume's mass) that the target, the hand and the others push (round 18)
+    underside: str = "table"  # with columns="slope": where each pixel's material ends below. "table": on the table;
+    # "mirror": the seen surface mirrored about the height of the object's local top (the highest of its pixels within
+    # MIRROR_RADIUS_M), as a rod's or a ball's underside mirrors its top; a flat top keeps its material to the table
 
 
 HANDS = ("floating", "arm")
 NEIGHBOURS = ("static", "free")
-COLUMNS = ("hull", "box", "convex")
+COLUMNS = ("hull", "box", "convex", "slope")
+UNDERSIDES = ("table", "mirror")
+SLOPE_RING_PX = 2  # [px] with columns="slope": the ring of pixels around a tile that its hull takes in
+MIRROR_RADIUS_M = 0.012  # [m] with underside="mirror": how far the local top is looked for (a rod up to 24 mm thick)
+MIN_THICKNESS_M = 0.001  # [m] with underside="mirror": the least material kept under each seen surface point
 _OBJECT_BIT = 8
 """With ``neighbours="free"``: the contype bit the twin's objects touch each other with."""
 
@@ -94,14 +103,15 @@ def twin_config(settings, where: str = "calibrator") -> TwinConfig:
     if unknown:
         raise PickingError(f"{where}: unknown twin setting(s) {', '.join(unknown)}; valid: {', '.join(names)}")
     cfg = TwinConfig(**settings)
-    numbers = [getattr(cfg, f) for f in names if f not in ("columns", "hand", "neighbours")]
+    numbers = [getattr(cfg, f) for f in names if f not in ("columns", "hand", "neighbours", "underside")]
     ints = isinstance(cfg.tile_px, int) and isinstance(cfg.copies, int)
     if (cfg.columns not in COLUMNS or cfg.hand not in HANDS or cfg.neighbours not in NEIGHBOURS or not ints
+            or cfg.underside not in UNDERSIDES or (cfg.underside != "table" and cfg.columns != "slope")
             or not all(isinstance(x, int | float) for x in numbers)
             or isinstance(cfg.tile_px, bool) or cfg.tile_px < 1 or cfg.copies < 0 or not cfg.density > 0):
-        raise PickingError(f"{where}: bad twin settings {settings} (columns hull, box or convex, hand floating or arm, "
-                           "neighbours static or free, tile_px >= 1 and copies >= 0 integers, density > 0, the others "
-                           "numbers)")
+        raise PickingError(f"{where}: bad twin settings {settings} (columns hull, box, convex or slope, hand floating "
+                           "or arm, neighbours static or free, underside table, or mirror with columns slope, tile_px "
+                           ">= 1 and copies >= 0 integers, density > 0, the others numbers)")
     return cfg
 
 
@@ -180,6 +190,42 @@ def _hull_tiles(points: np.ndarray, heights: np.ndarray, mask: np.ndarray, m_per
             h = heights[v0:v0 + tile, u0:u0 + tile][core] - TABLE_TOP_Z
             out.append((np.vstack([top, foot]), float((h * m_per_px[v0:v0 + tile, u0:u0 + tile][core] ** 2).sum()),
                         points[v0:v0 + tile, u0:u0 + tile][core][:, :2].mean(axis=0), float(np.median(h))))
+    return out
+
+
+def mirror_underside(heights: np.ndarray, mask: np.ndarray, m_per_px: float) -> np.ndarray:
+    """Per pixel of ``mask``, the height [m above the table] where the object's material ends below under the
+    ``mirror`` prior: its local top (the highest of ``mask``'s heights within :data:`MIRROR_RADIUS_M`) less its own
+    height, at most :data:`MIN_THICKNESS_M` under its surface and never under the table; 0 off the mask."""
+    h = np.where(mask, heights - TABLE_TOP_Z, 0.0).astype(np.float32)
+    r = max(int(round(MIRROR_RADIUS_M / m_per_px)), 1)
+    top = cv2.dilate(h, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
+    bottom = np.clip(top - h, 0.0, np.maximum(h - MIN_THICKNESS_M, 0.0))
+    return np.where(mask, bottom, 0.0)
+
+
+def _slope_pieces(points: np.ndarray, heights: np.ndarray, mask: np.ndarray, m_per_px: np.ndarray, tile: int,
+                  bottom: np.ndarray):
+    """Per tile of ``mask`` (at least half covered): the convex hull's vertices (M, 3) of the surface points of its
+    pixels and of :data:`SLOPE_RING_PX` around it, each with its foot ``bottom`` [m above the table] under it, and the
+    tile's volume (its pixels' material times their footprints) [m^3]."""
+    H, W = mask.shape
+    ring = SLOPE_RING_PX
+    out = []
+    for v0 in range(0, H, tile):
+        for u0 in range(0, W, tile):
+            core = mask[v0:v0 + tile, u0:u0 + tile]
+            if core.sum() * 2 < tile * tile:
+                continue
+            win = (slice(max(v0 - ring, 0), v0 + tile + ring), slice(max(u0 - ring, 0), u0 + tile + ring))
+            top = points[win][mask[win]]
+            xy = top[:, :2] - top[:, :2].mean(axis=0)
+            if len(top) < 3 or np.linalg.svd(xy, compute_uv=False)[-1] < 1e-5:
+                continue
+            foot = top.copy()
+            foot[:, 2] = TABLE_TOP_Z + bottom[win][mask[win]]
+            h = heights[v0:v0 + tile, u0:u0 + tile][core] - TABLE_TOP_Z - bottom[v0:v0 + tile, u0:u0 + tile][core]
+            out.append((np.vstack([top, foot]), float((h * m_per_px[v0:v0 + tile, u0:u0 + tile][core] ** 2).sum())))
     return out
 
 
@@ -348,12 +394,29 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
         return None
     mine = views if target_views is None else target_views
     col_runs = carve(xy, h, mine)
+    if cfg.underside == "mirror":
+        if mine:
+            raise ValueError("build_twin: underside='mirror' is a prior in place of looks from under; give no views")
+        bottom = mirror_underside(heights, labels == target, float(np.median(m_per_px[labels == target])))
+        _, _, foot = _columns(pts, bottom + TABLE_TOP_Z, labels == target, m_per_px, cfg.tile_px)
+        col_runs = [[(float(lo), float(hi))] for lo, hi in zip(np.minimum(foot, h), h, strict=True)]
     body, centre, mass, vol = _free_body(spec, TWIN_TARGET, xy, half, col_runs, cfg.density)
-    if cfg.columns != "box":  # each tile's surface points and feet, and its runs of material
+    if cfg.columns in ("hull", "convex"):  # each tile's surface points and feet, and its runs of material
         tiles = _hull_tiles(pts, heights, labels == target, m_per_px, cfg.tile_px)
         tile_runs = carve(np.array([t[2] for t in tiles]).reshape(-1, 2), np.array([t[3] for t in tiles]), mine)
     if cfg.columns == "box":
         _box_columns(body, "twin_column", xy, half, col_runs, centre, mass, vol, **touch, **geom)
+    elif cfg.columns == "slope":
+        if cfg.underside == "table" and mine:
+            raise ValueError("build_twin: columns='slope' puts each pixel's foot on the table or its mirror; give no "
+                             "views")
+        floor = bottom if cfg.underside == "mirror" else np.zeros_like(heights)
+        pieces = _slope_pieces(pts, heights, labels == target, m_per_px, cfg.tile_px, floor)
+        total = sum(w for _, w in pieces)
+        for k, (verts, w) in enumerate(pieces):
+            spec.add_mesh(name=f"twin_tile{k}", uservert=(verts - (centre[0], centre[1], TABLE_TOP_Z)).ravel().tolist())
+            body.add_geom(name=f"twin_column{k}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"twin_tile{k}",
+                          mass=mass * w / total, **touch, **geom)
     elif cfg.columns == "convex":
         verts = []
         for (tile, _, _, _), runs in zip(tiles, tile_runs, strict=True):

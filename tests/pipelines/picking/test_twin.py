@@ -20,7 +20,7 @@ from pipelines.picking.planners.twin import (
 )
 from scenes.camera import Camera, project
 from scenes.objects import GeomPart, ObjectSpec
-from scenes.scene import CAMERA_NAME, IMAGE_SIZE, build_scene
+from scenes.scene import CAMERA_NAME, IMAGE_SIZE, TABLE_TOP_Z, build_scene
 
 BAR = ObjectSpec("bar", "box", (GeomPart("box", (0.04, 0.012, 0.015)),), 0.1, (0.5, 0.5, 0.5, 1.0))  # 80x24x30 mm
 
@@ -49,7 +49,7 @@ def _across(scene, frame, body, width_m=0.04):
 def test_the_twin_renders_the_depth_it_was_built_from_and_weighs_its_volume():
     scene, frame = _two_bars()
     g = _across(scene, frame, scene.objects[0].body_id)
-    for columns in ("hull", "box", "convex"):
+    for columns in ("hull", "box", "convex", "slope"):
         cfg = TwinConfig(columns=columns, density=500.0)
         twin, target = build_twin(frame, frame.depth, g.image["u"], g.image["v"], cfg)
         cam = Camera(twin.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
@@ -106,8 +106,9 @@ def test_bad_twin_settings_name_the_file_and_the_valid_ones():
         twin_config({"colour": 1}, "cal.json")
     assert twin_config({"hand": "arm"}).hand == "arm"
     assert twin_config({"neighbours": "free"}).neighbours == "free"
+    assert twin_config({"columns": "slope", "underside": "mirror"}).underside == "mirror"
     for bad in ({"columns": "spheres"}, {"copies": "two"}, {"tile_px": 0}, {"density": None}, {"hand": "claw"},
-                {"neighbours": "loose"}):
+                {"neighbours": "loose"}, {"underside": "mirror"}, {"columns": "slope", "underside": "guess"}):
         with pytest.raises(PickingError, match="cal.json: bad twin settings"):
             twin_config(bad, "cal.json")
 
@@ -302,3 +303,43 @@ def test_a_twin_with_the_true_neighbours_lets_its_columns_shove_them_only_with_t
     assert result == {"twin": "", "true neighbour": Failure.COLLISION, "true scene": Failure.COLLISION}
     with pytest.raises(ValueError, match="free neighbours"):
         build_twin(frame, frame.depth, g.image["u"], g.image["v"], TwinConfig(), world=world(True))
+
+
+def test_a_rods_sloped_twin_with_the_mirror_underside_weighs_its_round_section_and_a_bars_its_full_one():
+    """``columns="slope"``, ``underside="mirror"`` (round 22): a rod lying on the table (a 24 mm capsule) is seen as
+    its top half; mirrored about its crest, its twin weighs about its round section (pi/4 of the square one that feet
+    on the table give) and its material at the rod's sides stops short of the table; a flat-topped bar keeps its full
+    section either way. Both render the depth they were built from."""
+
+    r = 0.012
+    rod = ObjectSpec("rod", "capsule", (GeomPart("capsule", (r, 0.04), quat=(0.7071068, 0.0, 0.7071068, 0.0)),),
+                     0.1, (0.5, 0.5, 0.5, 1.0))
+    mass = {}
+    for name, obj in (("rod", rod), ("bar", BAR)):
+        scene = build_scene("single", 5, objects=[obj])
+        cam = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
+        frame = cam.render(scene.data)
+        cam.close()
+        u, v = project(scene.data.xpos[scene.objects[0].body_id][None, :], frame.K, frame.T_world_cam)[0]
+        for underside in ("table", "mirror"):
+            twin, target = build_twin(frame, frame.depth, u, v, TwinConfig(columns="slope", underside=underside,
+                                                                    density=2000.0))
+            mass[name, underside] = float(twin.model.body_subtreemass[target])
+            cam = Camera(twin.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
+            diff = np.abs(cam.render(twin.data).depth - frame.depth)
+            cam.close()
+            assert np.median(diff) < 1e-4 and np.percentile(diff, 95) < 3e-3, (name, underside)
+            if name == "rod" and underside == "mirror":  # the lowest point of each piece far from the rod's axis
+                m, d = twin.model, twin.data
+                g0 = scene.model.body_geomadr[scene.objects[0].body_id]
+                centre, along = scene.data.geom_xpos[g0], scene.data.geom_xmat[g0].reshape(3, 3)[:, 2]
+                for k in range(m.ngeom):
+                    if m.geom_bodyid[k] == target and m.geom(k).name.startswith("twin_column"):
+                        adr, n = m.mesh_vertadr[m.geom_dataid[k]], m.mesh_vertnum[m.geom_dataid[k]]
+                        verts = m.mesh_vert[adr:adr + n] @ d.geom_xmat[k].reshape(3, 3).T + d.geom_xpos[k]
+                        off = (verts - centre)[:, :2]
+                        far = np.abs(off @ np.array([-along[1], along[0]]) / np.linalg.norm(along[:2])) > 0.8 * r
+                        if far.any():
+                            assert verts[far, 2].min() - TABLE_TOP_Z > 0.004, k
+    assert mass["rod", "mirror"] == pytest.approx(math.pi / 4 * mass["rod", "table"], rel=0.15)
+    assert mass["bar", "mirror"] == pytest.approx(mass["bar", "table"], rel=0.02)
