@@ -41,7 +41,7 @@ or its links would collide with each other."""
 
 
 FINE_ARENA_BYTES = 128 << 20
-"""MuJoCo's arena for a twin of 1 px columns (2 px keep the size MuJoCo chooses)."""
+"""MuJoCo's arena for a twin of 1 px columns or of sloped ones (2 px hull columns keep the size MuJoCo chooses)."""
 
 
 @dataclass(frozen=True)
@@ -449,8 +449,9 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
                 body.add_geom(name=f"twin_column{k}", type=box, pos=boxed[0], size=boxed[1],
                               mass=mass * w / total, **touch, **geom)
     _slab(body, "twin_slab", xy, half, centre, **slab_touch, **geom)
-    if cfg.tile_px < 2:  # 1 px columns make about 4x the contacts of 2 px, more than the arena MuJoCo sizes itself
-        spec.memory = FINE_ARENA_BYTES  # for (round 20: about 4000 contacts with free neighbours overflowed it)
+    if cfg.tile_px < 2 or cfg.columns == "slope":  # 1 px columns make about 4x the contacts of 2 px, and the
+        spec.memory = FINE_ARENA_BYTES  # overlapping sloped hulls more, than the arena MuJoCo sizes itself for
+        # (round 20: about 4000 contacts with free neighbours overflowed it; round 22: sloped hulls in a 14 MB arena)
     model = spec.compile()
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
