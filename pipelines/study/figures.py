@@ -853,25 +853,39 @@ twin_physics = _ci_table(PHYSICS_SCORE, PHYSICS_SCORES)
 FINE = "docs/under/fine.json"
 """Round 20b: round 20's two twins with 1 px columns against 2 px, on the held-out rounds with a miss
 (``docs/under/run.sh fine fine-summary``)."""
+HYBRID = "docs/under/hybrid.json"
+"""Round 21: the arm's check on the true state, one twin approximation at a time, beside round 20's twins, on the
+held-out rounds with a miss (``docs/under/run.sh hybrid hybrid-summary``)."""
 
 
-def twin_fine(root: str) -> str:
-    """Per twin and column size, on each set's rounds with a miss: the check with ties broken by the critic's P and
-    the slip alone (AUC [95 % CI over rounds]), and the misses that hold in all 7 trials."""
-    d = _load(root, FINE)
+def _check_table(root: str, rel: str, head: str) -> str:
+    """Per row of ``rel`` (docs/under/fine.py's ``auc_block`` per set), on each set's rounds with a miss: the check
+    with ties broken by the critic's P and the slip alone (AUC [95 % CI over rounds]), and the misses that hold in all
+    7 trials."""
+    d = _load(root, rel)
     sets = {"heldout": "held-out", "heldoutB": "held-out B"}
-    head = " | ".join(f"{label} ({d[k]['rounds']} rounds with a miss, {d[k]['attempts']} attempts, {d[k]['misses']} "
+    cols = " | ".join(f"{label} ({d[k]['rounds']} rounds with a miss, {d[k]['attempts']} attempts, {d[k]['misses']} "
                       "misses): check / slip / misses held in all 7" for k, label in sets.items())
-    rows = [f"| twin, columns | {head} |", "|---|" + "---|" * len(sets)]
-    for twin in (k for k in d["heldout"] if isinstance(d["heldout"][k], dict)):
+    rows = [f"| {head} | {cols} |", "|---|" + "---|" * len(sets)]
+    for name in (k for k in d["heldout"] if isinstance(d["heldout"][k], dict)):
         cells = []
         for k in sets:
-            r = d[k][twin]
+            r = d[k][name]
             c, sl = r["twin, then quality_ci"], r["twin slip_ci"]
             cells.append(f"{_f3(r['twin, then quality'])} [{c[0]:.2f}, {c[1]:.2f}] / {_f3(r['twin slip'])} "
                          f"[{sl[0]:.2f}, {sl[1]:.2f}] / {r['misses_held_in_all_7']}")
-        rows.append(f"| {twin} | " + " | ".join(cells) + " |")
+        rows.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(rows) + "\n"
+
+
+def twin_fine(root: str) -> str:
+    """Round 20b's table: each twin at 2 px and 1 px."""
+    return _check_table(root, FINE, "twin, columns")
+
+
+def twin_hybrid(root: str) -> str:
+    """Round 21's table: each world the arm's check was made on."""
+    return _check_table(root, HYBRID, "the arm's check on")
 
 
 BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
@@ -887,7 +901,8 @@ BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite"
                                            "arm-labels": arm_labels, "twin-views": twin_views,
                                            "twin-push": twin_push, "twin-push-300": twin_push300,
                                            "twin-under": twin_under, "twin-under-more": twin_under_more,
-                                           "twin-physics": twin_physics, "twin-fine": twin_fine}
+                                           "twin-physics": twin_physics, "twin-fine": twin_fine,
+                                           "twin-hybrid": twin_hybrid}
 
 
 def render(text: str, root: str = ROOT) -> str:
