@@ -20,13 +20,16 @@ made on four worlds:
   depth image, carved by the look at it alone from under the table, with its true mass): the true neighbours, the
   twin's shape (``build_twin(world=)``).
 
+Round 22b (``--worlds sloped``): ``columns`` with the columns sloped across tiles (``TwinConfig(columns="slope")``),
+each pixel's foot on the underside the look at it alone from under saw.
+
 The privileged twin itself (``columns`` with the twin's neighbours in place of the true ones) is round 20's rows
 (``docs/under/rows/arm_free_target``). One JSON line per attempt and world, in round 20's rows' format
 (``docs/under/rows/hybrid_<world>/<set>.jsonl``), written per round (resumable; a round whose attempts differ from
 round 16's stops the run).
 
-    python docs/under/hybrid.py run heldout|heldoutB [--part K/N] [--rows DIR] [--rounds N]
-    python docs/under/hybrid.py summary OUT.json
+    python docs/under/hybrid.py run heldout|heldoutB [--part K/N] [--rows DIR] [--rounds N] [--worlds W,...]
+    python docs/under/hybrid.py summary OUT.json [--worlds W,...]
 """
 
 import argparse
@@ -46,7 +49,9 @@ SETS = ("heldout", "heldoutB")
 WORLDS = {"true": "the true state",
           "static": "the true state, the other objects held still",
           "twinmass": "the true state, the grasped object with the plain twin's mass",
-          "columns": "the true state, the grasped object as the privileged twin's columns (its true mass)"}
+          "columns": "the true state, the grasped object as the privileged twin's columns (its true mass)",
+          "sloped": "the true state, the grasped object as the privileged twin's sloped columns (its true mass)"}
+ROUND21 = ("true", "static", "twinmass", "columns")  # round 22b: sloped
 ROUND20 = {"arm_free_target": "the privileged twin (round 20: the columns, the twin's free neighbours, the true mass)",
            "arm_free_plain": "the plain twin (round 20: the arm and free neighbours)"}
 MISS_ROUNDS = os.path.join(ROOT, "docs", "under", "rows", "miss_rounds.jsonl")
@@ -85,9 +90,11 @@ def run(a) -> None:
 
     torch.set_num_threads(1)
     cfg = TwinConfig(hand="arm", neighbours="free")
+    sloped = TwinConfig(hand="arm", neighbours="free", columns="slope")  # each pixel's foot where its look saw it
     keep = {json.loads(line)["seed"] for line in open(MISS_ROUNDS) if json.loads(line)["set"] == a.set}
     done = None
-    for w in WORLDS:
+    chosen = a.worlds.split(",")
+    for w in chosen:
         path = _out(w, a.set, a.rows)
         os.makedirs(os.path.dirname(path), exist_ok=True)
         have = {json.loads(line)["seed"] for line in open(path)} if os.path.exists(path) else set()
@@ -111,26 +118,29 @@ def run(a) -> None:
             target = under_grasp(render_observation(scene, over), g)
             r = {"quality": float(g.quality)}
             if target <= 0:
-                return {**r, **{w: checked(None, 0, g, at.depth) for w in WORLDS}}
+                return {**r, **{w: checked(None, 0, g, at.depth) for w in chosen}}
             k = [o.body_id for o in scene.objects].index(target)
             true_mass = float(scene.model.body_mass[target])
             copy = copy_scene(scene, True)
             body = copy.objects[k].body_id
-            r["true"] = checked(ArmTrials(copy), body, g, at.depth)
-            still = copy_scene(scene, True)
-            for o in still.objects:
-                if o.body_id != body:
-                    adr = still.model.jnt_dofadr[still.model.body_jntadr[o.body_id]]
-                    still.model.dof_damping[adr:adr + 6] = STILL_DAMPING
-            r["static"] = checked(ArmTrials(still), body, g, at.depth)
+            if "true" in chosen:
+                r["true"] = checked(ArmTrials(copy), body, g, at.depth)
+            if "static" in chosen:
+                still = copy_scene(scene, True)
+                for o in still.objects:
+                    if o.body_id != body:
+                        adr = still.model.jnt_dofadr[still.model.body_jntadr[o.body_id]]
+                        still.model.dof_damping[adr:adr + 6] = STILL_DAMPING
+                r["static"] = checked(ArmTrials(still), body, g, at.depth)
             u, v = float(g.image["u"]), float(g.image["v"])
-            plain = build_twin(at.frame, at.depth, u, v, cfg)
-            if plain is None:
-                r["twinmass"] = checked(None, 0, g, at.depth)
-            else:
-                light = copy_scene(scene, True)
-                set_body_mass(light, body, float(plain[0].model.body_mass[plain[1]]))
-                r["twinmass"] = checked(ArmTrials(light), body, g, at.depth)
+            if "twinmass" in chosen:
+                plain = build_twin(at.frame, at.depth, u, v, cfg)
+                if plain is None:
+                    r["twinmass"] = checked(None, 0, g, at.depth)
+                else:
+                    light = copy_scene(scene, True)
+                    set_body_mass(light, body, float(plain[0].model.body_mass[plain[1]]))
+                    r["twinmass"] = checked(ArmTrials(light), body, g, at.depth)
 
             def world(spec):
                 for j, o in enumerate(scene.objects):
@@ -141,26 +151,29 @@ def run(a) -> None:
                         geom.contype, geom.conaffinity = true_object_touch(cfg.hand).values()
 
             look = cam.render_depth(scene.data, [target])
-            built = build_twin(at.frame, at.depth, u, v, cfg, (), [View(look, cam.K, cam.fixed_pose,
-                                                                         np.ones(look.shape, dtype=bool))], world)
-            if built is None:
-                r["columns"] = checked(None, 0, g, at.depth)
-            else:
-                set_body_mass(built[0], built[1], true_mass)
-                r["columns"] = checked(ArmTrials(built[0]), built[1], g, at.depth)
+            own = [View(look, cam.K, cam.fixed_pose, np.ones(look.shape, dtype=bool))]
+            for w, columns in (("columns", cfg), ("sloped", sloped)):
+                if w not in chosen:
+                    continue
+                built = build_twin(at.frame, at.depth, u, v, columns, (), own, world)
+                if built is None:
+                    r[w] = checked(None, 0, g, at.depth)
+                else:
+                    set_body_mass(built[0], built[1], true_mass)
+                    r[w] = checked(ArmTrials(built[0]), built[1], g, at.depth)
             return r
 
         rows = trace_round(rnd, seed, before)
         cam.close()
         over.close()
         same_as_round16(rows, committed, a.set, seed)
-        for w in WORLDS:
+        for w in chosen:
             with open(_out(w, a.set, a.rows), "a") as f:
                 for r in rows:
                     f.write(json.dumps({"seed": r["seed"], "attempt": r["attempt"], **r[w], "quality": r["quality"],
                                         "success": r["success"]}) + "\n")
         print(seed, len(rows), sum(r["success"] for r in rows),
-              " ".join(f"{w}={sum(r[w]['twin'] for r in rows):.1f}" for w in WORLDS), flush=True)
+              " ".join(f"{w}={sum(r[w]['twin'] for r in rows):.1f}" for w in chosen), flush=True)
 
 
 def summary(a) -> None:
@@ -171,7 +184,7 @@ def summary(a) -> None:
 
     result = {}
     for name in SETS:
-        worlds = {label: f"docs/under/rows/hybrid_{w}/{name}.jsonl" for w, label in WORLDS.items()}
+        worlds = {WORLDS[w]: f"docs/under/rows/hybrid_{w}/{name}.jsonl" for w in a.worlds.split(",")}
         worlds.update({label: f"docs/under/rows/{t}/{name}.jsonl" for t, label in ROUND20.items()})
         result[name] = auc_block(worlds, name)
     write_json_atomic(a.out, {**result, "provenance": provenance()})
@@ -186,9 +199,12 @@ def main() -> None:
     r.add_argument("--part", default="0/1")
     r.add_argument("--rows", default=ROWS, help="the folder of the rows (a smoke test's elsewhere)")
     r.add_argument("--rounds", type=int, default=0, help="only the first ROUNDS rounds with a miss (0: all)")
-    s = sub.add_parser("summary")
+    for q in (r, s := sub.add_parser("summary")):
+        q.add_argument("--worlds", default=",".join(ROUND21), help=f"some of {', '.join(WORLDS)}")
     s.add_argument("out")
     a = p.parse_args()
+    if any(w not in WORLDS for w in a.worlds.split(",")):
+        p.error(f"--worlds: some of {', '.join(WORLDS)}")
     {"run": run, "summary": summary}[a.cmd](a)
 
 

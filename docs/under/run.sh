@@ -34,10 +34,12 @@
 # the privileged twin's). Columns have vertical walls: pads
 # closing on a rounded side below its widest point are pushed up and out of a real grasp, never of a twin's. So the
 # grasped object's sides slope across tiles (columns="slope"), with each pixel's foot on the table or mirrored about
-# the object's local top (underside="mirror"): deployable, no look from under.
+# the object's local top (underside="mirror"): deployable, no look from under. Round 22b: neither helped on the
+# plain twin, so the mechanism is tested where round 21 found the cost: the true neighbours and mass, the grasped
+# object's columns sloped, each pixel's foot on the underside its own look from under saw (privileged).
 # Usage: bash docs/under/run.sh <step>     steps: run fit score arm fit-arm score-arm convex fit-convex score-convex
 #                                                 physics fit-physics score-physics fine fine-summary
-#                                                 hybrid hybrid-summary slope slope-summary
+#                                                 hybrid hybrid-summary slope slope-summary sloped sloped-summary
 #   run:   store the rounds with their looks, then both carved twins' checks -> docs/under/rows/<under|target>/
 #   fit:   on the seen rows only, for each carved twin: round 14's calibrator 2 (both judges, the previous grasp, the
 #          twin, the slip) and 3 (the critic's P, the twin, the slip) -> docs/under/fit_<twin>_<judges|physical>.json.
@@ -71,9 +73,13 @@
 #                  rounds with a miss (stored again: data/under) -> docs/under/rows/slope_<table|mirror>/
 #   slope-summary: their AUCs beside round 20's plain twin (2 px hull columns) on the same attempts
 #                  -> docs/under/slope.json
+#   sloped:        round 22b: as round 21's columns (the true neighbours, the grasped object's privileged columns,
+#                  its true mass), the columns sloped, each pixel's foot where the look from under saw its underside
+#                  (TwinConfig(columns="slope") with the look) -> docs/under/rows/hybrid_sloped/
+#   sloped-summary: beside round 21's true state and columns -> docs/under/hybrid_sloped.json
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-STEP=${1:?step: run fit score arm fit-arm score-arm convex fit-convex score-convex physics fit-physics score-physics fine fine-summary hybrid hybrid-summary slope slope-summary}
+STEP=${1:?step: run fit score arm fit-arm score-arm convex fit-convex score-convex physics fit-physics score-physics fine fine-summary hybrid hybrid-summary slope slope-summary sloped sloped-summary}
 PY=${PY:-.venv/bin/python}
 R=${ROUNDS:-200}
 U=docs/under
@@ -196,12 +202,18 @@ case $STEP in
        done) &
     done
     wait ;;
+  sloped)
+    export NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL" ONEDNN_MAX_CPU_ISA=AVX2  # as physics
+    $PY $U/hybrid.py run heldout --worlds sloped &
+    $PY $U/hybrid.py run heldoutB --worlds sloped &
+    wait ;;
+  sloped-summary) $PY $U/hybrid.py summary $U/hybrid_sloped.json --worlds true,columns,sloped ;;
   slope-summary) $PY $U/fine.py paired $U/slope.json "slope, feet on the table=slope_table" \
                      "slope, the mirror underside=slope_mirror" \
                      "the arm and free neighbours on the plain twin (round 20)=arm_free_plain" ;;
   fit-physics) fits arm_free_plain arm_free_target ;;
   score-physics) scores arm_free_plain arm_free_target ;;
   *) echo "unknown step $STEP; choose one of run fit score arm fit-arm score-arm convex fit-convex score-convex" \
-          "physics fit-physics score-physics fine fine-summary hybrid hybrid-summary slope slope-summary" >&2
+          "physics fit-physics score-physics fine fine-summary hybrid hybrid-summary slope slope-summary sloped sloped-summary" >&2
      exit 2 ;;
 esac

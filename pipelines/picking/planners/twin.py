@@ -55,7 +55,8 @@ class TwinConfig:
     # "convex": the grasped object one convex hull of its surface points and their feet (round 19: with a look from
     # under the table its feet are its underside, so a convex object's sides slope as its own do); "slope" (round 22):
     # the grasped object's tiles overlapping hulls of their pixels and a ring around them, each pixel with its own
-    # foot (``underside``), so that its sides slope across tiles instead of standing as vertical walls
+    # foot (``underside``; with looks from under the table, where they saw its underside: view_underside), so that
+    # its sides slope across tiles instead of standing as vertical walls
     copies: int = 6  # moved copies besides the grasp as planned
     lift_s: float = 0.75  # [s] the arm's lift (pipelines.picking.trials.ARM_LIFT_S) and hold
     hold_s: float = 0.3
@@ -202,6 +203,34 @@ def mirror_underside(heights: np.ndarray, mask: np.ndarray, m_per_px: float) -> 
     top = cv2.dilate(h, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
     bottom = np.clip(top - h, 0.0, np.maximum(h - MIN_THICKNESS_M, 0.0))
     return np.where(mask, bottom, 0.0)
+
+
+def view_underside(points: np.ndarray, mask: np.ndarray, views) -> np.ndarray:
+    """Per pixel of ``mask`` (world points ``points`` (H, W, 3) of the overhead image), the height [m above the
+    table] of the lowest surface that looks from under the table (:class:`View`) saw on the ray through its seen
+    surface point, at most :data:`MIN_THICKNESS_M` under that point; where none saw material under it, that much
+    under it (a pixel of something the looks do not show); 0 off the mask."""
+    h = points[..., 2] - TABLE_TOP_Z
+    vs, us = np.nonzero(mask)
+    p, top = points[vs, us], h[vs, us]
+    best = np.full(len(p), np.inf)
+    for view in views:
+        T = np.linalg.inv(view.T_world_cam)
+        pc = p @ T[:3, :3].T + T[:3, 3]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = np.rint(pc[:, 0] / pc[:, 2] * view.K[0, 0] + view.K[0, 2])
+            v = np.rint(pc[:, 1] / pc[:, 2] * view.K[1, 1] + view.K[1, 2])
+        H, W = view.depth.shape
+        ok = (pc[:, 2] > 0) & (u >= 0) & (u < W) & (v >= 0) & (v < H)
+        ui, vi = np.where(ok, u, 0).astype(np.int64), np.where(ok, v, 0).astype(np.int64)
+        d = view.depth[vi, ui].astype(np.float64)
+        cam = np.stack([(ui - view.K[0, 2]) / view.K[0, 0] * d, (vi - view.K[1, 2]) / view.K[1, 1] * d, d], axis=1)
+        z = (cam @ view.T_world_cam[:3, :3].T + view.T_world_cam[:3, 3])[:, 2] - TABLE_TOP_Z
+        hit = ok & view.known[vi, ui] & (z < top + CARVE_MARGIN_M)
+        best = np.where(hit, np.minimum(best, z), best)
+    out = np.zeros_like(h)
+    out[vs, us] = np.clip(np.where(np.isfinite(best), best, top), 0.0, np.maximum(top - MIN_THICKNESS_M, 0.0))
+    return out
 
 
 def _slope_pieces(points: np.ndarray, heights: np.ndarray, mask: np.ndarray, m_per_px: np.ndarray, tile: int,
@@ -406,11 +435,9 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
         tile_runs = carve(np.array([t[2] for t in tiles]).reshape(-1, 2), np.array([t[3] for t in tiles]), mine)
     if cfg.columns == "box":
         _box_columns(body, "twin_column", xy, half, col_runs, centre, mass, vol, **touch, **geom)
-    elif cfg.columns == "slope":
-        if cfg.underside == "table" and mine:
-            raise ValueError("build_twin: columns='slope' puts each pixel's foot on the table or its mirror; give no "
-                             "views")
-        floor = bottom if cfg.underside == "mirror" else np.zeros_like(heights)
+    elif cfg.columns == "slope":  # with looks from under the table (privileged): each pixel's foot where they saw
+        floor = (bottom if cfg.underside == "mirror" else view_underside(pts, labels == target, mine) if mine
+                 else np.zeros_like(heights))
         pieces = _slope_pieces(pts, heights, labels == target, m_per_px, cfg.tile_px, floor)
         total = sum(w for _, w in pieces)
         for k, (verts, w) in enumerate(pieces):
