@@ -7,6 +7,7 @@ import math
 
 import mujoco
 import numpy as np
+import pytest
 
 from pipelines.picking.planners.twin import View, _columns, build_twin, carve, segment
 from scenes.camera import Camera, deproject_image
@@ -161,6 +162,34 @@ def test_the_under_look_carves_the_arch_to_its_top_and_legs():
     assert np.mean(solid) > 0.9, np.mean(solid)
     for k in np.flatnonzero(legs):
         assert runs[k][0][0] == 0.0 and sum(hi - lo for lo, hi in runs[k]) > 0.8 * h[k], runs[k]
+
+
+def test_the_under_look_puts_each_pixels_foot_on_the_arch_underside_and_its_sloped_twin_weighs_so():
+    """``view_underside`` (round 22b): per overhead pixel, the height of the underside the look from under saw on its
+    ray: 40 mm under the arch's top, on the table under its legs, the top less a millimetre where the look shows
+    nothing (another object's pixels). The arch's sloped twin with that look weighs its top and legs, not the block."""
+    from pipelines.picking.planners.twin import MIN_THICKNESS_M, TwinConfig, view_underside
+
+    scene, frame = _arch()
+    pts = deproject_image(frame.depth, frame.K, frame.T_world_cam)
+    mask = segment(pts[..., 2], 0.015) > 0
+    body = scene.objects[0].body_id
+    local = (pts - scene.data.xpos[body]) @ scene.data.xmat[body].reshape(3, 3)
+    middle = mask & (np.abs(local[..., 0]) < 0.035) & (np.abs(local[..., 1]) < 0.015)
+    legs = mask & (np.abs(local[..., 0]) > 0.044) & (np.abs(local[..., 1]) < 0.015)
+    look = _under(scene, [body])
+    foot = view_underside(pts, mask, [look])
+    assert np.median(foot[middle]) == pytest.approx(0.040, abs=2e-3)
+    assert np.median(foot[legs]) < 2e-3 and foot[~mask].max() == 0.0
+    nothing = View(np.full_like(look.depth, 1e3), look.K, look.T_world_cam, look.known)
+    none = view_underside(pts, mask, [nothing])
+    np.testing.assert_allclose(none[mask], np.maximum(pts[..., 2][mask] - TABLE_TOP_Z - MIN_THICKNESS_M, 0.0))
+    u, v = np.argwhere(middle)[len(np.argwhere(middle)) // 2][::-1]
+    mass = {}
+    for name, views in (("table", None), ("look", [look])):
+        twin, target = build_twin(frame, frame.depth, float(u), float(v), TwinConfig(columns="slope"), (), views)
+        mass[name] = float(twin.model.body_subtreemass[target])
+    assert mass["look"] < 0.6 * mass["table"]  # the block of air under the top is gone
 
 
 PLATE = ObjectSpec("plate", "box", (GeomPart("box", (0.05, 0.05, 0.004)),), 0.05, (0.7, 0.5, 0.5, 1))
