@@ -21,7 +21,8 @@ made on four worlds:
   twin's shape (``build_twin(world=)``).
 
 Round 22b (``--worlds sloped``): ``columns`` with the columns sloped across tiles (``TwinConfig(columns="slope")``),
-each pixel's foot on the underside the look at it alone from under saw.
+each pixel's foot on the underside the look at it alone from under saw. Round 22c (``--worlds amodal``): ``columns``
+built from the overhead camera's depth of the grasped object alone (its top where other objects hid it too).
 
 The privileged twin itself (``columns`` with the twin's neighbours in place of the true ones) is round 20's rows
 (``docs/under/rows/arm_free_target``). One JSON line per attempt and world, in round 20's rows' format
@@ -50,8 +51,9 @@ WORLDS = {"true": "the true state",
           "static": "the true state, the other objects held still",
           "twinmass": "the true state, the grasped object with the plain twin's mass",
           "columns": "the true state, the grasped object as the privileged twin's columns (its true mass)",
-          "sloped": "the true state, the grasped object as the privileged twin's sloped columns (its true mass)"}
-ROUND21 = ("true", "static", "twinmass", "columns")  # round 22b: sloped
+          "sloped": "the true state, the grasped object as the privileged twin's sloped columns (its true mass)",
+          "amodal": "the true state, the grasped object as columns of its whole top and underside (its true mass)"}
+ROUND21 = ("true", "static", "twinmass", "columns")  # round 22b: sloped; round 22c: amodal
 ROUND20 = {"arm_free_target": "the privileged twin (round 20: the columns, the twin's free neighbours, the true mass)",
            "arm_free_plain": "the plain twin (round 20: the arm and free neighbours)"}
 MISS_ROUNDS = os.path.join(ROOT, "docs", "under", "rows", "miss_rounds.jsonl")
@@ -152,10 +154,12 @@ def run(a) -> None:
 
             look = cam.render_depth(scene.data, [target])
             own = [View(look, cam.K, cam.fixed_pose, np.ones(look.shape, dtype=bool))]
-            for w, columns in (("columns", cfg), ("sloped", sloped)):
+            for w, columns in (("columns", cfg), ("sloped", sloped), ("amodal", cfg)):
                 if w not in chosen:
                     continue
-                built = build_twin(at.frame, at.depth, u, v, columns, (), own, world)
+                # amodal: the overhead camera's depth of the grasped object alone (its parts other objects hid too)
+                depth = over.render_depth(scene.data, [target]) if w == "amodal" else at.depth
+                built = build_twin(at.frame, depth, u, v, columns, (), own, world)
                 if built is None:
                     r[w] = checked(None, 0, g, at.depth)
                 else:

@@ -40,6 +40,7 @@
 # Usage: bash docs/under/run.sh <step>     steps: run fit score arm fit-arm score-arm convex fit-convex score-convex
 #                                                 physics fit-physics score-physics fine fine-summary
 #                                                 hybrid hybrid-summary slope slope-summary sloped sloped-summary
+#                                                 amodal amodal-summary
 #   run:   store the rounds with their looks, then both carved twins' checks -> docs/under/rows/<under|target>/
 #   fit:   on the seen rows only, for each carved twin: round 14's calibrator 2 (both judges, the previous grasp, the
 #          twin, the slip) and 3 (the critic's P, the twin, the slip) -> docs/under/fit_<twin>_<judges|physical>.json.
@@ -77,9 +78,12 @@
 #                  its true mass), the columns sloped, each pixel's foot where the look from under saw its underside
 #                  (TwinConfig(columns="slope") with the look) -> docs/under/rows/hybrid_sloped/
 #   sloped-summary: beside round 21's true state and columns -> docs/under/hybrid_sloped.json
+#   amodal:        round 22c: as round 21's columns, built from the overhead camera's depth of the grasped object
+#                  alone (its whole top, where other objects hid it too) -> docs/under/rows/hybrid_amodal/
+#   amodal-summary: beside round 21's true state and columns -> docs/under/hybrid_amodal.json
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-STEP=${1:?step: run fit score arm fit-arm score-arm convex fit-convex score-convex physics fit-physics score-physics fine fine-summary hybrid hybrid-summary slope slope-summary sloped sloped-summary}
+STEP=${1:?step: run fit score arm fit-arm score-arm convex fit-convex score-convex physics fit-physics score-physics fine fine-summary hybrid hybrid-summary slope slope-summary sloped sloped-summary amodal amodal-summary}
 PY=${PY:-.venv/bin/python}
 R=${ROUNDS:-200}
 U=docs/under
@@ -208,12 +212,18 @@ case $STEP in
     $PY $U/hybrid.py run heldoutB --worlds sloped &
     wait ;;
   sloped-summary) $PY $U/hybrid.py summary $U/hybrid_sloped.json --worlds true,columns,sloped ;;
+  amodal)
+    export NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL" ONEDNN_MAX_CPU_ISA=AVX2  # as physics
+    $PY $U/hybrid.py run heldout --worlds amodal &
+    $PY $U/hybrid.py run heldoutB --worlds amodal &
+    wait ;;
+  amodal-summary) $PY $U/hybrid.py summary $U/hybrid_amodal.json --worlds true,columns,amodal ;;
   slope-summary) $PY $U/fine.py paired $U/slope.json "slope, feet on the table=slope_table" \
                      "slope, the mirror underside=slope_mirror" \
                      "the arm and free neighbours on the plain twin (round 20)=arm_free_plain" ;;
   fit-physics) fits arm_free_plain arm_free_target ;;
   score-physics) scores arm_free_plain arm_free_target ;;
   *) echo "unknown step $STEP; choose one of run fit score arm fit-arm score-arm convex fit-convex score-convex" \
-          "physics fit-physics score-physics fine fine-summary hybrid hybrid-summary slope slope-summary sloped sloped-summary" >&2
+          "physics fit-physics score-physics fine fine-summary hybrid hybrid-summary slope slope-summary sloped sloped-summary amodal amodal-summary" >&2
      exit 2 ;;
 esac
