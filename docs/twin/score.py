@@ -7,7 +7,7 @@ with the twin's check: the share of its trials that held (``twin``) and how far 
 
     python docs/twin/score.py DIR OUT.jsonl [--part 0/2] [--tile-px 2] [--edge-m 0.015] [--copies 6]
                               [--hand floating|arm] [--neighbours static|free] [--columns hull|box|convex|slope]
-                              [--underside table|mirror]
+                              [--underside table|mirror] [--slab hand|table]
                               [--seeds-of CEILING.jsonl] [--seeds FIRST:END] [--under under|target] [--true-mass]
 
 Round 19: ``--under`` carves the twin by the looks from under the table that ``docs/under/run.py`` stored beside
@@ -77,6 +77,7 @@ def main() -> None:
         COLUMNS,
         HANDS,
         NEIGHBOURS,
+        SLABS,
         UNDERSIDES,
         TwinConfig,
         twin_check,
@@ -97,6 +98,8 @@ def main() -> None:
     p.add_argument("--columns", choices=COLUMNS, default=TwinConfig.columns)
     p.add_argument("--hand", choices=HANDS, default=TwinConfig.hand)
     p.add_argument("--neighbours", choices=NEIGHBOURS, default=TwinConfig.neighbours)
+    p.add_argument("--slab", choices=SLABS, default=TwinConfig.slab,
+                   help="what the slab a free twin object stands on touches besides the table (round 23)")
     p.add_argument("--underside", choices=UNDERSIDES, default=TwinConfig.underside,
                    help="with --columns slope: each pixel's material down to the table, or to its mirror (round 22)")
     p.add_argument("--seeds-of", default="", help="only the rounds (seeds) this JSON-lines file has")
@@ -107,7 +110,7 @@ def main() -> None:
                    help="give the twin's object the true mass that docs/under/run.py stored (round 20)")
     a = p.parse_args()
     cfg = TwinConfig(tile_px=a.tile_px, edge_m=a.edge_m, density=a.density, copies=a.copies, columns=a.columns,
-                     hand=a.hand, neighbours=a.neighbours, underside=a.underside)
+                     hand=a.hand, neighbours=a.neighbours, underside=a.underside, slab=a.slab)
     try:
         twin_config(asdict(cfg), "docs/twin/score.py")
     except PickingError as e:

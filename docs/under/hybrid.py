@@ -22,7 +22,9 @@ made on four worlds:
 
 Round 22b (``--worlds sloped``): ``columns`` with the columns sloped across tiles (``TwinConfig(columns="slope")``),
 each pixel's foot on the underside the look at it alone from under saw. Round 22c (``--worlds amodal``): ``columns``
-built from the overhead camera's depth of the grasped object alone (its top where other objects hid it too).
+built from the overhead camera's depth of the grasped object alone (its top where other objects hid it too). Round 23
+(``--worlds noslab``): ``columns`` with the thin slab the twin's object stands on touching the table alone
+(``TwinConfig(slab="table")``; it spans the footprint's bounding box, and so far the fingers touched it too).
 
 The privileged twin itself (``columns`` with the twin's neighbours in place of the true ones) is round 20's rows
 (``docs/under/rows/arm_free_target``). One JSON line per attempt and world, in round 20's rows' format
@@ -52,8 +54,10 @@ WORLDS = {"true": "the true state",
           "twinmass": "the true state, the grasped object with the plain twin's mass",
           "columns": "the true state, the grasped object as the privileged twin's columns (its true mass)",
           "sloped": "the true state, the grasped object as the privileged twin's sloped columns (its true mass)",
-          "amodal": "the true state, the grasped object as columns of its whole top and underside (its true mass)"}
-ROUND21 = ("true", "static", "twinmass", "columns")  # round 22b: sloped; round 22c: amodal
+          "amodal": "the true state, the grasped object as columns of its whole top and underside (its true mass)",
+          "noslab": "the true state, the grasped object as the privileged twin's columns, its slab touching the table "
+                    "alone (its true mass)"}
+ROUND21 = ("true", "static", "twinmass", "columns")  # round 22b: sloped; round 22c: amodal; round 23: noslab
 ROUND20 = {"arm_free_target": "the privileged twin (round 20: the columns, the twin's free neighbours, the true mass)",
            "arm_free_plain": "the plain twin (round 20: the arm and free neighbours)"}
 MISS_ROUNDS = os.path.join(ROOT, "docs", "under", "rows", "miss_rounds.jsonl")
@@ -93,6 +97,7 @@ def run(a) -> None:
     torch.set_num_threads(1)
     cfg = TwinConfig(hand="arm", neighbours="free")
     sloped = TwinConfig(hand="arm", neighbours="free", columns="slope")  # each pixel's foot where its look saw it
+    noslab = TwinConfig(hand="arm", neighbours="free", slab="table")
     keep = {json.loads(line)["seed"] for line in open(MISS_ROUNDS) if json.loads(line)["set"] == a.set}
     done = None
     chosen = a.worlds.split(",")
@@ -144,22 +149,23 @@ def run(a) -> None:
                     set_body_mass(light, body, float(plain[0].model.body_mass[plain[1]]))
                     r["twinmass"] = checked(ArmTrials(light), body, g, at.depth)
 
-            def world(spec):
+            def world(spec, slab="hand"):
                 for j, o in enumerate(scene.objects):
                     if o.removed or j == k:
                         continue
                     q = scene.data.qpos[o.qpos_adr:o.qpos_adr + 7]
                     for geom in add_object(spec, o.spec, f"true_object{j}", q[:3], q[3:]).geoms:
-                        geom.contype, geom.conaffinity = true_object_touch(cfg.hand).values()
+                        geom.contype, geom.conaffinity = true_object_touch(cfg.hand, slab).values()
 
             look = cam.render_depth(scene.data, [target])
             own = [View(look, cam.K, cam.fixed_pose, np.ones(look.shape, dtype=bool))]
-            for w, columns in (("columns", cfg), ("sloped", sloped), ("amodal", cfg)):
+            for w, columns in (("columns", cfg), ("sloped", sloped), ("amodal", cfg), ("noslab", noslab)):
                 if w not in chosen:
                     continue
                 # amodal: the overhead camera's depth of the grasped object alone (its parts other objects hid too)
                 depth = over.render_depth(scene.data, [target]) if w == "amodal" else at.depth
-                built = build_twin(at.frame, depth, u, v, columns, (), own, world)
+                built = build_twin(at.frame, depth, u, v, columns, (), own,
+                                   lambda spec, slab=columns.slab: world(spec, slab))
                 if built is None:
                     r[w] = checked(None, 0, g, at.depth)
                 else:

@@ -37,10 +37,13 @@
 # the object's local top (underside="mirror"): deployable, no look from under. Round 22b: neither helped on the
 # plain twin, so the mechanism is tested where round 21 found the cost: the true neighbours and mass, the grasped
 # object's columns sloped, each pixel's foot on the underside its own look from under saw (privileged).
+# Round 22c: the grasped object's whole top (no occlusion) did not help either. Round 23: the thin slab a free twin
+# object stands on spans its footprint's bounding box and touched the fingers too: it could hold up a grasp that tilts
+# (a tool held by its handle) where the true object swings out. It touches the table alone now (slab="table").
 # Usage: bash docs/under/run.sh <step>     steps: run fit score arm fit-arm score-arm convex fit-convex score-convex
 #                                                 physics fit-physics score-physics fine fine-summary
 #                                                 hybrid hybrid-summary slope slope-summary sloped sloped-summary
-#                                                 amodal amodal-summary
+#                                                 amodal amodal-summary slab slab-summary
 #   run:   store the rounds with their looks, then both carved twins' checks -> docs/under/rows/<under|target>/
 #   fit:   on the seen rows only, for each carved twin: round 14's calibrator 2 (both judges, the previous grasp, the
 #          twin, the slip) and 3 (the critic's P, the twin, the slip) -> docs/under/fit_<twin>_<judges|physical>.json.
@@ -81,9 +84,14 @@
 #   amodal:        round 22c: as round 21's columns, built from the overhead camera's depth of the grasped object
 #                  alone (its whole top, where other objects hid it too) -> docs/under/rows/hybrid_amodal/
 #   amodal-summary: beside round 21's true state and columns -> docs/under/hybrid_amodal.json
+#   slab:          round 23: the thin slab a free twin object stands on (its footprint's bounding box) touching the
+#                  table alone: as round 21's columns world (-> docs/under/rows/hybrid_noslab/), and on the plain twin
+#                  with the arm and free neighbours (-> docs/under/rows/slab_table/), on the same rounds
+#   slab-summary:  beside round 21's true state and columns -> docs/under/hybrid_noslab.json; beside round 20's plain
+#                  twin -> docs/under/slab.json
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-STEP=${1:?step: run fit score arm fit-arm score-arm convex fit-convex score-convex physics fit-physics score-physics fine fine-summary hybrid hybrid-summary slope slope-summary sloped sloped-summary amodal amodal-summary}
+STEP=${1:?step: run fit score arm fit-arm score-arm convex fit-convex score-convex physics fit-physics score-physics fine fine-summary hybrid hybrid-summary slope slope-summary sloped sloped-summary amodal amodal-summary slab slab-summary}
 PY=${PY:-.venv/bin/python}
 R=${ROUNDS:-200}
 U=docs/under
@@ -218,12 +226,25 @@ case $STEP in
     $PY $U/hybrid.py run heldoutB --worlds amodal &
     wait ;;
   amodal-summary) $PY $U/hybrid.py summary $U/hybrid_amodal.json --worlds true,columns,amodal ;;
+  slab)
+    export NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL" ONEDNN_MAX_CPU_ISA=AVX2  # as physics
+    mkdir -p $U/rows/slab_table
+    for set in heldout heldoutB; do
+      $PY $U/hybrid.py run $set --worlds noslab &
+      $PY docs/twin/score.py data/under/$set $U/rows/slab_table/$set.jsonl --hand arm --neighbours free --slab table \
+          --seeds-of $U/rows/miss_rounds.jsonl &
+    done
+    wait ;;
+  slab-summary)
+    $PY $U/hybrid.py summary $U/hybrid_noslab.json --worlds true,columns,noslab
+    $PY $U/fine.py paired $U/slab.json "the slab touching the table alone=slab_table" \
+        "the arm and free neighbours on the plain twin (round 20)=arm_free_plain" ;;
   slope-summary) $PY $U/fine.py paired $U/slope.json "slope, feet on the table=slope_table" \
                      "slope, the mirror underside=slope_mirror" \
                      "the arm and free neighbours on the plain twin (round 20)=arm_free_plain" ;;
   fit-physics) fits arm_free_plain arm_free_target ;;
   score-physics) scores arm_free_plain arm_free_target ;;
   *) echo "unknown step $STEP; choose one of run fit score arm fit-arm score-arm convex fit-convex score-convex" \
-          "physics fit-physics score-physics fine fine-summary hybrid hybrid-summary slope slope-summary sloped sloped-summary amodal amodal-summary" >&2
+          "physics fit-physics score-physics fine fine-summary hybrid hybrid-summary slope slope-summary sloped sloped-summary amodal amodal-summary slab slab-summary" >&2
      exit 2 ;;
 esac

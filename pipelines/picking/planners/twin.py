@@ -68,12 +68,16 @@ class TwinConfig:
     underside: str = "table"  # with columns="slope": where each pixel's material ends below. "table": on the table;
     # "mirror": the seen surface mirrored about the height of the object's local top (the highest of its pixels within
     # MIRROR_RADIUS_M), as a rod's or a ball's underside mirrors its top; a flat top keeps its material to the table
+    slab: str = "hand"  # what the thin slab a free twin object stands on touches besides the table. "hand": the hand
+    # too (rounds 13-22: it spans the object's footprint's bounding box, so a tilting object's slab can catch on the
+    # fingers); "table": the table alone (round 23)
 
 
 HANDS = ("floating", "arm")
 NEIGHBOURS = ("static", "free")
 COLUMNS = ("hull", "box", "convex", "slope")
 UNDERSIDES = ("table", "mirror")
+SLABS = ("hand", "table")
 SLOPE_RING_PX = 2  # [px] with columns="slope": the ring of pixels around a tile that its hull takes in
 MIRROR_RADIUS_M = 0.012  # [m] with underside="mirror": how far the local top is looked for (a rod up to 24 mm thick)
 MIN_THICKNESS_M = 0.001  # [m] with underside="mirror": the least material kept under each seen surface point
@@ -81,10 +85,12 @@ _OBJECT_BIT = 8
 """With ``neighbours="free"``: the contype bit the twin's objects touch each other with."""
 
 
-def true_object_touch(hand: str) -> dict:
+def true_object_touch(hand: str, slab: str = "hand") -> dict:
     """The contype and conaffinity a true object's geoms need in a twin with free neighbours (``build_twin(world=)``,
     a privileged ablation): they touch the table, each other, the ``hand`` and the free object's columns, and not the
-    slab the free object stands on."""
+    slab the free object stands on (of either kind, ``slab``)."""
+    if slab == "table":  # the slab's conaffinity is 1, as the table's: these touch the table by their conaffinity
+        return {"contype": _OBJECT_BIT, "conaffinity": 1 | 2 | _OBJECT_BIT | _COLUMN_BIT[hand]}
     return {"contype": 1 | _OBJECT_BIT, "conaffinity": _OBJECT_BIT | _COLUMN_BIT[hand]}
 
 
@@ -104,15 +110,16 @@ def twin_config(settings, where: str = "calibrator") -> TwinConfig:
     if unknown:
         raise PickingError(f"{where}: unknown twin setting(s) {', '.join(unknown)}; valid: {', '.join(names)}")
     cfg = TwinConfig(**settings)
-    numbers = [getattr(cfg, f) for f in names if f not in ("columns", "hand", "neighbours", "underside")]
+    numbers = [getattr(cfg, f) for f in names if f not in ("columns", "hand", "neighbours", "underside", "slab")]
     ints = isinstance(cfg.tile_px, int) and isinstance(cfg.copies, int)
     if (cfg.columns not in COLUMNS or cfg.hand not in HANDS or cfg.neighbours not in NEIGHBOURS or not ints
             or cfg.underside not in UNDERSIDES or (cfg.underside != "table" and cfg.columns != "slope")
+            or cfg.slab not in SLABS
             or not all(isinstance(x, int | float) for x in numbers)
             or isinstance(cfg.tile_px, bool) or cfg.tile_px < 1 or cfg.copies < 0 or not cfg.density > 0):
         raise PickingError(f"{where}: bad twin settings {settings} (columns hull, box, convex or slope, hand floating "
-                           "or arm, neighbours static or free, underside table, or mirror with columns slope, tile_px "
-                           ">= 1 and copies >= 0 integers, density > 0, the others numbers)")
+                           "or arm, neighbours static or free, underside table, or mirror with columns slope, slab "
+                           "hand or table, tile_px >= 1 and copies >= 0 integers, density > 0, the others numbers)")
     return cfg
 
 
@@ -391,6 +398,8 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
     # the columns touch the hand (its conaffinity has ``bit``) and, with free neighbours, each other's objects
     touch = {"contype": bit | _OBJECT_BIT, "conaffinity": _OBJECT_BIT} if free else {"contype": bit, "conaffinity": 0}
     slab_touch = {"conaffinity": 0} if free else {}  # free: the slabs stand on the table, never on each other
+    if cfg.slab == "table":  # the table alone (its contype 1 meets their conaffinity): not the hand, not each other
+        slab_touch = {"contype": 0, "conaffinity": 1}
     if world is not None:
         if not free:
             raise ValueError("build_twin(world=...) needs free neighbours (TwinConfig(neighbours='free'))")
