@@ -108,7 +108,8 @@ def test_bad_twin_settings_name_the_file_and_the_valid_ones():
     assert twin_config({"neighbours": "free"}).neighbours == "free"
     assert twin_config({"columns": "slope", "underside": "mirror"}).underside == "mirror"
     for bad in ({"columns": "spheres"}, {"copies": "two"}, {"tile_px": 0}, {"density": None}, {"hand": "claw"},
-                {"neighbours": "loose"}, {"underside": "mirror"}, {"columns": "slope", "underside": "guess"}):
+                {"neighbours": "loose"}, {"underside": "mirror"}, {"columns": "slope", "underside": "guess"},
+                {"slab": "floor"}):
         with pytest.raises(PickingError, match="cal.json: bad twin settings"):
             twin_config(bad, "cal.json")
 
@@ -343,3 +344,33 @@ def test_a_rods_sloped_twin_with_the_mirror_underside_weighs_its_round_section_a
                             assert verts[far, 2].min() - TABLE_TOP_Z > 0.004, k
     assert mass["rod", "mirror"] == pytest.approx(math.pi / 4 * mass["rod", "table"], rel=0.15)
     assert mass["bar", "mirror"] == pytest.approx(mass["bar", "table"], rel=0.02)
+
+
+def test_a_slab_of_the_table_alone_is_out_of_the_fingers_way_and_the_bar_still_stands_and_holds():
+    """``slab="table"`` (round 23): the thin slab a free twin object stands on touches the table and nothing else,
+    so fingers pushed down through it meet only the columns; with ``slab="hand"`` (as before) they meet the slab too.
+    Either way the bar stands still at rest and its grasp holds."""
+    import mujoco
+
+    from robot.floating import FloatingGripper
+
+    scene, frame = _two_bars()
+    g = _across(scene, frame, scene.objects[0].body_id)
+    met = {}
+    for slab in ("hand", "table"):
+        cfg = TwinConfig(neighbours="free", slab=slab)
+        twin, target = build_twin(frame, frame.depth, g.image["u"], g.image["v"], cfg)
+        m, d = twin.model, twin.data
+        p0 = d.xpos.copy()
+        mujoco.mj_step(m, d, nstep=250)
+        assert np.abs(d.xpos - p0).max() < 5e-4, slab
+        slab_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "twin_slab")
+        hand = FloatingGripper(m, d)
+        hand.teleport((*g.position[:2], TABLE_TOP_Z), g.yaw, 0.0)  # the closed fingers down on the table
+        mujoco.mj_forward(m, d)
+        met[slab] = {m.geom(c.geom1 if c.geom2 == slab_geom else c.geom2).name for c in d.contact[:d.ncon]
+                     if slab_geom in (c.geom1, c.geom2)}
+        assert twin_score(frame, frame.depth, g, np.random.default_rng(0), TwinConfig(copies=1, neighbours="free",
+                                                                                      slab=slab)) == 1.0
+    assert any("finger" in n or "pad" in n for n in met["hand"]), met["hand"]
+    assert met["table"] <= {"table_top", "floor"}, met["table"]
