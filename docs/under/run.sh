@@ -238,10 +238,10 @@ case $STEP in
   slab-summary)
     $PY $U/hybrid.py summary $U/hybrid_noslab.json --worlds true,columns,noslab
     $PY $U/fine.py paired $U/slab.json "the slab touching the table alone=slab_table" \
-        "the arm and free neighbours on the plain twin (round 20)=arm_free_plain" ;;
+        "the plain twin (round 20: the arm and free neighbours)=arm_free_plain" ;;
   slope-summary) $PY $U/fine.py paired $U/slope.json "slope, feet on the table=slope_table" \
                      "slope, the mirror underside=slope_mirror" \
-                     "the arm and free neighbours on the plain twin (round 20)=arm_free_plain" ;;
+                     "the plain twin (round 20: the arm and free neighbours)=arm_free_plain" ;;
   fit-physics) fits arm_free_plain arm_free_target ;;
   score-physics) scores arm_free_plain arm_free_target ;;
   *) echo "unknown step $STEP; choose one of run fit score arm fit-arm score-arm convex fit-convex score-convex" \

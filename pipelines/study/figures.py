@@ -858,11 +858,17 @@ HYBRID = "docs/under/hybrid.json"
 held-out rounds with a miss (``docs/under/run.sh hybrid hybrid-summary``)."""
 
 
-def _check_table(root: str, rel: str, head: str) -> str:
-    """Per row of ``rel`` (docs/under/fine.py's ``auc_block`` per set), on each set's rounds with a miss: the check
-    with ties broken by the critic's P and the slip alone (AUC [95 % CI over rounds]), and the misses that hold in all
-    7 trials."""
-    d = _load(root, rel)
+def _check_table(root: str, rel, head: str) -> str:
+    """Per row of ``rel`` (docs/under/fine.py's ``auc_block`` per set; several files: their rows in turn, each label
+    once), on each set's rounds with a miss: the check with ties broken by the critic's P and the slip alone (AUC
+    [95 % CI over rounds]), and the misses that hold in all 7 trials."""
+    if isinstance(rel, str):
+        d = _load(root, rel)
+    else:
+        parts = [_load(root, r) for r in rel]
+        d = {k: {n: v for p in reversed(parts) for n, v in p[k].items()} for k in ("heldout", "heldoutB")}
+        for k in d:  # the rows in the files' order
+            d[k] = {n: d[k][n] for p in parts for n in p[k]}
     sets = {"heldout": "held-out", "heldoutB": "held-out B"}
     cols = " | ".join(f"{label} ({d[k]['rounds']} rounds with a miss, {d[k]['attempts']} attempts, {d[k]['misses']} "
                       "misses): check / slip / misses held in all 7" for k, label in sets.items())
@@ -888,6 +894,23 @@ def twin_hybrid(root: str) -> str:
     return _check_table(root, HYBRID, "the arm's check on")
 
 
+SHAPE = ("docs/under/slope.json", "docs/under/hybrid_sloped.json", "docs/under/hybrid_amodal.json")
+"""Round 22: sloped columns on the plain twin (``slope``), and in round 21's columns world with the true undersides
+(``sloped``) or the whole top (``amodal``)."""
+SLAB = ("docs/under/hybrid_noslab.json", "docs/under/slab.json")
+"""Round 23: the twin object's slab touching the table alone, in round 21's columns world and on the plain twin."""
+
+
+def twin_shape(root: str) -> str:
+    """Round 22's table."""
+    return _check_table(root, SHAPE, "the arm's check on")
+
+
+def twin_slab(root: str) -> str:
+    """Round 23's table."""
+    return _check_table(root, SLAB, "the arm's check on")
+
+
 BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
                                            "per-family": per_family, "engine": engine, "engine3": engine3,
                                            "critic": critic, "line": line, "depth": depth,
@@ -902,7 +925,8 @@ BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite"
                                            "twin-push": twin_push, "twin-push-300": twin_push300,
                                            "twin-under": twin_under, "twin-under-more": twin_under_more,
                                            "twin-physics": twin_physics, "twin-fine": twin_fine,
-                                           "twin-hybrid": twin_hybrid}
+                                           "twin-hybrid": twin_hybrid, "twin-shape": twin_shape,
+                                           "twin-slab": twin_slab}
 
 
 def render(text: str, root: str = ROOT) -> str:
