@@ -131,6 +131,15 @@ store() {
   $PY $U/run.py seen data/under/seen --rounds "$R" --part "$2"/2 || return 1
   until [ "$(ls data/under/seen/*.npz 2> /dev/null | wc -l)" -ge "$R" ]; do sleep 20; done
 }
+# hybrids WORLDS: docs/under/hybrid.py's worlds (a comma list; empty: round 21's) on both held-out sets' rounds with a
+# miss, one set a core, with physics's SIMD paths
+hybrids() {
+  export NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL" ONEDNN_MAX_CPU_ISA=AVX2
+  for set in heldout heldoutB; do
+    $PY $U/hybrid.py run $set ${1:+--worlds "$1"} &
+  done
+  wait
+}
 # fits NAME...: calibrators 2 and 3 fitted on the seen rows of each docs/under/rows/NAME
 fits() {
   for t in "$@"; do
@@ -196,11 +205,7 @@ case $STEP in
     done
     wait ;;
   fine-summary) $PY $U/fine.py summary $U/fine.json ;;
-  hybrid)
-    export NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL" ONEDNN_MAX_CPU_ISA=AVX2  # as physics
-    $PY $U/hybrid.py run heldout &
-    $PY $U/hybrid.py run heldoutB &
-    wait ;;
+  hybrid) hybrids "" ;;
   hybrid-summary) $PY $U/hybrid.py summary $U/hybrid.json ;;
   slope)
     export NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL" ONEDNN_MAX_CPU_ISA=AVX2  # as physics
@@ -214,26 +219,17 @@ case $STEP in
        done) &
     done
     wait ;;
-  sloped)
-    export NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL" ONEDNN_MAX_CPU_ISA=AVX2  # as physics
-    $PY $U/hybrid.py run heldout --worlds sloped &
-    $PY $U/hybrid.py run heldoutB --worlds sloped &
-    wait ;;
+  sloped) hybrids sloped ;;
   sloped-summary) $PY $U/hybrid.py summary $U/hybrid_sloped.json --worlds true,columns,sloped ;;
-  amodal)
-    export NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL" ONEDNN_MAX_CPU_ISA=AVX2  # as physics
-    $PY $U/hybrid.py run heldout --worlds amodal &
-    $PY $U/hybrid.py run heldoutB --worlds amodal &
-    wait ;;
+  amodal) hybrids amodal ;;
   amodal-summary) $PY $U/hybrid.py summary $U/hybrid_amodal.json --worlds true,columns,amodal ;;
   slab)
-    export NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL" ONEDNN_MAX_CPU_ISA=AVX2  # as physics
     mkdir -p $U/rows/slab_table
     for set in heldout heldoutB; do
-      $PY $U/hybrid.py run $set --worlds noslab &
-      $PY docs/twin/score.py data/under/$set $U/rows/slab_table/$set.jsonl --hand arm --neighbours free --slab table \
-          --seeds-of $U/rows/miss_rounds.jsonl &
+      NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL" ONEDNN_MAX_CPU_ISA=AVX2 $PY docs/twin/score.py data/under/$set \
+          $U/rows/slab_table/$set.jsonl --hand arm --neighbours free --slab table --seeds-of $U/rows/miss_rounds.jsonl &
     done
+    hybrids noslab
     wait ;;
   slab-summary)
     $PY $U/hybrid.py summary $U/hybrid_noslab.json --worlds true,columns,noslab

@@ -181,24 +181,34 @@ def _hull_tiles(points: np.ndarray, heights: np.ndarray, mask: np.ndarray, m_per
     """Per tile of ``mask`` (at least half covered): the surface points of its pixels and of the next row and column
     (so that neighbouring tiles meet), each with its foot on the table, as an (M, 3) vertex array, and the tile's
     volume (its pixels' heights times their footprints) [m^3], which its share of the mass follows."""
-    H, W = mask.shape
     out = []
+    for v0, u0, core in _tiles(mask, tile):
+        sub = mask[v0:v0 + tile + 1, u0:u0 + tile + 1]
+        top = points[v0:v0 + tile + 1, u0:u0 + tile + 1][sub]
+        if _flat(top):
+            continue  # the pixels lie on a line: no volume
+        foot = top.copy()
+        foot[:, 2] = TABLE_TOP_Z
+        h = heights[v0:v0 + tile, u0:u0 + tile][core] - TABLE_TOP_Z
+        out.append((np.vstack([top, foot]), float((h * m_per_px[v0:v0 + tile, u0:u0 + tile][core] ** 2).sum()),
+                    points[v0:v0 + tile, u0:u0 + tile][core][:, :2].mean(axis=0), float(np.median(h))))
+    return out
+
+
+def _tiles(mask: np.ndarray, tile: int):
+    """(row, column, covered pixels) of each ``tile`` x ``tile`` square of ``mask`` that it covers at least half of,
+    row by row."""
+    H, W = mask.shape
     for v0 in range(0, H, tile):
         for u0 in range(0, W, tile):
             core = mask[v0:v0 + tile, u0:u0 + tile]
-            if core.sum() * 2 < tile * tile:
-                continue
-            sub = mask[v0:v0 + tile + 1, u0:u0 + tile + 1]
-            top = points[v0:v0 + tile + 1, u0:u0 + tile + 1][sub]
-            xy = top[:, :2] - top[:, :2].mean(axis=0)
-            if len(top) < 3 or np.linalg.svd(xy, compute_uv=False)[-1] < 1e-5:
-                continue  # the pixels lie on a line: no volume
-            foot = top.copy()
-            foot[:, 2] = TABLE_TOP_Z
-            h = heights[v0:v0 + tile, u0:u0 + tile][core] - TABLE_TOP_Z
-            out.append((np.vstack([top, foot]), float((h * m_per_px[v0:v0 + tile, u0:u0 + tile][core] ** 2).sum()),
-                        points[v0:v0 + tile, u0:u0 + tile][core][:, :2].mean(axis=0), float(np.median(h))))
-    return out
+            if core.sum() * 2 >= tile * tile:
+                yield v0, u0, core
+
+
+def _flat(top: np.ndarray) -> bool:
+    """Whether the surface points ``top`` (M, 3) span no area seen from above (fewer than 3, or on a line)."""
+    return len(top) < 3 or np.linalg.svd(top[:, :2] - top[:, :2].mean(axis=0), compute_uv=False)[-1] < 1e-5
 
 
 def mirror_underside(heights: np.ndarray, mask: np.ndarray, m_per_px: float) -> np.ndarray:
@@ -245,23 +255,17 @@ def _slope_pieces(points: np.ndarray, heights: np.ndarray, mask: np.ndarray, m_p
     """Per tile of ``mask`` (at least half covered): the convex hull's vertices (M, 3) of the surface points of its
     pixels and of :data:`SLOPE_RING_PX` around it, each with its foot ``bottom`` [m above the table] under it, and the
     tile's volume (its pixels' material times their footprints) [m^3]."""
-    H, W = mask.shape
     ring = SLOPE_RING_PX
     out = []
-    for v0 in range(0, H, tile):
-        for u0 in range(0, W, tile):
-            core = mask[v0:v0 + tile, u0:u0 + tile]
-            if core.sum() * 2 < tile * tile:
-                continue
-            win = (slice(max(v0 - ring, 0), v0 + tile + ring), slice(max(u0 - ring, 0), u0 + tile + ring))
-            top = points[win][mask[win]]
-            xy = top[:, :2] - top[:, :2].mean(axis=0)
-            if len(top) < 3 or np.linalg.svd(xy, compute_uv=False)[-1] < 1e-5:
-                continue
-            foot = top.copy()
-            foot[:, 2] = TABLE_TOP_Z + bottom[win][mask[win]]
-            h = heights[v0:v0 + tile, u0:u0 + tile][core] - TABLE_TOP_Z - bottom[v0:v0 + tile, u0:u0 + tile][core]
-            out.append((np.vstack([top, foot]), float((h * m_per_px[v0:v0 + tile, u0:u0 + tile][core] ** 2).sum())))
+    for v0, u0, core in _tiles(mask, tile):
+        win = (slice(max(v0 - ring, 0), v0 + tile + ring), slice(max(u0 - ring, 0), u0 + tile + ring))
+        top = points[win][mask[win]]
+        if _flat(top):
+            continue
+        foot = top.copy()
+        foot[:, 2] = TABLE_TOP_Z + bottom[win][mask[win]]
+        h = heights[v0:v0 + tile, u0:u0 + tile][core] - TABLE_TOP_Z - bottom[v0:v0 + tile, u0:u0 + tile][core]
+        out.append((np.vstack([top, foot]), float((h * m_per_px[v0:v0 + tile, u0:u0 + tile][core] ** 2).sum())))
     return out
 
 
