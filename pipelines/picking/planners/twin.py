@@ -80,7 +80,7 @@ UNDERSIDES = ("table", "mirror")
 SLABS = ("hand", "table")
 SLOPE_RING_PX = 2  # [px] with columns="slope": the ring of pixels around a tile that its hull takes in
 MIRROR_RADIUS_M = 0.012  # [m] with underside="mirror": how far the local top is looked for (a rod up to 24 mm thick)
-MIN_THICKNESS_M = 0.001  # [m] with underside="mirror": the least material kept under each seen surface point
+MIN_THICKNESS_M = 0.001  # [m] with sloped columns: the least material kept under each seen surface point
 _OBJECT_BIT = 8
 """With ``neighbours="free"``: the contype bit the twin's objects touch each other with."""
 
