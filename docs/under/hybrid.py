@@ -128,12 +128,12 @@ def run(a) -> None:
                 return {**r, **{w: checked(None, 0, g, at.depth) for w in chosen}}
             k = [o.body_id for o in scene.objects].index(target)
             true_mass = float(scene.model.body_mass[target])
-            copy = copy_scene(scene, True)
-            body = copy.objects[k].body_id
             if "true" in chosen:
-                r["true"] = checked(ArmTrials(copy), body, g, at.depth)
+                copy = copy_scene(scene, True)
+                r["true"] = checked(ArmTrials(copy), copy.objects[k].body_id, g, at.depth)
             if "static" in chosen:
                 still = copy_scene(scene, True)
+                body = still.objects[k].body_id
                 for o in still.objects:
                     if o.body_id != body:
                         adr = still.model.jnt_dofadr[still.model.body_jntadr[o.body_id]]
@@ -146,6 +146,7 @@ def run(a) -> None:
                     r["twinmass"] = checked(None, 0, g, at.depth)
                 else:
                     light = copy_scene(scene, True)
+                    body = light.objects[k].body_id
                     set_body_mass(light, body, float(plain[0].model.body_mass[plain[1]]))
                     r["twinmass"] = checked(ArmTrials(light), body, g, at.depth)
 
