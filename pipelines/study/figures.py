@@ -865,10 +865,11 @@ def _check_table(root: str, rel, head: str) -> str:
     if isinstance(rel, str):
         d = _load(root, rel)
     else:
-        parts = [_load(root, r) for r in rel]
-        d = {k: {n: v for p in reversed(parts) for n, v in p[k].items()} for k in ("heldout", "heldoutB")}
-        for k in d:  # the rows in the files' order
-            d[k] = {n: d[k][n] for p in parts for n in p[k]}
+        d = {"heldout": {}, "heldoutB": {}}
+        for part in (_load(root, r) for r in rel):  # each label from the first file that has it, in order
+            for k, rows in d.items():
+                for n, v in part[k].items():
+                    rows.setdefault(n, v)
     sets = {"heldout": "held-out", "heldoutB": "held-out B"}
     cols = " | ".join(f"{label} ({d[k]['rounds']} rounds with a miss, {d[k]['attempts']} attempts, {d[k]['misses']} "
                       "misses): check / slip / misses held in all 7" for k, label in sets.items())

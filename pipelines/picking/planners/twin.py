@@ -232,14 +232,7 @@ def view_underside(points: np.ndarray, mask: np.ndarray, views) -> np.ndarray:
     p, top = points[vs, us], h[vs, us]
     best = np.full(len(p), np.inf)
     for view in views:
-        T = np.linalg.inv(view.T_world_cam)
-        pc = p @ T[:3, :3].T + T[:3, 3]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u = np.rint(pc[:, 0] / pc[:, 2] * view.K[0, 0] + view.K[0, 2])
-            v = np.rint(pc[:, 1] / pc[:, 2] * view.K[1, 1] + view.K[1, 2])
-        H, W = view.depth.shape
-        ok = (pc[:, 2] > 0) & (u >= 0) & (u < W) & (v >= 0) & (v < H)
-        ui, vi = np.where(ok, u, 0).astype(np.int64), np.where(ok, v, 0).astype(np.int64)
+        ok, ui, vi, _ = _in_view(view, p)
         d = view.depth[vi, ui].astype(np.float64)
         cam = np.stack([(ui - view.K[0, 2]) / view.K[0, 0] * d, (vi - view.K[1, 2]) / view.K[1, 1] * d, d], axis=1)
         z = (cam @ view.T_world_cam[:3, :3].T + view.T_world_cam[:3, 3])[:, 2] - TABLE_TOP_Z
@@ -280,6 +273,20 @@ class View(NamedTuple):
     known: np.ndarray
 
 
+def _in_view(view: View, pts: np.ndarray):
+    """Where world points ``pts`` (..., 3) fall in ``view``: (in front of it and inside its image, pixel column,
+    pixel row (0 where not), z-depth in its frame)."""
+    T = np.linalg.inv(view.T_world_cam)
+    pc = pts @ T[:3, :3].T + T[:3, 3]
+    zc = pc[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = np.rint(pc[..., 0] / zc * view.K[0, 0] + view.K[0, 2])
+        v = np.rint(pc[..., 1] / zc * view.K[1, 1] + view.K[1, 2])
+    H, W = view.depth.shape
+    ok = (zc > 0) & (u >= 0) & (u < W) & (v >= 0) & (v < H)
+    return ok, np.where(ok, u, 0).astype(np.int64), np.where(ok, v, 0).astype(np.int64), zc
+
+
 CARVE_STEP_M = 0.002  # [m] the levels at which a column is tested
 CARVE_MARGIN_M = 0.003  # [m] a level is empty where a view saw this much past it
 SHELL_M = 0.004  # [m] the material kept under every surface the overhead camera saw
@@ -302,15 +309,7 @@ def carve(xy: np.ndarray, top: np.ndarray, views, step: float = CARVE_STEP_M, ma
                           np.broadcast_to(TABLE_TOP_Z + z[None, :, None], (len(top), levels, 1))], axis=2)
     free = np.zeros(inside.shape, dtype=bool)
     for view in views:
-        T = np.linalg.inv(view.T_world_cam)
-        pc = pts @ T[:3, :3].T + T[:3, 3]
-        zc = pc[..., 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u = np.rint(pc[..., 0] / zc * view.K[0, 0] + view.K[0, 2])
-            v = np.rint(pc[..., 1] / zc * view.K[1, 1] + view.K[1, 2])
-        H, W = view.depth.shape
-        ok = (zc > 0) & (u >= 0) & (u < W) & (v >= 0) & (v < H)
-        ui, vi = np.where(ok, u, 0).astype(np.int64), np.where(ok, v, 0).astype(np.int64)
+        ok, ui, vi, zc = _in_view(view, pts)
         free |= ok & view.known[vi, ui] & (view.depth[vi, ui] > zc + margin)
     solid = inside & (~free | (z[None, :] > top[:, None] - shell))
     runs = []
