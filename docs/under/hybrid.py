@@ -71,33 +71,107 @@ def _out(world: str, name: str, rows: str = ROWS) -> str:
     return os.path.join(rows, f"hybrid_{world}", f"{name}.jsonl")
 
 
-def run(a) -> None:
+class Looks:
+    """The two extra looks at a round's true scene the worlds are built with: from under the table
+    (:data:`run.UNDER`) and the overhead camera (for its depth of the grasped object alone)."""
+
+    def __init__(self, model):
+        from run import UNDER, UNDER_PX
+
+        from pipelines.picking.trials import CAMERA_NAME, IMAGE_SIZE
+        from scenes.camera import Camera
+
+        az, el, dist, lookat = UNDER
+        self.under = Camera.orbit(model, az, el, dist, lookat, UNDER_PX, UNDER_PX)
+        self.over = Camera(model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
+
+    def close(self) -> None:
+        self.under.close()
+        self.over.close()
+
+
+def built_worlds(at, looks: Looks, chosen) -> dict:
+    """The ``chosen`` worlds (:data:`WORLDS`) just before the attempt ``at``: {world: (ArmTrials on it, the grasped
+    object's body id there)}, with ``(None, 0)`` where there is no object under the grasp or no twin of it."""
     import numpy as np
-    import torch
     from ceiling import under_grasp
-    from collect import ROUND16_SETS, default_round, round16, same_as_round16, trace_round
-    from run import UNDER, UNDER_PX
 
     from pipelines.picking.planners.twin import (
-        NOT_CHECKED,
         ArmTrials,
         TwinConfig,
         View,
         build_twin,
-        check_trials,
         set_body_mass,
         true_object_touch,
-        twin_rng,
     )
-    from pipelines.picking.trials import CAMERA_NAME, IMAGE_SIZE, copy_scene, render_observation
-    from ranet.calibrator import twin_record
-    from scenes.camera import Camera
+    from pipelines.picking.trials import copy_scene, render_observation
     from scenes.objects import add_object
 
-    torch.set_num_threads(1)
     cfg = TwinConfig(hand="arm", neighbours="free")
     sloped = TwinConfig(hand="arm", neighbours="free", columns="slope")  # each pixel's foot where its look saw it
     noslab = TwinConfig(hand="arm", neighbours="free", slab="table")
+    scene, g = at.rnd.scene, at.chosen.grasp
+    target = under_grasp(render_observation(scene, looks.over), g)
+    if target <= 0:
+        return {w: (None, 0) for w in chosen}
+    k = [o.body_id for o in scene.objects].index(target)
+    true_mass = float(scene.model.body_mass[target])
+    out = {}
+    if "true" in chosen:
+        copy = copy_scene(scene, True)
+        out["true"] = ArmTrials(copy), copy.objects[k].body_id
+    if "static" in chosen:
+        still = copy_scene(scene, True)
+        body = still.objects[k].body_id
+        for o in still.objects:
+            if o.body_id != body:
+                adr = still.model.jnt_dofadr[still.model.body_jntadr[o.body_id]]
+                still.model.dof_damping[adr:adr + 6] = STILL_DAMPING
+        out["static"] = ArmTrials(still), body
+    u, v = float(g.image["u"]), float(g.image["v"])
+    if "twinmass" in chosen:
+        plain = build_twin(at.frame, at.depth, u, v, cfg)
+        if plain is None:
+            out["twinmass"] = None, 0
+        else:
+            light = copy_scene(scene, True)
+            body = light.objects[k].body_id
+            set_body_mass(light, body, float(plain[0].model.body_mass[plain[1]]))
+            out["twinmass"] = ArmTrials(light), body
+
+    def world(spec, slab="hand"):
+        for j, o in enumerate(scene.objects):
+            if o.removed or j == k:
+                continue
+            q = scene.data.qpos[o.qpos_adr:o.qpos_adr + 7]
+            for geom in add_object(spec, o.spec, f"true_object{j}", q[:3], q[3:]).geoms:
+                geom.contype, geom.conaffinity = true_object_touch(cfg.hand, slab).values()
+
+    cam = looks.under
+    look = cam.render_depth(scene.data, [target])
+    own = [View(look, cam.K, cam.fixed_pose, np.ones(look.shape, dtype=bool))]
+    for w, columns in (("columns", cfg), ("sloped", sloped), ("amodal", cfg), ("noslab", noslab)):
+        if w not in chosen:
+            continue
+        # amodal: the overhead camera's depth of the grasped object alone (its parts other objects hid too)
+        depth = looks.over.render_depth(scene.data, [target]) if w == "amodal" else at.depth
+        built = build_twin(at.frame, depth, u, v, columns, (), own, lambda spec, slab=columns.slab: world(spec, slab))
+        if built is None:
+            out[w] = None, 0
+        else:
+            set_body_mass(built[0], built[1], true_mass)
+            out[w] = ArmTrials(built[0]), built[1]
+    return out
+
+
+def run(a) -> None:
+    import torch
+    from collect import ROUND16_SETS, default_round, round16, same_as_round16, trace_round
+
+    from pipelines.picking.planners.twin import NOT_CHECKED, TwinConfig, check_trials, twin_rng
+    from ranet.calibrator import twin_record
+
+    torch.set_num_threads(1)
     keep = {json.loads(line)["seed"] for line in open(MISS_ROUNDS) if json.loads(line)["set"] == a.set}
     done = None
     chosen = a.worlds.split(",")
@@ -109,6 +183,8 @@ def run(a) -> None:
     committed, seeds = round16(a.set, 200, a.part, lambda s: s not in keep or s in done)
     seeds = seeds[:a.rounds or None]
 
+    cfg = TwinConfig(hand="arm", neighbours="free")
+
     def checked(trials, body, g, depth):
         t0 = time.process_time()
         c = check_trials(trials, body, g, twin_rng(depth), cfg) if body > 0 else NOT_CHECKED
@@ -116,67 +192,17 @@ def run(a) -> None:
 
     for seed in seeds:
         rnd = default_round(seed, ROUND16_SETS[a.set])
-        az, el, dist, lookat = UNDER
-        cam = Camera.orbit(rnd.scene.model, az, el, dist, lookat, UNDER_PX, UNDER_PX)
-        over = Camera(rnd.scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
+        looks = Looks(rnd.scene.model)
 
-        def before(at, cam=cam, over=over):
-            scene, g = at.rnd.scene, at.chosen.grasp
-            target = under_grasp(render_observation(scene, over), g)
+        def before(at, looks=looks):
+            g = at.chosen.grasp
             r = {"quality": float(g.quality)}
-            if target <= 0:
-                return {**r, **{w: checked(None, 0, g, at.depth) for w in chosen}}
-            k = [o.body_id for o in scene.objects].index(target)
-            true_mass = float(scene.model.body_mass[target])
-            if "true" in chosen:
-                copy = copy_scene(scene, True)
-                r["true"] = checked(ArmTrials(copy), copy.objects[k].body_id, g, at.depth)
-            if "static" in chosen:
-                still = copy_scene(scene, True)
-                body = still.objects[k].body_id
-                for o in still.objects:
-                    if o.body_id != body:
-                        adr = still.model.jnt_dofadr[still.model.body_jntadr[o.body_id]]
-                        still.model.dof_damping[adr:adr + 6] = STILL_DAMPING
-                r["static"] = checked(ArmTrials(still), body, g, at.depth)
-            u, v = float(g.image["u"]), float(g.image["v"])
-            if "twinmass" in chosen:
-                plain = build_twin(at.frame, at.depth, u, v, cfg)
-                if plain is None:
-                    r["twinmass"] = checked(None, 0, g, at.depth)
-                else:
-                    light = copy_scene(scene, True)
-                    body = light.objects[k].body_id
-                    set_body_mass(light, body, float(plain[0].model.body_mass[plain[1]]))
-                    r["twinmass"] = checked(ArmTrials(light), body, g, at.depth)
-
-            def world(spec, slab="hand"):
-                for j, o in enumerate(scene.objects):
-                    if o.removed or j == k:
-                        continue
-                    q = scene.data.qpos[o.qpos_adr:o.qpos_adr + 7]
-                    for geom in add_object(spec, o.spec, f"true_object{j}", q[:3], q[3:]).geoms:
-                        geom.contype, geom.conaffinity = true_object_touch(cfg.hand, slab).values()
-
-            look = cam.render_depth(scene.data, [target])
-            own = [View(look, cam.K, cam.fixed_pose, np.ones(look.shape, dtype=bool))]
-            for w, columns in (("columns", cfg), ("sloped", sloped), ("amodal", cfg), ("noslab", noslab)):
-                if w not in chosen:
-                    continue
-                # amodal: the overhead camera's depth of the grasped object alone (its parts other objects hid too)
-                depth = over.render_depth(scene.data, [target]) if w == "amodal" else at.depth
-                built = build_twin(at.frame, depth, u, v, columns, (), own,
-                                   lambda spec, slab=columns.slab: world(spec, slab))
-                if built is None:
-                    r[w] = checked(None, 0, g, at.depth)
-                else:
-                    set_body_mass(built[0], built[1], true_mass)
-                    r[w] = checked(ArmTrials(built[0]), built[1], g, at.depth)
+            for w, (trials, body) in built_worlds(at, looks, chosen).items():
+                r[w] = checked(trials, body, g, at.depth)
             return r
 
         rows = trace_round(rnd, seed, before)
-        cam.close()
-        over.close()
+        looks.close()
         same_as_round16(rows, committed, a.set, seed)
         for w in chosen:
             with open(_out(w, a.set, a.rows), "a") as f:
