@@ -24,7 +24,11 @@ Round 22b (``--worlds sloped``): ``columns`` with the columns sloped across tile
 each pixel's foot on the underside the look at it alone from under saw. Round 22c (``--worlds amodal``): ``columns``
 built from the overhead camera's depth of the grasped object alone (its top where other objects hid it too). Round 23
 (``--worlds noslab``): ``columns`` with the thin slab the twin's object stands on touching the table alone
-(``TwinConfig(slab="table")``; it spans the footprint's bounding box, and so far the fingers touched it too).
+(``TwinConfig(slab="table")``; it spans the footprint's bounding box, and so far the fingers touched it too). Round 24
+(``--worlds parts``): the grasped object as a few convex hulls of the privileged twin's pixels, each pixel's foot on
+the underside the look at it alone from under saw (``TwinConfig(columns="parts")``): the pads touch it at the few
+points a primitive or mesh piece gives (round 24a, ``docs/under/contacts.py``: on the true state the loop's misses
+touch each pad at one or two points, the columns at four or more).
 
 The privileged twin itself (``columns`` with the twin's neighbours in place of the true ones) is round 20's rows
 (``docs/under/rows/arm_free_target``). One JSON line per attempt and world, in round 20's rows' format
@@ -56,8 +60,10 @@ WORLDS = {"true": "the true state",
           "sloped": "the true state, the grasped object as the privileged twin's sloped columns (its true mass)",
           "amodal": "the true state, the grasped object as columns of its whole top and underside (its true mass)",
           "noslab": "the true state, the grasped object as the privileged twin's columns, its slab touching the table "
-                    "alone (its true mass)"}
-ROUND21 = ("true", "static", "twinmass", "columns")  # round 22b: sloped; round 22c: amodal; round 23: noslab
+                    "alone (its true mass)",
+          "parts": "the true state, the grasped object as a few convex parts of the privileged twin's pixels (its true "
+                   "mass)"}
+ROUND21 = ("true", "static", "twinmass", "columns")  # 22b: sloped; 22c: amodal; 23: noslab; 24: parts
 ROUND20 = {"arm_free_target": "the privileged twin (round 20: the columns, the twin's free neighbours, the true mass)",
            "arm_free_plain": "the plain twin (round 20: the arm and free neighbours)"}
 MISS_ROUNDS = os.path.join(ROOT, "docs", "under", "rows", "miss_rounds.jsonl")
@@ -110,6 +116,7 @@ def built_worlds(at, looks: Looks, chosen) -> dict:
     cfg = TwinConfig(hand="arm", neighbours="free")
     sloped = TwinConfig(hand="arm", neighbours="free", columns="slope")  # each pixel's foot where its look saw it
     noslab = TwinConfig(hand="arm", neighbours="free", slab="table")
+    parts = TwinConfig(hand="arm", neighbours="free", columns="parts")  # each pixel's foot where its look saw it
     scene, g = at.rnd.scene, at.chosen.grasp
     target = under_grasp(render_observation(scene, looks.over), g)
     if target <= 0:
@@ -150,7 +157,7 @@ def built_worlds(at, looks: Looks, chosen) -> dict:
     cam = looks.under
     look = cam.render_depth(scene.data, [target])
     own = [View(look, cam.K, cam.fixed_pose, np.ones(look.shape, dtype=bool))]
-    for w, columns in (("columns", cfg), ("sloped", sloped), ("amodal", cfg), ("noslab", noslab)):
+    for w, columns in (("columns", cfg), ("sloped", sloped), ("amodal", cfg), ("noslab", noslab), ("parts", parts)):
         if w not in chosen:
             continue
         # amodal: the overhead camera's depth of the grasped object alone (its parts other objects hid too)

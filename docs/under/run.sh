@@ -235,12 +235,35 @@ case $STEP in
     $PY $U/hybrid.py summary $U/hybrid_noslab.json --worlds true,columns,noslab
     $PY $U/fine.py paired $U/slab.json "the slab touching the table alone=slab_table" \
         "the plain twin (round 20: the arm and free neighbours)=arm_free_plain" ;;
+  contacts)  # round 24a: how the pads touch the grasped object, on the true state and on its columns
+    export NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL" ONEDNN_MAX_CPU_ISA=AVX2  # as physics
+    mkdir -p $U/rows/contacts
+    for set in heldout heldoutB; do $PY $U/contacts.py run $set $U/rows/contacts/$set.jsonl & done
+    wait ;;
+  contacts-summary) $PY $U/contacts.py summary $U/contacts.json $U/rows/contacts/heldout.jsonl \
+                        $U/rows/contacts/heldoutB.jsonl ;;
+  parts)  # round 24b: the grasped object a few convex parts: privileged (round 21's world) and deployable
+    mkdir -p $U/rows/parts_table $U/rows/parts_mirror
+    for set in heldout heldoutB; do
+      (for u in table mirror; do
+         NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL" ONEDNN_MAX_CPU_ISA=AVX2 $PY docs/twin/score.py data/under/$set \
+             $U/rows/parts_$u/$set.jsonl --hand arm --neighbours free --columns parts --underside $u \
+             --seeds-of $U/rows/miss_rounds.jsonl
+       done) &
+    done
+    hybrids parts
+    wait ;;
+  parts-summary)
+    $PY $U/hybrid.py summary $U/hybrid_parts.json --worlds true,columns,parts
+    $PY $U/fine.py paired $U/parts.json "parts, feet on the table=parts_table" \
+        "parts, the mirror underside=parts_mirror" \
+        "the plain twin (round 20: the arm and free neighbours)=arm_free_plain" ;;
   slope-summary) $PY $U/fine.py paired $U/slope.json "slope, feet on the table=slope_table" \
                      "slope, the mirror underside=slope_mirror" \
                      "the plain twin (round 20: the arm and free neighbours)=arm_free_plain" ;;
   fit-physics) fits arm_free_plain arm_free_target ;;
   score-physics) scores arm_free_plain arm_free_target ;;
   *) echo "unknown step $STEP; choose one of run fit score arm fit-arm score-arm convex fit-convex score-convex" \
-          "physics fit-physics score-physics fine fine-summary hybrid hybrid-summary slope slope-summary sloped sloped-summary amodal amodal-summary slab slab-summary" >&2
+          "physics fit-physics score-physics fine fine-summary hybrid hybrid-summary slope slope-summary sloped sloped-summary amodal amodal-summary slab slab-summary contacts contacts-summary parts parts-summary" >&2
      exit 2 ;;
 esac

@@ -56,7 +56,10 @@ class TwinConfig:
     # under the table its feet are its underside, so a convex object's sides slope as its own do); "slope" (round 22):
     # the grasped object's tiles overlapping hulls of their pixels and a ring around them, each pixel with its own
     # foot (``underside``; with looks from under the table, where they saw its underside: view_underside), so that
-    # its sides slope across tiles instead of standing as vertical walls
+    # its sides slope across tiles instead of standing as vertical walls; "parts" (round 24): the grasped object a
+    # few convex hulls of its pixels' surface points and feet (``underside``; with looks from under, where they saw
+    # its underside), split until each fills its hull (:func:`convex_parts`), so that the pads touch it at the few
+    # points a primitive or mesh piece gives instead of a tile's wall each
     copies: int = 6  # moved copies besides the grasp as planned
     lift_s: float = 0.75  # [s] the arm's lift (pipelines.picking.trials.ARM_LIFT_S) and hold
     hold_s: float = 0.3
@@ -65,9 +68,10 @@ class TwinConfig:
     hand: str = "floating"  # "floating": the dataset's floating gripper; "arm": the arm itself (ArmTrials)
     neighbours: str = "static"  # "static": the other objects are fixed columns only the hand touches; "free": each
     # is a free body of box columns (of its volume's mass) that the target, the hand and the others push (round 18)
-    underside: str = "table"  # with columns="slope": where each pixel's material ends below. "table": on the table;
-    # "mirror": the seen surface mirrored about the height of the object's local top (the highest of its pixels within
-    # MIRROR_RADIUS_M), as a rod's or a ball's underside mirrors its top; a flat top keeps its material to the table
+    underside: str = "table"  # with columns="slope" or "parts": where each pixel's material ends below. "table": on
+    # the table; "mirror": the seen surface mirrored about the height of the object's local top (the highest of its
+    # pixels within MIRROR_RADIUS_M), as a rod's or a ball's underside mirrors its top; a flat top keeps its material
+    # to the table
     slab: str = "hand"  # what the thin slab a free twin object stands on touches besides the table. "hand": the hand
     # too (rounds 13-22: it spans the object's footprint's bounding box, so a tilting object's slab can catch on the
     # fingers); "table": the table alone (round 23)
@@ -75,12 +79,15 @@ class TwinConfig:
 
 HANDS = ("floating", "arm")
 NEIGHBOURS = ("static", "free")
-COLUMNS = ("hull", "box", "convex", "slope")
+COLUMNS = ("hull", "box", "convex", "slope", "parts")
 UNDERSIDES = ("table", "mirror")
 SLABS = ("hand", "table")
 SLOPE_RING_PX = 2  # [px] with columns="slope": the ring of pixels around a tile that its hull takes in
 MIRROR_RADIUS_M = 0.012  # [m] with underside="mirror": how far the local top is looked for (a rod up to 24 mm thick)
-MIN_THICKNESS_M = 0.001  # [m] with sloped columns: the least material kept under each seen surface point
+MIN_THICKNESS_M = 0.001  # [m] with sloped columns or parts: the least material kept under each seen surface point
+PART_FILL = 0.8  # with columns="parts": a part is split while its pixels' material fills less of its hull than this
+MAX_PARTS = 12  # with columns="parts": at most this many hulls
+MIN_PART_PX = 24  # with columns="parts": a part of fewer pixels is not split again
 _OBJECT_BIT = 8
 """With ``neighbours="free"``: the contype bit the twin's objects touch each other with."""
 
@@ -113,12 +120,13 @@ def twin_config(settings, where: str = "calibrator") -> TwinConfig:
     numbers = [getattr(cfg, f) for f in names if f not in ("columns", "hand", "neighbours", "underside", "slab")]
     ints = isinstance(cfg.tile_px, int) and isinstance(cfg.copies, int)
     if (cfg.columns not in COLUMNS or cfg.hand not in HANDS or cfg.neighbours not in NEIGHBOURS or not ints
-            or cfg.underside not in UNDERSIDES or (cfg.underside != "table" and cfg.columns != "slope")
+            or cfg.underside not in UNDERSIDES or (cfg.underside != "table" and cfg.columns not in ("slope", "parts"))
             or cfg.slab not in SLABS
             or not all(isinstance(x, int | float) for x in numbers)
             or isinstance(cfg.tile_px, bool) or cfg.tile_px < 1 or cfg.copies < 0 or not cfg.density > 0):
-        raise PickingError(f"{where}: bad twin settings {settings} (columns hull, box, convex or slope, hand floating "
-                           "or arm, neighbours static or free, underside table, or mirror with columns slope, slab "
+        raise PickingError(f"{where}: bad twin settings {settings} (columns hull, box, convex, slope or parts, hand "
+                           "floating or arm, neighbours static or free, underside table, or mirror with columns slope "
+                           "or parts, slab "
                            "hand or table, tile_px >= 1 and copies >= 0 integers, density > 0, the others numbers)")
     return cfg
 
@@ -260,6 +268,60 @@ def _slope_pieces(points: np.ndarray, heights: np.ndarray, mask: np.ndarray, m_p
         h = heights[v0:v0 + tile, u0:u0 + tile][core] - TABLE_TOP_Z - bottom[v0:v0 + tile, u0:u0 + tile][core]
         out.append((np.vstack([top, foot]), float((h * m_per_px[v0:v0 + tile, u0:u0 + tile][core] ** 2).sum())))
     return out
+
+
+def _hull_volume(pts: np.ndarray) -> float:
+    """The volume [m^3] of the convex hull of ``pts`` (M, 3) (0 where they span no volume)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        return float(ConvexHull(pts).volume)
+    except (QhullError, ValueError):
+        return 0.0
+
+
+def convex_parts(top: np.ndarray, foot: np.ndarray, volume: np.ndarray, fill: float = PART_FILL,
+                 max_parts: int = MAX_PARTS, min_px: int = MIN_PART_PX) -> list[np.ndarray]:
+    """A 2.5D approximate convex decomposition: the pixels of one object, each with its surface point ``top``
+    (N, 3), the point ``foot`` (N, 3) under it where its material ends and its material's volume ``volume`` (N,)
+    [m^3], in groups (index arrays) whose material fills at least ``fill`` of the convex hull of their points. The
+    group that fills its hull least is split in two (2-means on the surface points, from the two ends of their
+    widest axis) until every group fills enough, has fewer than ``min_px`` pixels, or there are ``max_parts``."""
+    pts = np.concatenate([top, foot])
+    n = len(top)
+
+    def filled(idx):
+        hull = _hull_volume(pts[np.r_[idx, idx + n]])
+        return 1.0 if hull <= 0 else float(volume[idx].sum()) / hull
+
+    parts = [np.arange(n)]
+    fills = [filled(parts[0])]
+    while len(parts) < max_parts:
+        todo = [k for k, (idx, f) in enumerate(zip(parts, fills, strict=True)) if f < fill and len(idx) >= min_px]
+        if not todo:
+            break
+        k = min(todo, key=lambda j: fills[j])
+        idx = parts.pop(k)
+        fills.pop(k)
+        x = top[idx]
+        centred = x - x.mean(axis=0)
+        axis = np.linalg.svd(centred, full_matrices=False)[2][0]
+        c = np.stack([x[np.argmin(centred @ axis)], x[np.argmax(centred @ axis)]])
+        for _ in range(20):
+            near = np.argmin(((x[:, None, :] - c[None]) ** 2).sum(axis=2), axis=1)
+            new = np.stack([x[near == j].mean(axis=0) if (near == j).any() else c[j] for j in range(2)])
+            if np.allclose(new, c):
+                break
+            c = new
+        halves = [idx[near == j] for j in range(2) if (near == j).any()]
+        if len(halves) < 2:  # no split: keep it as it is
+            parts.append(idx)
+            fills.append(1.0)
+            continue
+        for h in halves:
+            parts.append(h)
+            fills.append(filled(h))
+    return parts
 
 
 class View(NamedTuple):
@@ -456,6 +518,23 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
             spec.add_mesh(name=f"twin_tile{k}", uservert=(verts - (centre[0], centre[1], TABLE_TOP_Z)).ravel().tolist())
             body.add_geom(name=f"twin_column{k}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"twin_tile{k}",
                           mass=mass * w / total, **touch, **geom)
+    elif cfg.columns == "parts":  # with looks from under the table (privileged): each pixel's foot where they saw
+        mask = labels == target
+        floor = (bottom if cfg.underside == "mirror" else view_underside(pts, mask, mine) if mine
+                 else np.zeros_like(heights))
+        top = pts[mask]
+        foot = top.copy()
+        foot[:, 2] = TABLE_TOP_Z + np.minimum(floor[mask], top[:, 2] - TABLE_TOP_Z - MIN_THICKNESS_M)
+        material = (top[:, 2] - foot[:, 2]) * m_per_px[mask] ** 2
+        parts = convex_parts(top, foot, material)
+        total = sum(float(material[idx].sum()) for idx in parts)
+        for k, idx in enumerate(parts):
+            verts = np.concatenate([top[idx], foot[idx]]) - (centre[0], centre[1], TABLE_TOP_Z)
+            if _hull_volume(verts) <= 0:
+                continue  # a part on a line (a pixel or a row of them): no volume
+            spec.add_mesh(name=f"twin_part{k}", uservert=verts.ravel().tolist())
+            body.add_geom(name=f"twin_column{k}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"twin_part{k}",
+                          mass=mass * float(material[idx].sum()) / total, **touch, **geom)
     elif cfg.columns == "convex":
         verts = []
         for (tile, _, _, _), runs in zip(tiles, tile_runs, strict=True):
