@@ -912,6 +912,34 @@ def twin_slab(root: str) -> str:
     return _check_table(root, SLAB, "the arm's check on")
 
 
+CONTACTS = "docs/under/contacts.json"
+"""Round 24a: how the pads touch the grasped object once closed, on the true state and on its privileged columns."""
+PARTS = ("docs/under/hybrid_parts.json", "docs/under/parts.json")
+"""Round 24b: the grasped object a few convex parts, in round 21's world and on the plain twin."""
+
+
+def twin_contacts(root: str) -> str:
+    """Round 24a's table: per group of attempts and world, the pads' contacts once the fingers closed (median per
+    pad), their spread on the pad's face, the turn in the pads at the end of the hold and how often the trial held."""
+    d = _load(root, CONTACTS)
+    worlds = {"true": "the true state", "columns": "the privileged twin's columns (round 21's world)"}
+    rows = ["| attempts | world | contacts per pad, closed (median) | their spread on the pad [mm] (median) | turn in "
+            "the pads [deg] (median) | the trial as planned holds |", "|---|---|---|---|---|---|"]
+    for group, r in d.items():
+        if group == "provenance":
+            continue
+        for w, label in worlds.items():
+            n, spread = r[f"{w} closed: contacts per pad (median)"], r[f"{w} closed: spread on the pad [mm] (median)"]
+            rows.append(f"| {group} ({r['attempts']}) | {label} | {n:.1f} | {spread:.1f} | "
+                        f"{r[f'{w}: turn [deg] (median)']:.1f} | {100 * r[f'{w}: the trial holds']:.0f} % |")
+    return "\n".join(rows) + "\n"
+
+
+def twin_parts(root: str) -> str:
+    """Round 24b's table."""
+    return _check_table(root, PARTS, "the arm's check on")
+
+
 BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite": bench_suite, "honest": honest,
                                            "per-family": per_family, "engine": engine, "engine3": engine3,
                                            "critic": critic, "line": line, "depth": depth,
@@ -927,7 +955,8 @@ BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite"
                                            "twin-under": twin_under, "twin-under-more": twin_under_more,
                                            "twin-physics": twin_physics, "twin-fine": twin_fine,
                                            "twin-hybrid": twin_hybrid, "twin-shape": twin_shape,
-                                           "twin-slab": twin_slab}
+                                           "twin-slab": twin_slab, "twin-contacts": twin_contacts,
+                                           "twin-parts": twin_parts}
 
 
 def render(text: str, root: str = ROOT) -> str:

@@ -9,10 +9,12 @@ import pytest
 
 from pipelines.picking.planners.twin import (
     NOT_CHECKED,
+    PART_FILL,
     TWIN_TARGET,
     ArmTrials,
     TwinConfig,
     build_twin,
+    convex_parts,
     twin_check,
     twin_config,
     twin_rng,
@@ -49,7 +51,7 @@ def _across(scene, frame, body, width_m=0.04):
 def test_the_twin_renders_the_depth_it_was_built_from_and_weighs_its_volume():
     scene, frame = _two_bars()
     g = _across(scene, frame, scene.objects[0].body_id)
-    for columns in ("hull", "box", "convex", "slope"):
+    for columns in ("hull", "box", "convex", "slope", "parts"):
         cfg = TwinConfig(columns=columns, density=500.0)
         twin, target = build_twin(frame, frame.depth, g.image["u"], g.image["v"], cfg)
         cam = Camera(twin.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
@@ -374,3 +376,52 @@ def test_a_slab_of_the_table_alone_is_out_of_the_fingers_way_and_the_bar_still_s
                                                                                       slab=slab)) == 1.0
     assert any("finger" in n or "pad" in n for n in met["hand"]), met["hand"]
     assert met["table"] <= {"table_top", "floor"}, met["table"]
+
+
+def test_convex_parts_split_an_angle_into_its_plates_and_keep_a_box_whole():
+    """``convex_parts`` (round 24): the pixels of an L bracket seen from above (a 60 x 30 mm plate 5 mm thick and,
+    along one end, a 5 x 30 mm wall 40 mm tall) fill half their one hull, so they are split, until each part fills
+    ``PART_FILL`` of its own: the wall and the plate apart. A box's pixels fill their hull and stay one part."""
+    px = 0.001
+    xs, ys = np.meshgrid(np.arange(60) * px, np.arange(30) * px, indexing="ij")
+    top = np.stack([xs.ravel(), ys.ravel(), np.where(xs.ravel() < 0.005, 0.040, 0.005)], axis=1)
+    foot = top * np.array([1.0, 1.0, 0.0])
+    parts = convex_parts(top, foot, top[:, 2] * px * px)
+    assert 2 <= len(parts) <= 4
+    assert sorted(np.concatenate(parts).tolist()) == list(range(len(top)))  # each pixel in one part
+    wall = top[:, 0] < 0.005
+    assert all(wall[idx].all() or not wall[idx].any() for idx in parts)  # no part spans the wall and the plate
+    box = top.copy()
+    box[:, 2] = 0.02
+    assert len(convex_parts(box, foot, box[:, 2] * px * px)) == 1
+    assert PART_FILL > 0.5
+
+
+def test_the_parts_twin_of_a_bar_is_one_hull_that_holds_and_of_a_bracket_several():
+    """``columns="parts"`` (round 24): the bar's twin is one convex mesh, which a grasp across it lifts and a grasp
+    too narrow for it misses (as on the tile columns); a low angle bracket's twin is more than one."""
+    import mujoco
+
+    scene, frame = _two_bars()
+    g = _across(scene, frame, scene.objects[0].body_id)
+    cfg = TwinConfig(columns="parts", copies=2)
+
+    def meshes(twin, target):
+        m = twin.model
+        mesh = mujoco.mjtGeom.mjGEOM_MESH
+        return sum(1 for k in range(m.ngeom) if m.geom_bodyid[k] == target and m.geom_type[k] == mesh)
+
+    assert meshes(*build_twin(frame, frame.depth, g.image["u"], g.image["v"], cfg)) == 1
+    assert twin_score(frame, frame.depth, g, np.random.default_rng(0), cfg) == 1.0
+    narrow = SimpleNamespace(**{**vars(g), "width_m": 0.015})
+    assert twin_score(frame, frame.depth, narrow, np.random.default_rng(0), cfg) == 0.0
+    bracket = ObjectSpec("bracket", "box", (GeomPart("box", (0.03, 0.015, 0.0025), pos=(0.0, 0.0, -0.0035)),
+                                            GeomPart("box", (0.0025, 0.015, 0.006), pos=(-0.0275, 0.0, 0.0))),
+                         0.1, (0.5, 0.5, 0.5, 1.0))  # a 60 x 30 mm plate 5 mm thick, a 12 mm wall at one end (a
+    # step lower than the twin's edge_m, so that the twin sees one object)
+    scene = build_scene("single", 5, objects=[bracket])
+    cam = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
+    frame = cam.render(scene.data)
+    cam.close()
+    u, v = project(scene.data.xpos[scene.objects[0].body_id][None, :], frame.K, frame.T_world_cam)[0]
+    assert meshes(*build_twin(frame, frame.depth, u, v, cfg)) >= 2
