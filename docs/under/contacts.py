@@ -13,8 +13,8 @@ rounds with a miss (the same attempts as rounds 20b-23), the arm's trial as plan
 contacts between each pad and the grasped object are counted and their spread on the pad's face measured (the
 largest distance between two of them, in the face's plane). One JSON line per attempt (resumable per round).
 
-    python docs/under/contacts.py run heldout|heldoutB OUT.jsonl [--rounds N]
-    python docs/under/contacts.py summary OUT.json ROWS.jsonl...
+    python docs/under/contacts.py run heldout|heldoutB OUT.jsonl [--rounds N] [--worlds true,columns]
+    python docs/under/contacts.py summary OUT.json ROWS.jsonl... [--worlds true,columns]
 """
 
 import argparse
@@ -27,7 +27,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 import hybrid  # noqa: E402  (puts the project and docs/calib, docs/twin on the path)
 
-WORLDS = ("true", "columns")
+WORLDS = ("true", "columns")  # round 24b: --worlds true,parts (the few convex parts in round 21's world)
 
 
 def pad_touch(m, d, pads, body: int) -> dict:
@@ -96,7 +96,7 @@ def run(a) -> None:
         looks = hybrid.Looks(rnd.scene.model)
 
         def before(at, looks=looks):
-            worlds = hybrid.built_worlds(at, looks, WORLDS)
+            worlds = hybrid.built_worlds(at, looks, a.worlds.split(","))
             return {w: traced_trial(t, body, at.chosen.grasp) if body > 0 else None for w, (t, body) in worlds.items()}
 
         rows = trace_round(rnd, seed, before)
@@ -115,11 +115,12 @@ def summary(a) -> None:
     from ranet.provenance import provenance
 
     rows = [json.loads(line) for p in a.rows for line in open(p)]
-    rows = [r for r in rows if all(r.get(w) and "closed" in r[w] for w in WORLDS)]
+    worlds = a.worlds.split(",")
+    rows = [r for r in rows if all(r.get(w) and "closed" in r[w] for w in worlds)]
 
     def stats(sel):
         out = {"attempts": len(sel)}
-        for w in WORLDS:
+        for w in worlds:
             for when in ("closed", "held"):
                 got = [r[w][when] for r in sel if when in r[w]]
                 if not got:
@@ -152,7 +153,11 @@ def main() -> None:
     s = sub.add_parser("summary")
     s.add_argument("out")
     s.add_argument("rows", nargs="+")
+    for q in (r, s):
+        q.add_argument("--worlds", default=",".join(WORLDS), help=f"some of {', '.join(hybrid.WORLDS)}")
     a = p.parse_args()
+    if any(w not in hybrid.WORLDS for w in a.worlds.split(",")):
+        p.error(f"--worlds: some of {', '.join(hybrid.WORLDS)}")
     {"run": run, "summary": summary}[a.cmd](a)
 
 

@@ -28,7 +28,11 @@ built from the overhead camera's depth of the grasped object alone (its top wher
 (``--worlds parts``): the grasped object as a few convex hulls of the privileged twin's pixels, each pixel's foot on
 the underside the look at it alone from under saw (``TwinConfig(columns="parts")``): the pads touch it at the few
 points a primitive or mesh piece gives (round 24a, ``docs/under/contacts.py``: on the true state the loop's misses
-touch each pad at one or two points, the columns at four or more).
+touch each pad at one or two points, the columns at four or more). Round 24c (``--worlds twininertia,trueinertia``):
+the true state with the grasped object's centre of mass and inertia (principal axes and moments, at its true mass)
+those of the privileged twin's columns, and the columns with the true object's: the true objects' inertia is a third
+to a half of their columns' on the first round looked at (a brush on top of another object). ``twincom``: the true
+state with only the centre of mass moved to the columns'.
 
 The privileged twin itself (``columns`` with the twin's neighbours in place of the true ones) is round 20's rows
 (``docs/under/rows/arm_free_target``). One JSON line per attempt and world, in round 20's rows' format
@@ -62,8 +66,14 @@ WORLDS = {"true": "the true state",
           "noslab": "the true state, the grasped object as the privileged twin's columns, its slab touching the table "
                     "alone (its true mass)",
           "parts": "the true state, the grasped object as a few convex parts of the privileged twin's pixels (its true "
-                   "mass)"}
-ROUND21 = ("true", "static", "twinmass", "columns")  # 22b: sloped; 22c: amodal; 23: noslab; 24: parts
+                   "mass)",
+          "twininertia": "the true state, the grasped object's centre of mass and inertia those of the privileged "
+                         "twin's columns",
+          "trueinertia": "the true state, the grasped object as the privileged twin's columns with the true object's "
+                         "centre of mass and inertia",
+          "twincom": "the true state, the grasped object's centre of mass that of the privileged twin's columns (its "
+                     "own inertia)"}
+ROUND21 = ("true", "static", "twinmass", "columns")  # 22b: sloped; 22c: amodal; 23: noslab; 24: parts; 24c: inertia
 ROUND20 = {"arm_free_target": "the privileged twin (round 20: the columns, the twin's free neighbours, the true mass)",
            "arm_free_plain": "the plain twin (round 20: the arm and free neighbours)"}
 MISS_ROUNDS = os.path.join(ROOT, "docs", "under", "rows", "miss_rounds.jsonl")
@@ -107,6 +117,7 @@ def built_worlds(at, looks: Looks, chosen) -> dict:
         TwinConfig,
         View,
         build_twin,
+        set_body_inertia,
         set_body_mass,
         true_object_touch,
     )
@@ -157,8 +168,9 @@ def built_worlds(at, looks: Looks, chosen) -> dict:
     cam = looks.under
     look = cam.render_depth(scene.data, [target])
     own = [View(look, cam.K, cam.fixed_pose, np.ones(look.shape, dtype=bool))]
+    need = [*chosen, *(["columns"] if {"twininertia", "trueinertia", "twincom"} & set(chosen) else [])]
     for w, columns in (("columns", cfg), ("sloped", sloped), ("amodal", cfg), ("noslab", noslab), ("parts", parts)):
-        if w not in chosen:
+        if w not in need:
             continue
         # amodal: the overhead camera's depth of the grasped object alone (its parts other objects hid too)
         depth = looks.over.render_depth(scene.data, [target]) if w == "amodal" else at.depth
@@ -168,7 +180,37 @@ def built_worlds(at, looks: Looks, chosen) -> dict:
         else:
             set_body_mass(built[0], built[1], true_mass)
             out[w] = ArmTrials(built[0]), built[1]
-    return out
+
+    def inertia(m, d, body):  # the centre of mass [m], principal axes and moments of ``body`` at its present pose
+        return d.xipos[body].copy(), d.ximat[body].reshape(3, 3).copy(), m.body_inertia[body].copy()
+
+    twin_trials, twin_body = out.get("columns", (None, 0))
+    if "twininertia" in chosen:
+        if twin_body <= 0:
+            out["twininertia"] = None, 0
+        else:
+            heavy = copy_scene(scene, True)
+            body = heavy.objects[k].body_id
+            set_body_inertia(heavy, body, *inertia(twin_trials.m, twin_trials.d, twin_body))
+            out["twininertia"] = ArmTrials(heavy), body
+    if "twincom" in chosen:
+        if twin_body <= 0:
+            out["twincom"] = None, 0
+        else:
+            moved = copy_scene(scene, True)
+            body = moved.objects[k].body_id
+            _, axes, moments = inertia(moved.model, moved.data, body)
+            set_body_inertia(moved, body, twin_trials.d.xipos[twin_body].copy(), axes, moments)
+            out["twincom"] = ArmTrials(moved), body
+    if "trueinertia" in chosen:
+        if twin_body <= 0:
+            out["trueinertia"] = None, 0
+        else:
+            again = build_twin(at.frame, at.depth, u, v, cfg, (), own, world)
+            set_body_mass(again[0], again[1], true_mass)
+            set_body_inertia(again[0], again[1], *inertia(scene.model, scene.data, target))
+            out["trueinertia"] = ArmTrials(again[0]), again[1]
+    return {w: out[w] for w in chosen}
 
 
 def run(a) -> None:

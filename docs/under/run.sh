@@ -258,12 +258,14 @@ case $STEP in
     $PY $U/fine.py paired $U/parts.json "parts, feet on the table=parts_table" \
         "parts, the mirror underside=parts_mirror" \
         "the plain twin (round 20: the arm and free neighbours)=arm_free_plain" ;;
+  inertia) hybrids twininertia,twincom,trueinertia ;;  # round 24c: the grasped object's mass distribution
+  inertia-summary) $PY $U/hybrid.py summary $U/hybrid_inertia.json --worlds true,columns,twininertia,twincom,trueinertia ;;
   slope-summary) $PY $U/fine.py paired $U/slope.json "slope, feet on the table=slope_table" \
                      "slope, the mirror underside=slope_mirror" \
                      "the plain twin (round 20: the arm and free neighbours)=arm_free_plain" ;;
   fit-physics) fits arm_free_plain arm_free_target ;;
   score-physics) scores arm_free_plain arm_free_target ;;
   *) echo "unknown step $STEP; choose one of run fit score arm fit-arm score-arm convex fit-convex score-convex" \
-          "physics fit-physics score-physics fine fine-summary hybrid hybrid-summary slope slope-summary sloped sloped-summary amodal amodal-summary slab slab-summary contacts contacts-summary parts parts-summary" >&2
+          "physics fit-physics score-physics fine fine-summary hybrid hybrid-summary slope slope-summary sloped sloped-summary amodal amodal-summary slab slab-summary contacts contacts-summary parts parts-summary inertia inertia-summary" >&2
      exit 2 ;;
 esac

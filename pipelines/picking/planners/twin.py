@@ -624,19 +624,45 @@ def twin_check(frame: RgbdFrame, depth: np.ndarray, grasp, rng: np.random.Genera
     return check_trials(trials, target, grasp, rng, cfg)
 
 
-def set_body_mass(scene: Scene, body: int, mass: float) -> None:
-    """Give ``body`` the mass ``mass`` [kg], its inertia scaled with it, and recompute the model's constants: without
-    ``mj_setConst`` the constraints keep the weights of the old mass, and a body made much lighter can blow up.
-    ``mj_setConst`` moves the data to ``qpos0``; the scene's state is put back as it was."""
+def _set_constants(scene: Scene, edit) -> None:
+    """``edit(model)``, then recompute the model's constants (``mj_setConst``, which moves the data to ``qpos0``) and
+    put the scene's state back as it was."""
     m, d = scene.model, scene.data
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     state = np.empty(mujoco.mj_stateSize(m, spec))
     mujoco.mj_getState(m, d, state, spec)
-    m.body_inertia[body] *= mass / m.body_mass[body]
-    m.body_mass[body] = mass
+    edit(m)
     mujoco.mj_setConst(m, d)
     mujoco.mj_setState(m, d, state, spec)
     mujoco.mj_forward(m, d)
+
+
+def set_body_mass(scene: Scene, body: int, mass: float) -> None:
+    """Give ``body`` the mass ``mass`` [kg], its inertia scaled with it, and recompute the model's constants: without
+    ``mj_setConst`` the constraints keep the weights of the old mass, and a body made much lighter can blow up."""
+
+    def edit(m):
+        m.body_inertia[body] *= mass / m.body_mass[body]
+        m.body_mass[body] = mass
+
+    _set_constants(scene, edit)
+
+
+def set_body_inertia(scene: Scene, body: int, com: np.ndarray, frame: np.ndarray, moments: np.ndarray) -> None:
+    """Give ``body`` its centre of mass at the world point ``com``, its principal axes the columns of the world
+    rotation ``frame`` (3, 3) and its principal moments ``moments`` (3,) [kg m^2], at the scene's present pose (a
+    privileged ablation: another body's mass distribution in this one's shape), and recompute the constants."""
+    d = scene.data
+    R = d.xmat[body].reshape(3, 3)
+    ipos = R.T @ (np.asarray(com, dtype=float) - d.xpos[body])
+    iquat = np.empty(4)
+    mujoco.mju_mat2Quat(iquat, (R.T @ np.asarray(frame, dtype=float)).ravel())
+
+    def edit(m):
+        m.body_ipos[body], m.body_iquat[body], m.body_inertia[body] = ipos, iquat, moments
+        m.body_sameframe[body], m.body_simple[body] = 0, 0  # its inertial frame is no longer its own (MuJoCo's check)
+
+    _set_constants(scene, edit)
 
 
 @functools.cache
