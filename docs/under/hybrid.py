@@ -32,7 +32,9 @@ touch each pad at one or two points, the columns at four or more). Round 24c (``
 the true state with the grasped object's centre of mass and inertia (principal axes and moments, at its true mass)
 those of the privileged twin's columns, and the columns with the true object's: the true objects' inertia is a third
 to a half of their columns' on the first round looked at (a brush on top of another object). ``twincom``: the true
-state with only the centre of mass moved to the columns'.
+state with only the centre of mass moved to the columns'. Round 24d (``--worlds truemesh``): the true state with the
+grasped object's primitives (boxes, cylinders, capsules) replaced by convex meshes of the same shapes, which MuJoCo
+collides by its general convex routine (as every twin piece) instead of the primitives' own.
 
 The privileged twin itself (``columns`` with the twin's neighbours in place of the true ones) is round 20's rows
 (``docs/under/rows/arm_free_target``). One JSON line per attempt and world, in round 20's rows' format
@@ -72,8 +74,9 @@ WORLDS = {"true": "the true state",
           "trueinertia": "the true state, the grasped object as the privileged twin's columns with the true object's "
                          "centre of mass and inertia",
           "twincom": "the true state, the grasped object's centre of mass that of the privileged twin's columns (its "
-                     "own inertia)"}
-ROUND21 = ("true", "static", "twinmass", "columns")  # 22b: sloped; 22c: amodal; 23: noslab; 24: parts; 24c: inertia
+                     "own inertia)",
+          "truemesh": "the true state, the grasped object's primitives as convex meshes of the same shapes"}
+ROUND21 = ("true", "static", "twinmass", "columns")  # 22b sloped, 22c amodal, 23 noslab, 24 parts, 24c-d the rest
 ROUND20 = {"arm_free_target": "the privileged twin (round 20: the columns, the twin's free neighbours, the true mass)",
            "arm_free_plain": "the plain twin (round 20: the arm and free neighbours)"}
 MISS_ROUNDS = os.path.join(ROOT, "docs", "under", "rows", "miss_rounds.jsonl")
@@ -85,6 +88,42 @@ ROWS = os.path.join(ROOT, "docs", "under", "rows")
 
 def _out(world: str, name: str, rows: str = ROWS) -> str:
     return os.path.join(rows, f"hybrid_{world}", f"{name}.jsonl")
+
+
+MESH_SEGMENTS = 32  # the points around a round primitive's circles in ``truemesh``
+
+
+def as_mesh(part):
+    """``part`` (a ``GeomPart``) as a convex mesh part of the same shape in the object's frame: a box's corners, a
+    cylinder's two rims, a capsule's rims and its hemispheres' rings, a sphere's or an ellipsoid's points on its
+    surface (:data:`MESH_SEGMENTS` around; a round side is within 0.5 % of its radius); a mesh as it is."""
+    import mujoco
+    import numpy as np
+
+    from scenes.meshes import convex_hull
+    from scenes.objects import GeomPart
+
+    if part.type == "mesh":
+        return part
+    a = 2 * np.pi * np.arange(MESH_SEGMENTS) / MESH_SEGMENTS
+    ring = np.column_stack([np.cos(a), np.sin(a), np.zeros_like(a)])
+    s = part.size
+    if part.type == "box":
+        pts = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float) * s
+    elif part.type == "cylinder":
+        pts = np.vstack([ring * s[0] + (0, 0, z) for z in (-s[1], s[1])])
+    else:
+        lat = np.linspace(-np.pi / 2, np.pi / 2, MESH_SEGMENTS // 2 + 1)
+        sphere = np.vstack([ring * np.cos(t) + (0, 0, np.sin(t)) for t in lat])
+        if part.type == "capsule":
+            pts = np.vstack([sphere[sphere[:, 2] <= 0] * s[0] - (0, 0, s[1]),
+                             sphere[sphere[:, 2] >= 0] * s[0] + (0, 0, s[1])])
+        else:  # sphere (one radius) or ellipsoid (three semi-axes)
+            pts = sphere * (s if len(s) == 3 else s[0])
+    R = np.empty(9)
+    mujoco.mju_quat2Mat(R, np.asarray(part.quat, dtype=float) / np.linalg.norm(part.quat))
+    vertices, faces, _, _ = convex_hull(pts @ R.reshape(3, 3).T + np.asarray(part.pos), "truemesh part")
+    return GeomPart("mesh", vertices=vertices, faces=faces)
 
 
 class Looks:
@@ -138,6 +177,13 @@ def built_worlds(at, looks: Looks, chosen) -> dict:
     if "true" in chosen:
         copy = copy_scene(scene, True)
         out["true"] = ArmTrials(copy), copy.objects[k].body_id
+    if "truemesh" in chosen:
+        from dataclasses import replace
+
+        specs = [o.spec for o in scene.objects]
+        specs[k] = replace(specs[k], geoms=tuple(as_mesh(p) for p in specs[k].geoms))
+        meshed = copy_scene(scene, True, specs)
+        out["truemesh"] = ArmTrials(meshed), meshed.objects[k].body_id
     if "static" in chosen:
         still = copy_scene(scene, True)
         body = still.objects[k].body_id

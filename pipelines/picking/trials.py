@@ -104,10 +104,11 @@ def build_trial_scene(rng: np.random.Generator, n_objects: int, objects=None, ob
                        families=families)
 
 
-def copy_scene(scene: Scene, arm: bool) -> Scene:
+def copy_scene(scene: Scene, arm: bool, specs=None) -> Scene:
     """A scene of ``scene``'s objects at their current poses, at rest, built on the arm's spec (``arm``) or on the
-    floating gripper's; its ``objects`` are in ``scene``'s order (parked ones parked where they are)."""
-    copy = build_scene("clutter", 0, objects=[o.spec for o in scene.objects],
+    floating gripper's; its ``objects`` are in ``scene``'s order (parked ones parked where they are). ``specs``, if
+    given, are the objects' specs in their place, in the same order (e.g. a privileged ablation's other shapes)."""
+    copy = build_scene("clutter", 0, objects=[o.spec for o in scene.objects] if specs is None else list(specs),
                        base_spec=None if arm else load_floating_gripper_spec, settle_s=0.0)
     for real, o in zip(scene.objects, copy.objects, strict=True):
         copy.data.qpos[o.qpos_adr:o.qpos_adr + 7] = scene.data.qpos[real.qpos_adr:real.qpos_adr + 7]

@@ -229,6 +229,47 @@ def test_set_body_mass_keeps_the_scene_where_it_was():
     np.testing.assert_allclose(scene.model.body_inertia[body], 2 * inertia)
 
 
+def test_set_body_inertia_moves_the_mass_not_the_body_and_a_bar_weighted_at_one_end_turns_in_the_pads():
+    """``set_body_inertia`` (round 24c's privileged ablation) puts a body's centre of mass, principal axes and
+    moments where it is told, at its present pose, and leaves the pile where it was. A 500 g bar grasped across its
+    middle does not turn in the pads; with its centre of mass 3 cm along it (its moments kept), the same grasp turns
+    it (a little: the pads hold its flat sides with their whole faces)."""
+    from pipelines.picking.planners.twin import check_trials, set_body_inertia, set_body_mass
+    from pipelines.picking.trials import GraspTrials, TrialTiming, copy_scene
+
+    scene = build_scene("pile", 3, n_objects=3)
+    body = scene.objects[1].body_id
+    qpos = scene.data.qpos.copy()
+    target = scene.data.xipos[body] + np.array([0.01, -0.005, 0.002])
+    turn = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]) @ scene.data.ximat[body].reshape(3, 3)
+    set_body_inertia(scene, body, target, turn, np.array([1e-5, 2e-5, 3e-5]))
+    np.testing.assert_array_equal(scene.data.qpos, qpos)
+    np.testing.assert_allclose(scene.data.xipos[body], target, atol=1e-12)
+    np.testing.assert_allclose(scene.data.ximat[body].reshape(3, 3), turn, atol=1e-9)
+    np.testing.assert_allclose(scene.model.body_inertia[body], [1e-5, 2e-5, 3e-5])
+
+    turned = {}
+    for off in (0.0, 0.03):
+        scene = build_scene("single", 5, objects=[BAR])
+        cam = Camera(scene.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
+        g = _across(scene, cam.render(scene.data), scene.objects[0].body_id)
+        cam.close()
+        scene = copy_scene(scene, False)  # on the floating gripper's spec
+        bar = scene.objects[0].body_id
+        set_body_mass(scene, bar, 0.5)
+        if off:
+            along = scene.data.xmat[bar].reshape(3, 3)[:, 0]
+            set_body_inertia(scene, bar, scene.data.xipos[bar] + off * along, scene.data.ximat[bar].reshape(3, 3),
+                             scene.model.body_inertia[bar].copy())
+        cfg = TwinConfig(copies=0)
+        each = []
+        check_trials(GraspTrials(scene, TrialTiming(lift_s=cfg.lift_s, hold_s=cfg.hold_s)), bar, g,
+                     np.random.default_rng(0), cfg, each)
+        assert each[0].success, off
+        turned[off] = math.degrees(each[0].turn_rad)
+    assert turned[0.0] < 0.02 and turned[0.03] > 0.15, turned  # the pads' whole faces hold the bar: it turns little
+
+
 def test_a_twin_of_1px_columns_has_the_larger_arena_and_holds_the_bar():
     from pipelines.picking.planners.twin import FINE_ARENA_BYTES
 
