@@ -34,7 +34,12 @@ those of the privileged twin's columns, and the columns with the true object's: 
 to a half of their columns' on the first round looked at (a brush on top of another object). ``twincom``: the true
 state with only the centre of mass moved to the columns'. Round 24d (``--worlds truemesh``): the true state with the
 grasped object's primitives (boxes, cylinders, capsules) replaced by convex meshes of the same shapes, which MuJoCo
-collides by its general convex routine (as every twin piece) instead of the primitives' own.
+collides by its general convex routine (as every twin piece) instead of the primitives' own. Round 24e (``--worlds
+boxes``): the privileged columns made of boxes (``TwinConfig(columns="box")``), which MuJoCo collides with the pads
+by its box-box routine. Round 24f (``--worlds partsamodal,parts3x,plainparts3x``): the few convex parts of the
+grasped object's whole top (the overhead camera's depth of it alone) and its own look from under, at the loop's
+pixels and at :data:`FINE_SCALE` times them (both looks), and the plain twin of parts (deployable) from the whole
+scene's depth at that many pixels.
 
 The privileged twin itself (``columns`` with the twin's neighbours in place of the true ones) is round 20's rows
 (``docs/under/rows/arm_free_target``). One JSON line per attempt and world, in round 20's rows' format
@@ -75,7 +80,14 @@ WORLDS = {"true": "the true state",
                          "centre of mass and inertia",
           "twincom": "the true state, the grasped object's centre of mass that of the privileged twin's columns (its "
                      "own inertia)",
-          "truemesh": "the true state, the grasped object's primitives as convex meshes of the same shapes"}
+          "truemesh": "the true state, the grasped object's primitives as convex meshes of the same shapes",
+          "boxes": "the true state, the grasped object as the privileged twin's columns made of boxes (its true mass)",
+          "partsamodal": "the true state, the grasped object as a few convex parts of its whole top and underside (its "
+                         "true mass)",
+          "parts3x": "the true state, the grasped object as a few convex parts of its whole top and underside seen at "
+                     "3x the pixels (its true mass)",
+          "plainparts3x": "the plain twin of a few convex parts (the arm and free neighbours), from a depth image of "
+                          "3x the pixels"}
 ROUND21 = ("true", "static", "twinmass", "columns")  # 22b sloped, 22c amodal, 23 noslab, 24 parts, 24c-d the rest
 ROUND20 = {"arm_free_target": "the privileged twin (round 20: the columns, the twin's free neighbours, the true mass)",
            "arm_free_plain": "the plain twin (round 20: the arm and free neighbours)"}
@@ -90,6 +102,7 @@ def _out(world: str, name: str, rows: str = ROWS) -> str:
     return os.path.join(rows, f"hybrid_{world}", f"{name}.jsonl")
 
 
+FINE_SCALE = 3  # round 24f: the finer looks' pixels per side, per pixel of the loop's camera and the look from under
 MESH_SEGMENTS = 32  # the points around a round primitive's circles in ``truemesh``
 
 
@@ -137,17 +150,38 @@ class Looks:
         from scenes.camera import Camera
 
         az, el, dist, lookat = UNDER
+        self.model = model
         self.under = Camera.orbit(model, az, el, dist, lookat, UNDER_PX, UNDER_PX)
         self.over = Camera(model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
+        self._fine = None
+
+    def fine(self):
+        """(the overhead camera, the look from under) at :data:`FINE_SCALE` times the pixels, made on first use."""
+        if self._fine is None:
+            from run import UNDER, UNDER_PX
+
+            from pipelines.picking.trials import CAMERA_NAME, IMAGE_SIZE
+            from scenes.camera import Camera
+
+            az, el, dist, lookat = UNDER
+            n, m = FINE_SCALE * IMAGE_SIZE, FINE_SCALE * UNDER_PX
+            vis = self.model.vis.global_  # the offscreen buffer must hold them (a visual setting: no physics)
+            vis.offwidth, vis.offheight = max(vis.offwidth, n, m), max(vis.offheight, n, m)
+            self._fine = Camera(self.model, CAMERA_NAME, n, n), Camera.orbit(self.model, az, el, dist, lookat, m, m)
+        return self._fine
 
     def close(self) -> None:
         self.under.close()
         self.over.close()
+        for cam in self._fine or ():
+            cam.close()
 
 
 def built_worlds(at, looks: Looks, chosen) -> dict:
     """The ``chosen`` worlds (:data:`WORLDS`) just before the attempt ``at``: {world: (ArmTrials on it, the grasped
     object's body id there)}, with ``(None, 0)`` where there is no object under the grasp or no twin of it."""
+    from types import SimpleNamespace
+
     import numpy as np
     from ceiling import under_grasp
 
@@ -161,12 +195,14 @@ def built_worlds(at, looks: Looks, chosen) -> dict:
         true_object_touch,
     )
     from pipelines.picking.trials import copy_scene, render_observation
+    from scenes.camera import project
     from scenes.objects import add_object
 
     cfg = TwinConfig(hand="arm", neighbours="free")
     sloped = TwinConfig(hand="arm", neighbours="free", columns="slope")  # each pixel's foot where its look saw it
     noslab = TwinConfig(hand="arm", neighbours="free", slab="table")
     parts = TwinConfig(hand="arm", neighbours="free", columns="parts")  # each pixel's foot where its look saw it
+    boxes = TwinConfig(hand="arm", neighbours="free", columns="box")  # each run of a column's material a box
     scene, g = at.rnd.scene, at.chosen.grasp
     target = under_grasp(render_observation(scene, looks.over), g)
     if target <= 0:
@@ -215,16 +251,30 @@ def built_worlds(at, looks: Looks, chosen) -> dict:
     look = cam.render_depth(scene.data, [target])
     own = [View(look, cam.K, cam.fixed_pose, np.ones(look.shape, dtype=bool))]
     need = [*chosen, *(["columns"] if {"twininertia", "trueinertia", "twincom"} & set(chosen) else [])]
-    for w, columns in (("columns", cfg), ("sloped", sloped), ("amodal", cfg), ("noslab", noslab), ("parts", parts)):
+    for w, columns in (("columns", cfg), ("sloped", sloped), ("amodal", cfg), ("noslab", noslab), ("parts", parts),
+                       ("boxes", boxes), ("partsamodal", parts), ("parts3x", parts), ("plainparts3x", parts)):
         if w not in need:
             continue
+        frame, views, neighbours, px = at.frame, own, lambda spec, slab=columns.slab: world(spec, slab), (u, v)
         # amodal: the overhead camera's depth of the grasped object alone (its parts other objects hid too)
-        depth = looks.over.render_depth(scene.data, [target]) if w == "amodal" else at.depth
-        built = build_twin(at.frame, depth, u, v, columns, (), own, lambda spec, slab=columns.slab: world(spec, slab))
+        depth = looks.over.render_depth(scene.data, [target]) if w in ("amodal", "partsamodal") else at.depth
+        if w in ("parts3x", "plainparts3x"):  # the same looks at FINE_SCALE times the pixels
+            over, under = looks.fine()
+            frame = SimpleNamespace(K=over.K, T_world_cam=at.frame.T_world_cam)
+            px = tuple(float(x) for x in project(np.asarray(g.position, dtype=float)[None, :], over.K,
+                                                 at.frame.T_world_cam)[0])
+            if w == "parts3x":
+                depth = over.render_depth(scene.data, [target])
+                look = under.render_depth(scene.data, [target])
+                views = [View(look, under.K, under.fixed_pose, np.ones(look.shape, dtype=bool))]
+            else:  # deployable: the whole scene as the finer camera sees it, the twin's own neighbours
+                depth, views, neighbours = over.render_depth(scene.data), [], None
+        built = build_twin(frame, depth, *px, columns, (), views, neighbours)
         if built is None:
             out[w] = None, 0
         else:
-            set_body_mass(built[0], built[1], true_mass)
+            if w != "plainparts3x":
+                set_body_mass(built[0], built[1], true_mass)
             out[w] = ArmTrials(built[0]), built[1]
 
     def inertia(m, d, body):  # the centre of mass [m], principal axes and moments of ``body`` at its present pose

@@ -261,6 +261,9 @@ case $STEP in
   inertia) hybrids twininertia,twincom,trueinertia ;;  # round 24c: the grasped object's mass distribution
   truemesh) hybrids truemesh ;;  # round 24d: the true shapes, collided as meshes
   truemesh-summary) $PY $U/hybrid.py summary $U/hybrid_truemesh.json --worlds true,truemesh,columns,parts ;;
+  finer) hybrids boxes,partsamodal,parts3x,plainparts3x ;;  # rounds 24e-f: boxes, and the looks at 3x the pixels
+  finer-summary) $PY $U/hybrid.py summary $U/hybrid_finer.json \
+                     --worlds true,columns,boxes,amodal,partsamodal,parts3x,plainparts3x ;;
   inertia-summary) $PY $U/hybrid.py summary $U/hybrid_inertia.json --worlds true,columns,twininertia,twincom,trueinertia ;;
   slope-summary) $PY $U/fine.py paired $U/slope.json "slope, feet on the table=slope_table" \
                      "slope, the mirror underside=slope_mirror" \
@@ -268,6 +271,6 @@ case $STEP in
   fit-physics) fits arm_free_plain arm_free_target ;;
   score-physics) scores arm_free_plain arm_free_target ;;
   *) echo "unknown step $STEP; choose one of run fit score arm fit-arm score-arm convex fit-convex score-convex" \
-          "physics fit-physics score-physics fine fine-summary hybrid hybrid-summary slope slope-summary sloped sloped-summary amodal amodal-summary slab slab-summary contacts contacts-summary parts parts-summary inertia inertia-summary truemesh truemesh-summary" >&2
+          "physics fit-physics score-physics fine fine-summary hybrid hybrid-summary slope slope-summary sloped sloped-summary amodal amodal-summary slab slab-summary contacts contacts-summary parts parts-summary inertia inertia-summary truemesh truemesh-summary finer finer-summary" >&2
      exit 2 ;;
 esac
