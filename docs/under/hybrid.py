@@ -39,7 +39,9 @@ boxes``): the privileged columns made of boxes (``TwinConfig(columns="box")``), 
 by its box-box routine. Round 24f (``--worlds partsamodal,parts3x,plainparts3x``): the few convex parts of the
 grasped object's whole top (the overhead camera's depth of it alone) and its own look from under, at the loop's
 pixels and at :data:`FINE_SCALE` times them (both looks), and the plain twin of parts (deployable) from the whole
-scene's depth at that many pixels.
+scene's depth at that many pixels. Round 24g (``--worlds standing``): the privileged columns with no slab
+(``TwinConfig(slab="none")``), standing by their own columns on the table and on the true objects under them:
+so far a twin object lying on another stood on a slab on the table under both, which held it up.
 
 The privileged twin itself (``columns`` with the twin's neighbours in place of the true ones) is round 20's rows
 (``docs/under/rows/arm_free_target``). One JSON line per attempt and world, in round 20's rows' format
@@ -87,7 +89,9 @@ WORLDS = {"true": "the true state",
           "parts3x": "the true state, the grasped object as a few convex parts of its whole top and underside seen at "
                      "3x the pixels (its true mass)",
           "plainparts3x": "the plain twin of a few convex parts (the arm and free neighbours), from a depth image of "
-                          "3x the pixels"}
+                          "3x the pixels",
+          "standing": "the true state, the grasped object as the privileged twin's columns with no slab, standing on "
+                      "the table and on the others by its own columns (its true mass)"}
 ROUND21 = ("true", "static", "twinmass", "columns")  # 22b sloped, 22c amodal, 23 noslab, 24 parts, 24c-d the rest
 ROUND20 = {"arm_free_target": "the privileged twin (round 20: the columns, the twin's free neighbours, the true mass)",
            "arm_free_plain": "the plain twin (round 20: the arm and free neighbours)"}
@@ -203,6 +207,7 @@ def built_worlds(at, looks: Looks, chosen) -> dict:
     noslab = TwinConfig(hand="arm", neighbours="free", slab="table")
     parts = TwinConfig(hand="arm", neighbours="free", columns="parts")  # each pixel's foot where its look saw it
     boxes = TwinConfig(hand="arm", neighbours="free", columns="box")  # each run of a column's material a box
+    standing = TwinConfig(hand="arm", neighbours="free", slab="none")  # no slab: its own columns stand
     scene, g = at.rnd.scene, at.chosen.grasp
     target = under_grasp(render_observation(scene, looks.over), g)
     if target <= 0:
@@ -252,7 +257,8 @@ def built_worlds(at, looks: Looks, chosen) -> dict:
     own = [View(look, cam.K, cam.fixed_pose, np.ones(look.shape, dtype=bool))]
     need = [*chosen, *(["columns"] if {"twininertia", "trueinertia", "twincom"} & set(chosen) else [])]
     for w, columns in (("columns", cfg), ("sloped", sloped), ("amodal", cfg), ("noslab", noslab), ("parts", parts),
-                       ("boxes", boxes), ("partsamodal", parts), ("parts3x", parts), ("plainparts3x", parts)):
+                       ("boxes", boxes), ("partsamodal", parts), ("parts3x", parts), ("plainparts3x", parts),
+                       ("standing", standing)):
         if w not in need:
             continue
         frame, views, neighbours, px = at.frame, own, lambda spec, slab=columns.slab: world(spec, slab), (u, v)

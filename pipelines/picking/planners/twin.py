@@ -74,14 +74,15 @@ class TwinConfig:
     # to the table
     slab: str = "hand"  # what the thin slab a free twin object stands on touches besides the table. "hand": the hand
     # too (rounds 13-22: it spans the object's footprint's bounding box, so a tilting object's slab can catch on the
-    # fingers); "table": the table alone (round 23)
+    # fingers); "table": the table alone (round 23); "none" (round 24g): the grasped object has no slab and its own
+    # pieces touch the table (so that an object lying on another rests on it, not on a slab on the table under both)
 
 
 HANDS = ("floating", "arm")
 NEIGHBOURS = ("static", "free")
 COLUMNS = ("hull", "box", "convex", "slope", "parts")
 UNDERSIDES = ("table", "mirror")
-SLABS = ("hand", "table")
+SLABS = ("hand", "table", "none")
 SLOPE_RING_PX = 2  # [px] with columns="slope": the ring of pixels around a tile that its hull takes in
 MIRROR_RADIUS_M = 0.012  # [m] with underside="mirror": how far the local top is looked for (a rod up to 24 mm thick)
 MIN_THICKNESS_M = 0.001  # [m] with sloped columns or parts: the least material kept under each seen surface point
@@ -126,8 +127,8 @@ def twin_config(settings, where: str = "calibrator") -> TwinConfig:
             or isinstance(cfg.tile_px, bool) or cfg.tile_px < 1 or cfg.copies < 0 or not cfg.density > 0):
         raise PickingError(f"{where}: bad twin settings {settings} (columns hull, box, convex, slope or parts, hand "
                            "floating or arm, neighbours static or free, underside table, or mirror with columns slope "
-                           "or parts, slab "
-                           "hand or table, tile_px >= 1 and copies >= 0 integers, density > 0, the others numbers)")
+                           "or parts, slab hand, table or none, tile_px >= 1 and copies >= 0 integers, density > 0, "
+                           "the others numbers)")
     return cfg
 
 
@@ -495,6 +496,8 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
     xy, half, h = _columns(pts, heights, labels == target, m_per_px, cfg.tile_px)
     if len(h) == 0:
         return None
+    if cfg.slab == "none":  # the grasped object's own pieces stand on the table (its contype 1 meets conaffinity 1)
+        touch = {**touch, "conaffinity": touch["conaffinity"] | 1}
     mine = views if target_views is None else target_views
     col_runs = carve(xy, h, mine)
     if cfg.underside == "mirror":
@@ -566,7 +569,8 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
             else:
                 body.add_geom(name=f"twin_column{k}", type=box, pos=boxed[0], size=boxed[1],
                               mass=mass * w / total, **touch, **geom)
-    _slab(body, "twin_slab", xy, half, centre, **slab_touch, **geom)
+    if cfg.slab != "none":
+        _slab(body, "twin_slab", xy, half, centre, **slab_touch, **geom)
     if cfg.tile_px < 2 or cfg.columns == "slope":  # 1 px columns make about 4x the contacts of 2 px, and the
         spec.memory = FINE_ARENA_BYTES  # overlapping sloped hulls more, than the arena MuJoCo sizes itself for
         # (round 20: about 4000 contacts with free neighbours overflowed it; round 22: sloped hulls in a 14 MB arena)

@@ -392,7 +392,8 @@ def test_a_rods_sloped_twin_with_the_mirror_underside_weighs_its_round_section_a
 def test_a_slab_of_the_table_alone_is_out_of_the_fingers_way_and_the_bar_still_stands_and_holds():
     """``slab="table"`` (round 23): the thin slab a free twin object stands on touches the table and nothing else,
     so fingers pushed down through it meet only the columns; with ``slab="hand"`` (as before) they meet the slab too.
-    Either way the bar stands still at rest and its grasp holds."""
+    Either way the bar stands still at rest and its grasp holds; with no slab (``slab="none"``) it stands on the table
+    by its own columns, as still, and its grasp holds too."""
     import mujoco
 
     from robot.floating import FloatingGripper
@@ -417,6 +418,19 @@ def test_a_slab_of_the_table_alone_is_out_of_the_fingers_way_and_the_bar_still_s
                                                                                       slab=slab)) == 1.0
     assert any("finger" in n or "pad" in n for n in met["hand"]), met["hand"]
     assert met["table"] <= {"table_top", "floor"}, met["table"]
+    # slab="none" (round 24g): no slab; the bar's own columns stand on the table, still, and its grasp holds
+    cfg = TwinConfig(neighbours="free", slab="none")
+    twin, target = build_twin(frame, frame.depth, g.image["u"], g.image["v"], cfg)
+    m, d = twin.model, twin.data
+    assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "twin_slab") == -1
+    p0 = d.xpos.copy()
+    mujoco.mj_step(m, d, nstep=250)
+    assert np.abs(d.xpos - p0).max() < 5e-4
+    table = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table_top")
+    assert any(table in (c.geom1, c.geom2) and target in (m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2])
+               for c in d.contact[:d.ncon])
+    assert twin_score(frame, frame.depth, g, np.random.default_rng(0), TwinConfig(copies=1, neighbours="free",
+                                                                                  slab="none")) == 1.0
 
 
 def test_convex_parts_split_an_angle_into_its_plates_and_keep_a_box_whole():
