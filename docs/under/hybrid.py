@@ -41,7 +41,10 @@ grasped object's whole top (the overhead camera's depth of it alone) and its own
 pixels and at :data:`FINE_SCALE` times them (both looks), and the plain twin of parts (deployable) from the whole
 scene's depth at that many pixels. Round 24g (``--worlds standing``): the privileged columns with no slab
 (``TwinConfig(slab="none")``), standing by their own columns on the table and on the true objects under them:
-so far a twin object lying on another stood on a slab on the table under both, which held it up.
+so far a twin object lying on another stood on a slab on the table under both, which held it up. Round 24h
+(``--worlds boxpartsamodal``): ``partsamodal`` with each part the box primitive of its footprint's least-area
+rectangle and its height range (``TwinConfig(columns="boxparts")``: a carton, a plate or a bracket's flanges as the
+boxes the families make them of).
 
 The privileged twin itself (``columns`` with the twin's neighbours in place of the true ones) is round 20's rows
 (``docs/under/rows/arm_free_target``). One JSON line per attempt and world, in round 20's rows' format
@@ -91,7 +94,9 @@ WORLDS = {"true": "the true state",
           "plainparts3x": "the plain twin of a few convex parts (the arm and free neighbours), from a depth image of "
                           "3x the pixels",
           "standing": "the true state, the grasped object as the privileged twin's columns with no slab, standing on "
-                      "the table and on the others by its own columns (its true mass)"}
+                      "the table and on the others by its own columns (its true mass)",
+          "boxpartsamodal": "the true state, the grasped object as the boxes of the convex parts of its whole top and "
+                            "underside (its true mass)"}
 ROUND21 = ("true", "static", "twinmass", "columns")  # 22b sloped, 22c amodal, 23 noslab, 24 parts, 24c-d the rest
 ROUND20 = {"arm_free_target": "the privileged twin (round 20: the columns, the twin's free neighbours, the true mass)",
            "arm_free_plain": "the plain twin (round 20: the arm and free neighbours)"}
@@ -208,6 +213,7 @@ def built_worlds(at, looks: Looks, chosen) -> dict:
     parts = TwinConfig(hand="arm", neighbours="free", columns="parts")  # each pixel's foot where its look saw it
     boxes = TwinConfig(hand="arm", neighbours="free", columns="box")  # each run of a column's material a box
     standing = TwinConfig(hand="arm", neighbours="free", slab="none")  # no slab: its own columns stand
+    boxparts = TwinConfig(hand="arm", neighbours="free", columns="boxparts")  # each part's footprint box
     scene, g = at.rnd.scene, at.chosen.grasp
     target = under_grasp(render_observation(scene, looks.over), g)
     if target <= 0:
@@ -258,12 +264,13 @@ def built_worlds(at, looks: Looks, chosen) -> dict:
     need = [*chosen, *(["columns"] if {"twininertia", "trueinertia", "twincom"} & set(chosen) else [])]
     for w, columns in (("columns", cfg), ("sloped", sloped), ("amodal", cfg), ("noslab", noslab), ("parts", parts),
                        ("boxes", boxes), ("partsamodal", parts), ("parts3x", parts), ("plainparts3x", parts),
-                       ("standing", standing)):
+                       ("standing", standing), ("boxpartsamodal", boxparts)):
         if w not in need:
             continue
         frame, views, neighbours, px = at.frame, own, lambda spec, slab=columns.slab: world(spec, slab), (u, v)
         # amodal: the overhead camera's depth of the grasped object alone (its parts other objects hid too)
-        depth = looks.over.render_depth(scene.data, [target]) if w in ("amodal", "partsamodal") else at.depth
+        amodal = ("amodal", "partsamodal", "boxpartsamodal")
+        depth = looks.over.render_depth(scene.data, [target]) if w in amodal else at.depth
         if w in ("parts3x", "plainparts3x"):  # the same looks at FINE_SCALE times the pixels
             over, under = looks.fine()
             frame = SimpleNamespace(K=over.K, T_world_cam=at.frame.T_world_cam)

@@ -59,7 +59,9 @@ class TwinConfig:
     # its sides slope across tiles instead of standing as vertical walls; "parts" (round 24): the grasped object a
     # few convex hulls of its pixels' surface points and feet (``underside``; with looks from under, where they saw
     # its underside), split until each fills its hull (:func:`convex_parts`), so that the pads touch it at the few
-    # points a primitive or mesh piece gives instead of a tile's wall each
+    # points a primitive or mesh piece gives instead of a tile's wall each; "boxparts" (round 24h): each such part
+    # the box primitive of its footprint's least-area rectangle and its material's height range (a carton, a plate
+    # or a bracket's flanges as the boxes they are made of)
     copies: int = 6  # moved copies besides the grasp as planned
     lift_s: float = 0.75  # [s] the arm's lift (pipelines.picking.trials.ARM_LIFT_S) and hold
     hold_s: float = 0.3
@@ -80,7 +82,7 @@ class TwinConfig:
 
 HANDS = ("floating", "arm")
 NEIGHBOURS = ("static", "free")
-COLUMNS = ("hull", "box", "convex", "slope", "parts")
+COLUMNS = ("hull", "box", "convex", "slope", "parts", "boxparts")
 UNDERSIDES = ("table", "mirror")
 SLABS = ("hand", "table", "none")
 SLOPE_RING_PX = 2  # [px] with columns="slope": the ring of pixels around a tile that its hull takes in
@@ -121,14 +123,15 @@ def twin_config(settings, where: str = "calibrator") -> TwinConfig:
     numbers = [getattr(cfg, f) for f in names if f not in ("columns", "hand", "neighbours", "underside", "slab")]
     ints = isinstance(cfg.tile_px, int) and isinstance(cfg.copies, int)
     if (cfg.columns not in COLUMNS or cfg.hand not in HANDS or cfg.neighbours not in NEIGHBOURS or not ints
-            or cfg.underside not in UNDERSIDES or (cfg.underside != "table" and cfg.columns not in ("slope", "parts"))
+            or cfg.underside not in UNDERSIDES
+            or (cfg.underside != "table" and cfg.columns not in ("slope", "parts", "boxparts"))
             or cfg.slab not in SLABS
             or not all(isinstance(x, int | float) for x in numbers)
             or isinstance(cfg.tile_px, bool) or cfg.tile_px < 1 or cfg.copies < 0 or not cfg.density > 0):
-        raise PickingError(f"{where}: bad twin settings {settings} (columns hull, box, convex, slope or parts, hand "
-                           "floating or arm, neighbours static or free, underside table, or mirror with columns slope "
-                           "or parts, slab hand, table or none, tile_px >= 1 and copies >= 0 integers, density > 0, "
-                           "the others numbers)")
+        raise PickingError(f"{where}: bad twin settings {settings} (columns hull, box, convex, slope, parts or "
+                           "boxparts, hand floating or arm, neighbours static or free, underside table, or mirror "
+                           "with columns slope, parts or boxparts, slab hand, table or none, tile_px >= 1 and copies "
+                           ">= 0 integers, density > 0, the others numbers)")
     return cfg
 
 
@@ -279,6 +282,16 @@ def _hull_volume(pts: np.ndarray) -> float:
         return float(ConvexHull(pts).volume)
     except (QhullError, ValueError):
         return 0.0
+
+
+def _footprint_box(verts: np.ndarray):
+    """The box around points ``verts`` (M, 3) [m]: its footprint the least-area rectangle of their (x, y), its height
+    their z range. Returns (centre (3,), half sizes (3,), quaternion (4,), about z)."""
+    (cx, cy), (w, h), deg = cv2.minAreaRect(verts[:, :2].astype(np.float32))
+    lo, hi = float(verts[:, 2].min()), float(verts[:, 2].max())
+    a = math.radians(deg) / 2
+    half = [max(w / 2, 5e-4), max(h / 2, 5e-4), max((hi - lo) / 2, 5e-4)]
+    return [float(cx), float(cy), (lo + hi) / 2], half, [math.cos(a), 0.0, 0.0, math.sin(a)]
 
 
 def convex_parts(top: np.ndarray, foot: np.ndarray, volume: np.ndarray, fill: float = PART_FILL,
@@ -521,7 +534,7 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
             spec.add_mesh(name=f"twin_tile{k}", uservert=(verts - (centre[0], centre[1], TABLE_TOP_Z)).ravel().tolist())
             body.add_geom(name=f"twin_column{k}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"twin_tile{k}",
                           mass=mass * w / total, **touch, **geom)
-    elif cfg.columns == "parts":  # with looks from under the table (privileged): each pixel's foot where they saw
+    elif cfg.columns in ("parts", "boxparts"):  # with looks from under (privileged): each pixel's foot where seen
         mask = labels == target
         floor = (bottom if cfg.underside == "mirror" else view_underside(pts, mask, mine) if mine
                  else np.zeros_like(heights))
@@ -535,6 +548,11 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
             verts = np.concatenate([top[idx], foot[idx]]) - (centre[0], centre[1], TABLE_TOP_Z)
             if _hull_volume(verts) <= 0:
                 continue  # a part on a line (a pixel or a row of them): no volume
+            if cfg.columns == "boxparts":
+                centre_k, half_k, quat_k = _footprint_box(verts)
+                body.add_geom(name=f"twin_column{k}", type=box, pos=centre_k, size=half_k, quat=quat_k,
+                              mass=mass * float(material[idx].sum()) / total, **touch, **geom)
+                continue
             spec.add_mesh(name=f"twin_part{k}", uservert=verts.ravel().tolist())
             body.add_geom(name=f"twin_column{k}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"twin_part{k}",
                           mass=mass * float(material[idx].sum()) / total, **touch, **geom)

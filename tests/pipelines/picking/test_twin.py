@@ -51,7 +51,7 @@ def _across(scene, frame, body, width_m=0.04):
 def test_the_twin_renders_the_depth_it_was_built_from_and_weighs_its_volume():
     scene, frame = _two_bars()
     g = _across(scene, frame, scene.objects[0].body_id)
-    for columns in ("hull", "box", "convex", "slope", "parts"):
+    for columns in ("hull", "box", "convex", "slope", "parts", "boxparts"):
         cfg = TwinConfig(columns=columns, density=500.0)
         twin, target = build_twin(frame, frame.depth, g.image["u"], g.image["v"], cfg)
         cam = Camera(twin.model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
@@ -454,7 +454,8 @@ def test_convex_parts_split_an_angle_into_its_plates_and_keep_a_box_whole():
 
 def test_the_parts_twin_of_a_bar_is_one_hull_that_holds_and_of_a_bracket_several():
     """``columns="parts"`` (round 24): the bar's twin is one convex mesh, which a grasp across it lifts and a grasp
-    too narrow for it misses (as on the tile columns); a low angle bracket's twin is more than one."""
+    too narrow for it misses (as on the tile columns); a low angle bracket's twin is more than one. With
+    ``columns="boxparts"`` the bar's twin is one box of the bar's size, and the grasp holds."""
     import mujoco
 
     scene, frame = _two_bars()
@@ -468,6 +469,13 @@ def test_the_parts_twin_of_a_bar_is_one_hull_that_holds_and_of_a_bracket_several
 
     assert meshes(*build_twin(frame, frame.depth, g.image["u"], g.image["v"], cfg)) == 1
     assert twin_score(frame, frame.depth, g, np.random.default_rng(0), cfg) == 1.0
+    # boxparts (round 24h): that hull as the box of its footprint, the bar's own 80 x 24 x 30 mm within a pixel
+    twin, target = build_twin(frame, frame.depth, g.image["u"], g.image["v"], TwinConfig(columns="boxparts"))
+    m = twin.model
+    boxes = [k for k in range(m.ngeom) if m.geom_bodyid[k] == target and m.geom(k).name.startswith("twin_column")]
+    assert len(boxes) == 1 and m.geom_type[boxes[0]] == mujoco.mjtGeom.mjGEOM_BOX
+    np.testing.assert_allclose(sorted(2 * m.geom_size[boxes[0]]), [0.024, 0.03, 0.08], atol=0.003)
+    assert twin_score(frame, frame.depth, g, np.random.default_rng(0), TwinConfig(columns="boxparts", copies=2)) == 1.0
     narrow = SimpleNamespace(**{**vars(g), "width_m": 0.015})
     assert twin_score(frame, frame.depth, narrow, np.random.default_rng(0), cfg) == 0.0
     bracket = ObjectSpec("bracket", "box", (GeomPart("box", (0.03, 0.015, 0.0025), pos=(0.0, 0.0, -0.0035)),
