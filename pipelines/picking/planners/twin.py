@@ -589,9 +589,10 @@ def build_twin(frame: RgbdFrame, depth: np.ndarray, u: float, v: float, cfg: Twi
                               mass=mass * w / total, **touch, **geom)
     if cfg.slab != "none":
         _slab(body, "twin_slab", xy, half, centre, **slab_touch, **geom)
-    if cfg.tile_px < 2 or cfg.columns == "slope":  # 1 px columns make about 4x the contacts of 2 px, and the
-        spec.memory = FINE_ARENA_BYTES  # overlapping sloped hulls more, than the arena MuJoCo sizes itself for
-        # (round 20: about 4000 contacts with free neighbours overflowed it; round 22: sloped hulls in a 14 MB arena)
+    if cfg.tile_px < 2 or cfg.columns in ("slope", "box"):  # 1 px columns make about 4x the contacts of 2 px, and
+        spec.memory = FINE_ARENA_BYTES  # overlapping sloped hulls or box columns more, than the arena MuJoCo sizes
+        # itself for (round 20: about 4000 contacts with free neighbours overflowed it; round 22: sloped hulls in a
+        # 14 MB arena; round 24e: box columns, up to 8 contacts a pair, 5748 contacts in it)
     model = spec.compile()
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
