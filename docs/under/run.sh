@@ -264,6 +264,21 @@ case $STEP in
   finer) hybrids boxes,partsamodal,parts3x,plainparts3x ;;  # rounds 24e-f: boxes, and the looks at 3x the pixels
   finer-summary) $PY $U/hybrid.py summary $U/hybrid_finer.json \
                      --worlds true,columns,boxes,amodal,partsamodal,parts3x,plainparts3x ;;
+  standing) hybrids standing ;;  # round 24g: no slab, the grasped object's own columns stand
+  standing-summary) $PY $U/hybrid.py summary $U/hybrid_standing.json --worlds true,columns,standing ;;
+  boxparts)  # round 24h: each convex part a box, privileged (the whole top, its own underside) and deployable
+    mkdir -p $U/rows/boxparts_table
+    for set in heldout heldoutB; do
+      NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL" ONEDNN_MAX_CPU_ISA=AVX2 $PY docs/twin/score.py data/under/$set \
+          $U/rows/boxparts_table/$set.jsonl --hand arm --neighbours free --columns boxparts \
+          --seeds-of $U/rows/miss_rounds.jsonl &
+    done
+    hybrids boxpartsamodal
+    wait ;;
+  boxparts-summary)
+    $PY $U/hybrid.py summary $U/hybrid_boxparts.json --worlds true,amodal,partsamodal,boxpartsamodal
+    $PY $U/fine.py paired $U/boxparts.json "box parts, feet on the table=boxparts_table" \
+        "parts, feet on the table=parts_table" "the plain twin (round 20: the arm and free neighbours)=arm_free_plain" ;;
   inertia-summary) $PY $U/hybrid.py summary $U/hybrid_inertia.json --worlds true,columns,twininertia,twincom,trueinertia ;;
   slope-summary) $PY $U/fine.py paired $U/slope.json "slope, feet on the table=slope_table" \
                      "slope, the mirror underside=slope_mirror" \
@@ -271,6 +286,6 @@ case $STEP in
   fit-physics) fits arm_free_plain arm_free_target ;;
   score-physics) scores arm_free_plain arm_free_target ;;
   *) echo "unknown step $STEP; choose one of run fit score arm fit-arm score-arm convex fit-convex score-convex" \
-          "physics fit-physics score-physics fine fine-summary hybrid hybrid-summary slope slope-summary sloped sloped-summary amodal amodal-summary slab slab-summary contacts contacts-summary parts parts-summary inertia inertia-summary truemesh truemesh-summary finer finer-summary" >&2
+          "physics fit-physics score-physics fine fine-summary hybrid hybrid-summary slope slope-summary sloped sloped-summary amodal amodal-summary slab slab-summary contacts contacts-summary parts parts-summary inertia inertia-summary truemesh truemesh-summary finer finer-summary standing standing-summary boxparts boxparts-summary" >&2
      exit 2 ;;
 esac
