@@ -294,23 +294,19 @@ def built_worlds(at, looks: Looks, chosen) -> dict:
         return d.xipos[body].copy(), d.ximat[body].reshape(3, 3).copy(), m.body_inertia[body].copy()
 
     twin_trials, twin_body = out.get("columns", (None, 0))
-    if "twininertia" in chosen:
+    for w in ("twininertia", "twincom"):  # the true shape, the columns' centre of mass (and, twininertia, inertia)
+        if w not in chosen:
+            continue
         if twin_body <= 0:
-            out["twininertia"] = None, 0
-        else:
-            heavy = copy_scene(scene, True)
-            body = heavy.objects[k].body_id
-            set_body_inertia(heavy, body, *inertia(twin_trials.m, twin_trials.d, twin_body))
-            out["twininertia"] = ArmTrials(heavy), body
-    if "twincom" in chosen:
-        if twin_body <= 0:
-            out["twincom"] = None, 0
-        else:
-            moved = copy_scene(scene, True)
-            body = moved.objects[k].body_id
+            out[w] = None, 0
+            continue
+        moved = copy_scene(scene, True)
+        body = moved.objects[k].body_id
+        com, axes, moments = inertia(twin_trials.m, twin_trials.d, twin_body)
+        if w == "twincom":
             _, axes, moments = inertia(moved.model, moved.data, body)
-            set_body_inertia(moved, body, twin_trials.d.xipos[twin_body].copy(), axes, moments)
-            out["twincom"] = ArmTrials(moved), body
+        set_body_inertia(moved, body, com, axes, moments)
+        out[w] = ArmTrials(moved), body
     if "trueinertia" in chosen:
         if twin_body <= 0:
             out["trueinertia"] = None, 0

@@ -140,6 +140,16 @@ hybrids() {
   done
   wait
 }
+# plains NAME FLAGS...: the plain twin (the arm and free neighbours) with FLAGS on both held-out sets' rounds with a
+# miss, into rows/NAME, in the background (the caller waits)
+plains() {
+  local name=$1
+  shift
+  for set in heldout heldoutB; do
+    NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL" ONEDNN_MAX_CPU_ISA=AVX2 $PY docs/twin/score.py data/under/$set \
+        $U/rows/$name/$set.jsonl --hand arm --neighbours free "$@" --seeds-of $U/rows/miss_rounds.jsonl &
+  done
+}
 # fits NAME...: calibrators 2 and 3 fitted on the seen rows of each docs/under/rows/NAME
 fits() {
   for t in "$@"; do
@@ -225,10 +235,7 @@ case $STEP in
   amodal-summary) $PY $U/hybrid.py summary $U/hybrid_amodal.json --worlds true,columns,amodal ;;
   slab)
     mkdir -p $U/rows/slab_table
-    for set in heldout heldoutB; do
-      NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL" ONEDNN_MAX_CPU_ISA=AVX2 $PY docs/twin/score.py data/under/$set \
-          $U/rows/slab_table/$set.jsonl --hand arm --neighbours free --slab table --seeds-of $U/rows/miss_rounds.jsonl &
-    done
+    plains slab_table --slab table
     hybrids noslab
     wait ;;
   slab-summary)
@@ -268,11 +275,7 @@ case $STEP in
   standing-summary) $PY $U/hybrid.py summary $U/hybrid_standing.json --worlds true,columns,standing ;;
   boxparts)  # round 24h: each convex part a box, privileged (the whole top, its own underside) and deployable
     mkdir -p $U/rows/boxparts_table
-    for set in heldout heldoutB; do
-      NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL" ONEDNN_MAX_CPU_ISA=AVX2 $PY docs/twin/score.py data/under/$set \
-          $U/rows/boxparts_table/$set.jsonl --hand arm --neighbours free --columns boxparts \
-          --seeds-of $U/rows/miss_rounds.jsonl &
-    done
+    plains boxparts_table --columns boxparts
     hybrids boxpartsamodal
     wait ;;
   boxparts-summary)
