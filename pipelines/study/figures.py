@@ -918,6 +918,23 @@ PARTS = ("docs/under/hybrid_parts.json", "docs/under/parts.json")
 """Round 24b: the grasped object a few convex parts, in round 21's world and on the plain twin."""
 
 
+BODY = ("docs/under/hybrid_truemesh.json", "docs/under/hybrid_inertia.json")
+"""Rounds 24c-d: the true shapes collided as meshes, and the grasped object's mass distribution."""
+FINER = ("docs/under/hybrid_finer.json", "docs/under/hybrid_standing.json", "docs/under/hybrid_boxparts.json",
+         "docs/under/boxparts.json")
+"""Rounds 24e-h: box columns, the looks at 3x the pixels, no slab, and box parts."""
+
+
+def twin_body(root: str) -> str:
+    """Rounds 24c-d's table."""
+    return _check_table(root, BODY, "the arm's check on")
+
+
+def twin_finer(root: str) -> str:
+    """Rounds 24e-h's table."""
+    return _check_table(root, FINER, "the arm's check on")
+
+
 def twin_contacts(root: str) -> str:
     """Round 24a's table: per group of attempts and world, the pads' contacts once the fingers closed (median per
     pad), their spread on the pad's face, the turn in the pads at the end of the hold and how often the trial held."""
@@ -956,7 +973,8 @@ BLOCKS: dict[str, Callable[[str], str]] = {"cpu-kinds": cpu_kinds, "bench-suite"
                                            "twin-physics": twin_physics, "twin-fine": twin_fine,
                                            "twin-hybrid": twin_hybrid, "twin-shape": twin_shape,
                                            "twin-slab": twin_slab, "twin-contacts": twin_contacts,
-                                           "twin-parts": twin_parts}
+                                           "twin-parts": twin_parts, "twin-body": twin_body,
+                                           "twin-finer": twin_finer}
 
 
 def render(text: str, root: str = ROOT) -> str:
