@@ -6,8 +6,9 @@ with the twin's check: the share of its trials that held (``twin``) and how far 
 (``twin_slip_mm``). Resumable (rounds already in ``OUT`` are skipped); ``--part K/N`` for N processes.
 
     python docs/twin/score.py DIR OUT.jsonl [--part 0/2] [--tile-px 2] [--edge-m 0.015] [--copies 6]
-                              [--hand floating|arm] [--neighbours static|free] [--columns hull|box|convex|slope]
-                              [--underside table|mirror] [--slab hand|table]
+                              [--hand floating|arm] [--neighbours static|free]
+                              [--columns hull|box|convex|slope|parts|boxparts]
+                              [--underside table|mirror] [--slab hand|table|none]
                               [--seeds-of CEILING.jsonl] [--seeds FIRST:END] [--under under|target] [--true-mass]
 
 Round 19: ``--under`` carves the twin by the looks from under the table that ``docs/under/run.py`` stored beside
@@ -99,9 +100,11 @@ def main() -> None:
     p.add_argument("--hand", choices=HANDS, default=TwinConfig.hand)
     p.add_argument("--neighbours", choices=NEIGHBOURS, default=TwinConfig.neighbours)
     p.add_argument("--slab", choices=SLABS, default=TwinConfig.slab,
-                   help="what the slab a free twin object stands on touches besides the table (round 23)")
+                   help="what the slab a free twin object stands on touches besides the table (round 23), or none: "
+                        "no slab (round 24)")
     p.add_argument("--underside", choices=UNDERSIDES, default=TwinConfig.underside,
-                   help="with --columns slope: each pixel's material down to the table, or to its mirror (round 22)")
+                   help="with --columns slope, parts or boxparts: each pixel's material down to the table, or to its "
+                        "mirror (round 22)")
     p.add_argument("--seeds-of", default="", help="only the rounds (seeds) this JSON-lines file has")
     p.add_argument("--seeds", default="", metavar="FIRST:END", help="only the rounds of seeds FIRST <= seed < END")
     p.add_argument("--limit", type=int, default=0)

@@ -109,9 +109,11 @@ def test_bad_twin_settings_name_the_file_and_the_valid_ones():
     assert twin_config({"hand": "arm"}).hand == "arm"
     assert twin_config({"neighbours": "free"}).neighbours == "free"
     assert twin_config({"columns": "slope", "underside": "mirror"}).underside == "mirror"
+    assert twin_config({"columns": "parts", "underside": "mirror"}).columns == "parts"  # round 24
+    assert twin_config({"columns": "boxparts", "slab": "none"}).slab == "none"
     for bad in ({"columns": "spheres"}, {"copies": "two"}, {"tile_px": 0}, {"density": None}, {"hand": "claw"},
                 {"neighbours": "loose"}, {"underside": "mirror"}, {"columns": "slope", "underside": "guess"},
-                {"slab": "floor"}):
+                {"slab": "floor"}, {"columns": "box", "underside": "mirror"}):
         with pytest.raises(PickingError, match="cal.json: bad twin settings"):
             twin_config(bad, "cal.json")
 
