@@ -153,30 +153,27 @@ class Looks:
     (:data:`run.UNDER`) and the overhead camera (for its depth of the grasped object alone)."""
 
     def __init__(self, model):
+        self.model = model
+        self.over, self.under = self._cameras(1)
+        self._fine = None
+
+    def _cameras(self, scale: int):
+        """(the overhead camera, the look from under :data:`run.UNDER`) at ``scale`` times their pixels per side."""
         from run import UNDER, UNDER_PX
 
         from pipelines.picking.trials import CAMERA_NAME, IMAGE_SIZE
         from scenes.camera import Camera
 
         az, el, dist, lookat = UNDER
-        self.model = model
-        self.under = Camera.orbit(model, az, el, dist, lookat, UNDER_PX, UNDER_PX)
-        self.over = Camera(model, CAMERA_NAME, IMAGE_SIZE, IMAGE_SIZE)
-        self._fine = None
+        n, m = scale * IMAGE_SIZE, scale * UNDER_PX
+        vis = self.model.vis.global_  # the offscreen buffer must hold them (a visual setting: no physics)
+        vis.offwidth, vis.offheight = max(vis.offwidth, n, m), max(vis.offheight, n, m)
+        return Camera(self.model, CAMERA_NAME, n, n), Camera.orbit(self.model, az, el, dist, lookat, m, m)
 
     def fine(self):
         """(the overhead camera, the look from under) at :data:`FINE_SCALE` times the pixels, made on first use."""
         if self._fine is None:
-            from run import UNDER, UNDER_PX
-
-            from pipelines.picking.trials import CAMERA_NAME, IMAGE_SIZE
-            from scenes.camera import Camera
-
-            az, el, dist, lookat = UNDER
-            n, m = FINE_SCALE * IMAGE_SIZE, FINE_SCALE * UNDER_PX
-            vis = self.model.vis.global_  # the offscreen buffer must hold them (a visual setting: no physics)
-            vis.offwidth, vis.offheight = max(vis.offwidth, n, m), max(vis.offheight, n, m)
-            self._fine = Camera(self.model, CAMERA_NAME, n, n), Camera.orbit(self.model, az, el, dist, lookat, m, m)
+            self._fine = self._cameras(FINE_SCALE)
         return self._fine
 
     def close(self) -> None:
@@ -258,9 +255,13 @@ def built_worlds(at, looks: Looks, chosen) -> dict:
             for geom in add_object(spec, o.spec, f"true_object{j}", q[:3], q[3:]).geoms:
                 geom.contype, geom.conaffinity = true_object_touch(cfg.hand, slab).values()
 
-    cam = looks.under
-    look = cam.render_depth(scene.data, [target])
-    own = [View(look, cam.K, cam.fixed_pose, np.ones(look.shape, dtype=bool))]
+    def own_look(cam):  # the look ``cam`` from under the table at the grasped object alone, as the twin's views
+        look = cam.render_depth(scene.data, [target])
+        return [View(look, cam.K, cam.fixed_pose, np.ones(look.shape, dtype=bool))]
+
+    own = own_look(looks.under)
+    amodal = ("amodal", "partsamodal", "boxpartsamodal")  # the overhead camera's depth of the grasped object alone
+    alone = looks.over.render_depth(scene.data, [target]) if set(amodal) & set(chosen) else None
     need = [*chosen, *(["columns"] if {"twininertia", "trueinertia", "twincom"} & set(chosen) else [])]
     for w, columns in (("columns", cfg), ("sloped", sloped), ("amodal", cfg), ("noslab", noslab), ("parts", parts),
                        ("boxes", boxes), ("partsamodal", parts), ("parts3x", parts), ("plainparts3x", parts),
@@ -268,18 +269,14 @@ def built_worlds(at, looks: Looks, chosen) -> dict:
         if w not in need:
             continue
         frame, views, neighbours, px = at.frame, own, lambda spec, slab=columns.slab: world(spec, slab), (u, v)
-        # amodal: the overhead camera's depth of the grasped object alone (its parts other objects hid too)
-        amodal = ("amodal", "partsamodal", "boxpartsamodal")
-        depth = looks.over.render_depth(scene.data, [target]) if w in amodal else at.depth
+        depth = alone if w in amodal else at.depth  # amodal: its parts other objects hid too
         if w in ("parts3x", "plainparts3x"):  # the same looks at FINE_SCALE times the pixels
             over, under = looks.fine()
             frame = SimpleNamespace(K=over.K, T_world_cam=at.frame.T_world_cam)
             px = tuple(float(x) for x in project(np.asarray(g.position, dtype=float)[None, :], over.K,
                                                  at.frame.T_world_cam)[0])
             if w == "parts3x":
-                depth = over.render_depth(scene.data, [target])
-                look = under.render_depth(scene.data, [target])
-                views = [View(look, under.K, under.fixed_pose, np.ones(look.shape, dtype=bool))]
+                depth, views = over.render_depth(scene.data, [target]), own_look(under)
             else:  # deployable: the whole scene as the finer camera sees it, the twin's own neighbours
                 depth, views, neighbours = over.render_depth(scene.data), [], None
         built = build_twin(frame, depth, *px, columns, (), views, neighbours)
